@@ -1,0 +1,17 @@
+"""Entry point of the `exo` console script."""
+
+from exo_nodes.cli import (  # noqa: F401  (imported for their command registrations)
+    estimate_cmds,
+    fit_cmds,
+    io_cmds,
+    sim_cmds,
+)
+from exo_nodes.cli.app import app
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()
