@@ -1,6 +1,7 @@
 """Entry point of the `exo` console script."""
 
 from exo_nodes.cli import (  # noqa: F401  (imported for their command registrations)
+    bag_cmds,
     estimate_cmds,
     fit_cmds,
     io_cmds,
