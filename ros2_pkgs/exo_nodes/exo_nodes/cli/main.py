@@ -2,10 +2,12 @@
 
 from exo_nodes.cli import (  # noqa: F401  (imported for their command registrations)
     bag_cmds,
+    demo_cmds,
     estimate_cmds,
     fit_cmds,
     io_cmds,
     sim_cmds,
+    sweep_cmds,
 )
 from exo_nodes.cli.app import app
 
