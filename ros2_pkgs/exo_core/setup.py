@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 NAME = "exo_core"
@@ -8,6 +10,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{NAME}"]),
         (f"share/{NAME}", ["package.xml"]),
+        # The suite's YAML lives at the repository top; a colcon build installs it here.
+        (f"share/{NAME}/config", glob("../../config/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
