@@ -1,0 +1,216 @@
+"""Approximate-time pairing of pressure-mat frames with fitted joint states, by stamp.
+
+The mats run at 60 Hz and the fitted kinematics at the marker rate (100 Hz), on independent
+clocks of the same acquisition, so no stamps coincide. Each mat frame is paired with the joint
+state nearest to it in stamp, if that one lies within `tolerance_ns`; the default, 6 ms, is a
+little over half the 100 Hz joint-state period, so a joint-state stream without gaps always
+pairs and one with a gap of two or more samples does not (we would rather drop a frame and say
+so than estimate with kinematics from another moment). The two mats of one acquisition carry
+the same stamp; they are matched within `mat_tolerance_ns` (default 2 ms, far below the 16.7 ms
+mat period).
+
+A mat frame is released only once the joint-state stream has passed its stamp by more than the
+tolerance (or has an exact match), so a nearer joint state can no longer arrive. Accelerations
+come from the neighbours of the paired joint state: central difference of the velocities.
+
+Left mat: CONTRACT.md says a recording with only the right mat means the left one is its mirror
+image. Mirroring about the sagittal plane keeps row and column indices (column 0 is lateral on
+both mats), so the mirror is the same image. With `left_mat="auto"` a right frame is mirrored
+only while no left frame has ever been seen; once one has, a missing left frame is a drop.
+
+Nothing here knows about ROS: stamps are integers in ns, images numpy arrays.
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+LeftMatMode = Literal["auto", "required", "mirror"]
+
+DEFAULT_TOLERANCE_NS: int = 6_000_000
+DEFAULT_MAT_TOLERANCE_NS: int = 2_000_000
+# Joint states older than this behind the newest mat frame are no longer needed.
+_KEEP_JOINTS_NS: int = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class JointSample:
+    """One fitted kinematic state: generalized positions (nq) and velocities (nv)."""
+
+    stamp_ns: int
+    q: np.ndarray
+    v: np.ndarray
+
+
+@dataclass(frozen=True)
+class PairedFrame:
+    """A mat acquisition with the kinematics of the same moment."""
+
+    stamp_ns: int  # the mat frame's stamp: every output computed from it carries this stamp
+    right: np.ndarray  # (40, 20) Pa
+    left: np.ndarray  # (40, 20) Pa
+    left_mirrored: bool
+    joints: JointSample
+    qdd: np.ndarray  # (nv,) generalized accelerations
+    offset_ns: int  # joint stamp minus mat stamp
+
+
+@dataclass
+class PairingStats:
+    """What the pairer did: frames paired, and frames dropped by reason."""
+
+    paired: int = 0
+    dropped: Counter = field(default_factory=Counter)
+
+    @property
+    def dropped_total(self) -> int:
+        return sum(self.dropped.values())
+
+
+class Pairer:
+    """Buffers mat frames and joint states and releases pairs in stamp order."""
+
+    def __init__(
+        self,
+        tolerance_ns: int = DEFAULT_TOLERANCE_NS,
+        mat_tolerance_ns: int = DEFAULT_MAT_TOLERANCE_NS,
+        left_mat: LeftMatMode = "auto",
+    ) -> None:
+        self.tolerance_ns = int(tolerance_ns)
+        self.mat_tolerance_ns = int(mat_tolerance_ns)
+        self.left_mat = left_mat
+        self.stats = PairingStats()
+        self._joint_stamps: list[int] = []
+        self._joints: list[JointSample] = []
+        self._mats: dict[str, dict[int, np.ndarray]] = {"right": {}, "left": {}}
+        self._seen_left = False
+        self._last_released_ns: int | None = None
+
+    # -- input ---------------------------------------------------------------------------
+    def push_joints(self, sample: JointSample) -> None:
+        """Add a joint state; a repeated stamp replaces nothing and is counted."""
+        k = bisect.bisect_left(self._joint_stamps, sample.stamp_ns)
+        if k < len(self._joint_stamps) and self._joint_stamps[k] == sample.stamp_ns:
+            self.stats.dropped["joint state with repeated stamp"] += 1
+            return
+        self._joint_stamps.insert(k, sample.stamp_ns)
+        self._joints.insert(k, sample)
+
+    def push_mat(self, side: str, stamp_ns: int, image: np.ndarray) -> None:
+        """Add a mat frame of `side` ("right" or "left")."""
+        if side == "left":
+            self._seen_left = True
+        if self._last_released_ns is not None and stamp_ns <= self._last_released_ns:
+            self.stats.dropped[f"{side} mat frame older than one already estimated"] += 1
+            return
+        match = self._find_mat(side, stamp_ns)
+        if match is not None:
+            self.stats.dropped[f"{side} mat frame with repeated stamp"] += 1
+            return
+        self._mats[side][int(stamp_ns)] = np.asarray(image, dtype=float)
+
+    # -- output --------------------------------------------------------------------------
+    def pop_ready(self) -> list[PairedFrame]:
+        """Release every right-mat frame whose pairing is decided, oldest first."""
+        out: list[PairedFrame] = []
+        for stamp in sorted(self._mats["right"]):
+            decision = self._decide(stamp)
+            if decision == "wait":
+                break
+            image = self._mats["right"].pop(stamp)
+            if decision == "pair":
+                frame = self._pair(stamp, image)
+                if frame is not None:
+                    out.append(frame)
+            self._last_released_ns = stamp
+        self._forget_old()
+        return out
+
+    def flush(self) -> list[PairedFrame]:
+        """End of stream: release what can still pair; count the rest as dropped."""
+        out: list[PairedFrame] = []
+        for stamp in sorted(self._mats["right"]):
+            image = self._mats["right"].pop(stamp)
+            frame = self._pair(stamp, image)
+            if frame is not None:
+                out.append(frame)
+        for stamp in self._mats["left"]:
+            self.stats.dropped["left mat frame without a right frame"] += 1
+        self._mats["left"].clear()
+        return out
+
+    # -- internals -----------------------------------------------------------------------
+    def _find_mat(self, side: str, stamp_ns: int) -> int | None:
+        for s in self._mats[side]:
+            if abs(s - stamp_ns) <= self.mat_tolerance_ns:
+                return s
+        return None
+
+    def _decide(self, stamp: int) -> str:
+        """"pair" once the joint states have passed the stamp by more than the tolerance.
+
+        By then no nearer joint state can arrive, the next one (for the acceleration) is
+        there, and the left frame of the same acquisition, published with the right one, has
+        arrived if it exists.
+        """
+        if self._joint_stamps and self._joint_stamps[-1] > stamp + self.tolerance_ns:
+            return "pair"
+        return "wait"
+
+    def _nearest(self, stamp: int) -> tuple[int, int] | None:
+        """(index, |offset|) of the joint state nearest to `stamp`."""
+        if not self._joint_stamps:
+            return None
+        k = bisect.bisect_left(self._joint_stamps, stamp)
+        candidates = [i for i in (k - 1, k) if 0 <= i < len(self._joint_stamps)]
+        best = min(candidates, key=lambda i: abs(self._joint_stamps[i] - stamp))
+        return best, abs(self._joint_stamps[best] - stamp)
+
+    def _pair(self, stamp: int, right: np.ndarray) -> PairedFrame | None:
+        left_stamp = self._find_mat("left", stamp)
+        left = self._mats["left"].pop(left_stamp) if left_stamp is not None else None
+        mirrored = False
+        if left is None:
+            if self.left_mat == "required" or (self.left_mat == "auto" and self._seen_left):
+                self.stats.dropped["left mat frame missing"] += 1
+                return None
+            left, mirrored = right, True
+        nearest = self._nearest(stamp)
+        if nearest is None or nearest[1] > self.tolerance_ns:
+            self.stats.dropped[f"no joint state within {self.tolerance_ns / 1e6:g} ms"] += 1
+            return None
+        joints = self._joints[nearest[0]]
+        self.stats.paired += 1
+        return PairedFrame(
+            stamp_ns=stamp,
+            right=right,
+            left=left,
+            left_mirrored=mirrored,
+            joints=joints,
+            qdd=self._acceleration(nearest[0]),
+            offset_ns=joints.stamp_ns - stamp,
+        )
+
+    def _acceleration(self, k: int) -> np.ndarray:
+        """Central difference of the neighbours' velocities (one-sided at the ends)."""
+        lo, hi = max(k - 1, 0), min(k + 1, len(self._joints) - 1)
+        if hi == lo:
+            return np.zeros_like(self._joints[k].v)
+        dt = (self._joints[hi].stamp_ns - self._joints[lo].stamp_ns) * 1e-9
+        return (self._joints[hi].v - self._joints[lo].v) / dt
+
+    def _forget_old(self) -> None:
+        """Drop joint states no pending mat frame can need, and stale left frames."""
+        if self._last_released_ns is None:
+            return
+        horizon = self._last_released_ns - _KEEP_JOINTS_NS
+        k = bisect.bisect_left(self._joint_stamps, horizon)
+        del self._joint_stamps[:k], self._joints[:k]
+        for s in [s for s in self._mats["left"] if s < self._last_released_ns - self.mat_tolerance_ns]:
+            del self._mats["left"][s]
+            self.stats.dropped["left mat frame without a right frame"] += 1

@@ -1,0 +1,82 @@
+"""Pairing of 60 Hz mat frames with 100 Hz joint states by stamp (exo_core.pairing)."""
+
+import numpy as np
+import pytest
+
+from exo_core.pairing import JointSample, Pairer
+
+MS = 1_000_000
+
+
+def _joint(stamp_ns: int, v: float = 0.0) -> JointSample:
+    return JointSample(stamp_ns=stamp_ns, q=np.array([stamp_ns * 1e-9]), v=np.array([v]))
+
+
+def _mat(value: float) -> np.ndarray:
+    return np.full((40, 20), value)
+
+
+def _feed(pairer: Pairer, seconds: float, left: bool = True, joint_gap=None) -> list:
+    """Interleave 100 Hz joints and 60 Hz mats in stamp order, as a player would."""
+    events = [(k * 10 * MS, "j") for k in range(int(seconds * 100))]
+    events += [(round(k * 1e9 / 60), "m") for k in range(int(seconds * 60))]
+    out = []
+    for stamp, kind in sorted(events):
+        if kind == "j":
+            if joint_gap and joint_gap[0] <= stamp < joint_gap[1]:
+                continue
+            pairer.push_joints(_joint(stamp, v=stamp * 1e-9))  # v = t: acceleration 1
+        else:
+            pairer.push_mat("right", stamp, _mat(stamp))
+            if left:
+                pairer.push_mat("left", stamp, _mat(-stamp))
+        out += pairer.pop_ready()
+    return out + pairer.flush()
+
+
+def test_every_frame_pairs_with_the_nearest_joint_state_within_tolerance():
+    pairer = Pairer()
+    frames = _feed(pairer, 1.0)
+    assert len(frames) == 60 and pairer.stats.dropped_total == 0
+    for f in frames:
+        assert abs(f.offset_ns) <= 5 * MS  # nearest of a 10 ms grid
+        assert f.right[0, 0] == f.stamp_ns and f.left[0, 0] == -f.stamp_ns
+        assert not f.left_mirrored
+    assert [f.stamp_ns for f in frames] == sorted(f.stamp_ns for f in frames)
+
+
+def test_acceleration_is_the_central_difference_of_velocities():
+    frames = _feed(Pairer(), 0.5)
+    interior = [f for f in frames if 0.02 < f.stamp_ns * 1e-9 < 0.45]
+    assert interior and all(abs(f.qdd[0] - 1.0) < 1e-9 for f in interior)
+
+
+def test_a_gap_in_the_joint_states_drops_frames_and_says_why():
+    pairer = Pairer()
+    frames = _feed(pairer, 1.0, joint_gap=(300 * MS, 400 * MS))
+    # Mat frames 300-400 ms whose nearest surviving joint state is > 6 ms away are dropped.
+    dropped = pairer.stats.dropped
+    assert sum(dropped.values()) == 60 - len(frames) > 0
+    assert list(dropped) == ["no joint state within 6 ms"]
+    assert all(not 306 * MS < f.stamp_ns < 394 * MS for f in frames)
+
+
+def test_right_mat_only_mirrors_the_left_and_a_missing_left_is_a_drop_once_seen():
+    frames = _feed(Pairer(), 0.3, left=False)
+    assert frames and all(f.left_mirrored and np.array_equal(f.left, f.right) for f in frames)
+    pairer = Pairer(left_mat="required")
+    assert _feed(pairer, 0.3, left=False) == []
+    assert pairer.stats.dropped["left mat frame missing"] == 18
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_repeated_and_backward_stamps_are_counted_not_used(side):
+    pairer = Pairer()
+    for k in range(10):
+        pairer.push_joints(_joint(k * 10 * MS))
+    pairer.push_mat("right", 20 * MS, _mat(1))
+    pairer.push_mat("left", 20 * MS, _mat(1))
+    pairer.push_mat(side, 20 * MS, _mat(2))
+    assert len(pairer.pop_ready()) == 1
+    pairer.push_mat(side, 10 * MS, _mat(3))
+    assert pairer.stats.dropped_total == 2
