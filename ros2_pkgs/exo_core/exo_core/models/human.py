@@ -183,7 +183,8 @@ def build_human(subject: Subject) -> HumanModel:
     """The subject's floating-base Pinocchio model with contract frame and joint names."""
     tree = human_tree(subject)
     model = build_model(tree)
-    names = tree.coordinate_names()
+    # In velocity order (depth-first), which need not be the order the tree lists them in.
+    names = tuple(sorted(tree.coordinate_names(), key=lambda n: model.idx_vs[model.getJointId(n)]))
     idx_q = {n: model.idx_qs[model.getJointId(n)] for n in names}
     idx_v = {n: model.idx_vs[model.getJointId(n)] for n in names}
     return HumanModel(subject, tree, model, body_geometry(subject), segment_parameters(subject), names, idx_q, idx_v,

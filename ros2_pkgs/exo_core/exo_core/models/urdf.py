@@ -72,7 +72,7 @@ class TreeSpec:
     root: str
     root_joint: RootKind
     links: tuple[LinkSpec, ...]
-    joints: tuple[JointSpec, ...]  # depth-first: a joint's parent link is the root or an earlier child
+    joints: tuple[JointSpec, ...]  # any order; build_model walks them depth-first
     points: tuple[PointSpec, ...] = ()
 
     def link(self, name: str) -> LinkSpec:
@@ -118,9 +118,7 @@ def build_model(tree: TreeSpec) -> pin.Model:
     if tree.root_joint == "free":
         root_jid = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
     _attach_body(model, where, tree.link(tree.root), root_jid, pin.SE3.Identity(), 0)
-    for joint in tree.joints:
-        if joint.parent not in where:
-            raise TreeSpecError(f"joint {joint.name}", f"parent link {joint.parent!r} not yet placed (order is depth-first)")
+    for joint in depth_first(tree):
         pjid, pplace, pfid = where[joint.parent]
         origin = pplace * pin.SE3(np.asarray(joint.rotation, float), np.asarray(joint.xyz, float))
         if joint.kind == "fixed":
@@ -136,6 +134,29 @@ def build_model(tree: TreeSpec) -> pin.Model:
         frame_place = place * pin.SE3(_EYE3, np.asarray(point.xyz, float))
         model.addFrame(pin.Frame(point.name, jid, fid, frame_place, pin.FrameType.OP_FRAME))
     return model
+
+
+def depth_first(tree: TreeSpec) -> list[JointSpec]:
+    """Joints in depth-first order from the root (siblings in their given order).
+
+    Pinocchio's algorithms (crba, ...) assume each joint's subtree occupies a contiguous block
+    of the velocity vector, which only a depth-first insertion order gives.
+    """
+    children: dict[str, list[JointSpec]] = {}
+    for joint in tree.joints:
+        children.setdefault(joint.parent, []).append(joint)
+    order: list[JointSpec] = []
+
+    def visit(link: str) -> None:
+        for joint in children.pop(link, []):
+            order.append(joint)
+            visit(joint.child)
+
+    visit(tree.root)
+    if children:
+        orphans = sorted(j.name for js in children.values() for j in js)
+        raise TreeSpecError(f"tree {tree.name}", f"joints not reachable from the root {tree.root!r}: {orphans}")
+    return order
 
 
 def _attach_body(model: pin.Model, where: dict, link: LinkSpec, jid: int, placement: pin.SE3, parent_fid: int) -> None:
