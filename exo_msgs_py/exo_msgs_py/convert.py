@@ -18,7 +18,9 @@ from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
+from exo_msgs_py.marker_cdr import MarkerFrame
 from exo_msgs_py.protocol import (
+    MARKER_DIAMETER_M,
     MAT_ENCODING,
     MAT_SHAPE,
     MAT_STEP,
@@ -100,9 +102,6 @@ def image_from_msg(msg: Image) -> np.ndarray:
 
 
 # --- markers ----------------------------------------------------------------------------------
-MARKER_DIAMETER_M = 0.014  # drawn size in rviz only; a typical passive marker sphere
-
-
 def _marker(label: str, xyz: np.ndarray, stamp: Time) -> Marker:
     marker = Marker()
     marker.header.stamp = stamp
@@ -139,6 +138,14 @@ def markers_from_msg(msg: MarkerArray) -> tuple[list[str], np.ndarray]:
         dtype=np.float64,
     ).reshape(-1, 3)
     return labels, positions
+
+
+def marker_frame_from_msg(msg: MarkerArray) -> MarkerFrame:
+    """The same record `marker_cdr.markers_from_cdr` gives, from a MarkerArray object."""
+    labels, positions = markers_from_msg(msg)
+    frame_ids = [marker.header.frame_id for marker in msg.markers]
+    stamp_ns = stamp_to_ns(msg.markers[0].header.stamp) if msg.markers else None
+    return MarkerFrame(labels, positions, frame_ids, stamp_ns)
 
 
 # --- wrench, point ----------------------------------------------------------------------------

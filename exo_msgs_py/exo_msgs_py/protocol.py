@@ -5,6 +5,7 @@ from __future__ import annotations
 import zlib
 
 WORLD_FRAME = "world"
+MARKER_DIAMETER_M = 0.014  # drawn marker size in rviz only; a typical passive marker sphere
 
 # --- pressure mat -----------------------------------------------------------------------------
 MAT_ROWS = 40  # row 0 at the rear edge of the seat

@@ -31,7 +31,8 @@ import numpy as np
 import yaml
 
 from exo_msgs_py import topics
-from exo_msgs_py.convert import header_stamp_ns, joint_state_from_msg, stamp_to_ns
+from exo_msgs_py.convert import joint_state_from_msg, marker_frame_from_msg, stamp_to_ns
+from exo_msgs_py.marker_cdr import MarkerFrame
 from exo_msgs_py.protocol import (
     MAT_ENCODING,
     MAT_SHAPE,
@@ -146,29 +147,28 @@ def _marker_rejection(label: str, frame_id: str, seen: set[str]) -> str | None:
     return None
 
 
-def validate_markers(topic: str, msg: object) -> Validated:
+def validate_markers(topic: str, msg: MarkerFrame | object) -> Validated:
+    """Rules for a MarkerArray, given as the rclpy object or as `markers_from_cdr`'s record
+    (the cheap path for a node that subscribes raw)."""
+    frame = msg if isinstance(msg, MarkerFrame) else marker_frame_from_msg(msg)
     rejected: Counter[str] = Counter()
     seen: set[str] = set()
-    labels: list[str] = []
-    rows: list[tuple[float, float, float]] = []
-    for marker in msg.markers:
-        reason = _marker_rejection(marker.text, marker.header.frame_id, seen)
+    keep = np.ones(len(frame.labels), dtype=bool)
+    for i, (label, frame_id) in enumerate(zip(frame.labels, frame.frame_ids)):
+        reason = _marker_rejection(label, frame_id, seen)
         if reason is not None:
             rejected[reason] += 1
-            continue
-        seen.add(marker.text)
-        labels.append(marker.text)
-        p = marker.pose.position
-        rows.append((p.x, p.y, p.z))
-    positions = np.array(rows, dtype=np.float64).reshape(-1, 3)
-    visible = np.isfinite(positions).all(axis=1)
-    n_occluded = int(np.count_nonzero(~visible))
-    if n_occluded:
-        rejected[MARKER_NONFINITE_OCCLUDED] += n_occluded
-        labels = [label for label, keep in zip(labels, visible) if keep]
-        positions = positions[visible]
+            keep[i] = False
+        else:
+            seen.add(label)
+    finite = np.isfinite(frame.positions).all(axis=1)
+    occluded = keep & ~finite
+    if occluded.any():
+        rejected[MARKER_NONFINITE_OCCLUDED] += int(np.count_nonzero(occluded))
+    keep &= finite
+    labels = [label for label, kept in zip(frame.labels, keep) if kept]
     repairs = [Repair(topic, rule, count) for rule, count in rejected.items()]
-    return Validated(topic, header_stamp_ns(msg), MarkersValue(labels, positions), repairs)
+    return Validated(topic, frame.stamp_ns, MarkersValue(labels, frame.positions[keep]), repairs)
 
 
 # --- wrench, joint states, info ---------------------------------------------------------------
