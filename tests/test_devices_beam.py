@@ -90,3 +90,9 @@ def test_unsolvable_inputs_raise_a_typed_error(params, l_x, alpha):
     with pytest.raises(bm.BeamInputError) as err:
         bm.solve_polynomial(l_x, 0.1, alpha, params)
     assert err.value.alpha == alpha
+
+
+def test_end_position_from_the_connector_deflection_is_the_table2_sweep():
+    l_x, l_y = bm.table2_end_positions()
+    for k in (0, 25, 50):
+        assert bm.end_position(0.4, np.deg2rad(k)) == pytest.approx((l_x[k], l_y[k]), abs=1e-15)

@@ -109,9 +109,20 @@ def bending_moment(q: float, x: np.ndarray, y: np.ndarray, l_x: float, l_y: floa
     return q * (np.sin(alpha) * (l_x - x) + np.cos(alpha) * (l_y - y))
 
 
-def linear_force_per_ei(l_x: float, l_y: float, alpha: float) -> float:
-    """q = F/EI of the small-deflection model (17) (transverse load component only)."""
-    return 3.0 * l_y / (l_x**3 * np.sin(alpha))
+def linear_transverse_load(l_x: float, l_y: float) -> float:
+    """F sin(alpha)/EI of the small-deflection model (17): v(L_x) = L_y gives 3 L_y / L_x^3.
+
+    Only the load component across the beam bends it in that model; F = this EI / sin(alpha).
+    """
+    return 3.0 * l_y / l_x**3
+
+
+def end_position(distance: float, deflection: float) -> tuple[float, float]:
+    """(L_x, L_y) of a connector `distance` from the clamp in direction `deflection` (rad).
+
+    The torso connector deflection theta_T^E = atan(l_E8 / l_E7) of eq. (22) is this angle.
+    """
+    return distance * float(np.cos(deflection)), distance * float(np.sin(deflection))
 
 
 def _solution(q: float, length: float, tip_angle: float, l_x: float, l_y: float, alpha: float,
@@ -161,7 +172,7 @@ class _Guess:
 
 def _linear_guess(l_x: float, l_y: float, alpha: float, t: np.ndarray) -> _Guess:
     """States along the small-deflection curve (17), sampled at equal steps of x."""
-    q = linear_force_per_ei(l_x, l_y, alpha) * np.sin(alpha)  # transverse q F sin(alpha)/EI
+    q = linear_transverse_load(l_x, l_y)
     x = t * l_x
     y = q * (l_x * x**2 / 2.0 - x**3 / 6.0)
     slope = q * (l_x * x - x**2 / 2.0)
@@ -209,7 +220,7 @@ def _residual_and_jacobian(z: np.ndarray, order: int, l_x: float, l_y: float,
 
 def _linear_start(order: int, l_x: float, l_y: float, alpha: float) -> np.ndarray:
     """Scaled coefficients and q of the linear model (17): b_2 = q L^3/2, b_3 = -q L^3/6."""
-    q_t = linear_force_per_ei(l_x, l_y, alpha) * np.sin(alpha)
+    q_t = linear_transverse_load(l_x, l_y)
     z = np.zeros(order)
     z[0], z[1] = q_t * l_x**3 / 2.0, -q_t * l_x**3 / 6.0
     z[-1] = q_t / np.sin(alpha)
