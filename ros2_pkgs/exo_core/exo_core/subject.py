@@ -23,16 +23,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
-from pathlib import Path
 from typing import Literal, Mapping
 
 import numpy as np
-import yaml
+
+from exo_core import config
 
 Sex = Literal["male", "female"]
 Side = Literal["r", "l"]
-
-CONFIG_DIR: Path = Path(__file__).resolve().parents[3] / "config"
 
 AXIAL_SEGMENTS: tuple[str, ...] = ("pelvis", "trunk_mid", "trunk_upper", "head")
 LIMB_SEGMENTS: tuple[str, ...] = ("thigh", "shank", "foot", "upper_arm", "forearm")
@@ -125,31 +123,16 @@ class BodyGeometry:
     lengths: Mapping[str, float]  # scaled lengths of every de Leva segment (m)
 
 
-# ----------------------------------------------------------------------------- YAML loading
+# ----------------------------------------------------------------------------- configuration
 
-def _read_yaml(path: Path) -> dict:
-    try:
-        with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
-    except (OSError, yaml.YAMLError) as exc:
-        raise AnthropometryError(str(path), f"cannot read: {exc}") from exc
-    if not isinstance(data, dict):
-        raise AnthropometryError(str(path), "top level is not a mapping")
-    return data
-
-
-@lru_cache(maxsize=4)
-def load_anthropometry(path: Path | None = None) -> dict:
+@lru_cache(maxsize=1)
+def load_anthropometry() -> dict:
     """The de Leva table and geometry choices, checked for the table's own consistency."""
-    path = path or CONFIG_DIR / "anthropometry.yaml"
-    data = _read_yaml(path)
-    for key in ("reference", "segments", "geometry"):
-        if key not in data:
-            raise AnthropometryError(str(path), f"missing key {key!r}")
+    data = config.load("anthropometry", required=("reference", "segments", "geometry"))
     for sex in ("male", "female"):
         total = _limb_doubled_sum(data["segments"], sex)
         if abs(total - 100.0) > 0.05:
-            raise AnthropometryError(str(path), f"{sex} mass fractions sum to {total:.2f} %, not 100 %")
+            raise AnthropometryError("anthropometry.yaml", f"{sex} mass fractions sum to {total:.2f} %, not 100 %")
     return data
 
 
@@ -158,16 +141,13 @@ def _limb_doubled_sum(segments: dict, sex: str) -> float:
     return sum(seg[sex]["mass_pct"] * (2 if name in limbs else 1) for name, seg in segments.items())
 
 
-def load_subjects(path: Path | None = None) -> dict[str, Subject]:
+def load_subjects() -> dict[str, Subject]:
     """Subjects from config/subjects.yaml keyed by id."""
-    path = path or CONFIG_DIR / "subjects.yaml"
-    entries = _read_yaml(path).get("subjects")
-    if not isinstance(entries, dict):
-        raise AnthropometryError(str(path), "missing mapping 'subjects'")
+    entries = config.load("subjects", required=("subjects",))["subjects"]
     try:
         return {sid: Subject(id=sid, **fields) for sid, fields in entries.items()}
     except TypeError as exc:
-        raise AnthropometryError(str(path), f"bad subject entry: {exc}") from exc
+        raise AnthropometryError("subjects.yaml", f"bad subject entry: {exc}") from exc
 
 
 # ----------------------------------------------------------------------------- scaling
