@@ -17,7 +17,8 @@ def proto() -> ph.PassiveHipParameters:
 
 def eq6_as_printed(alpha: float, p: ph.PassiveHipParameters) -> float:
     """Eqs. (6)-(7) transcribed literally, scalar, with the paper's atan(H/I) (valid for I > 0)."""
-    s, pre, b, c, r = p.stiffness, p.pretension_length, p.lever_arm, p.roller_distance, p.profile_radius
+    s, pre = p.stiffness, p.pretension_length
+    b, c, r = p.lever_arm, p.roller_distance, p.profile_radius
     i = c * math.cos(alpha) - b
     h = r - c * math.sin(alpha)
     a = math.sqrt(i**2 + h**2)
@@ -86,7 +87,8 @@ def test_prototype_is_fabricable_over_its_range(proto):
 
 
 def test_rollers_reaching_into_the_profile_are_rejected(proto):
-    big = proto.with_(profile_radius=0.02)  # E^2 = C^2 + B^2 - 2 B C cos a - 2 R C sin a < 0 at 90 deg
+    # E^2 = C^2 + B^2 - 2 B C cos(a) - 2 R C sin(a) < 0 at 90 deg for R = 20 mm
+    big = proto.with_(profile_radius=0.02)
     with pytest.raises(ph.UnfabricableProfile) as err:
         ph.check_fabricable(big, alpha_max=math.radians(120))
     assert err.value.params is big and err.value.e_squared <= 0.0

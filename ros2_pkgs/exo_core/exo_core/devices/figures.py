@@ -54,9 +54,9 @@ def fig3(out: Path) -> Path:
         for value, colour in zip(sweep.values, colours):
             p = proto.with_(**{sweep.field: value})
             is_proto = np.isclose(value, getattr(proto, sweep.field))
+            label = f"{value * sweep.unit_scale:g} {sweep.unit}" + (" (O)" if is_proto else "")
             ax.plot(np.rad2deg(alpha), passive_hip.torque(alpha, p), color=colour,
-                    lw=2.4 if is_proto else 1.2,
-                    label=f"{value * sweep.unit_scale:g} {sweep.unit}" + (" (O)" if is_proto else ""))
+                    lw=2.4 if is_proto else 1.2, label=label)
         ax.set_title(sweep.title, fontsize=10)
         ax.legend(fontsize=7, loc="upper left")
         ax.grid(alpha=0.3)

@@ -1,8 +1,9 @@
 """Muscle torque generators (MTG): one per joint and direction, seed 001 eqs. (2)-(3).
 
-    tau^MTG = tau_0 [ a f^A(theta) f^V(omega) + s^P f^P(theta - theta_0^P) (1 - beta^P omega/omega_max) ]   (3)
+    tau^MTG = tau_0 [a f^A(theta) f^V(omega)
+                     + s^P f^P(theta - theta_0^P) (1 - beta^P omega / omega_max)]       (3)
     tau_i^HUMAN = tau_i^FL + tau_i^EX + beta_i qdot_i,
-        beta_i = eta_i (tau_0^FL + tau_0^EX) / (omega_max^FL + omega_max^EX)                         (2)
+        beta_i = eta_i (tau_0^FL + tau_0^EX) / (omega_max^FL + omega_max^EX)           (2)
 
 Conventions. Angles are joint angles in the contract's convention (flexion positive at hip,
 knee and lumbar joints), which is also the convention of the parameter table we use (its
@@ -144,7 +145,10 @@ def passive_torque_angle(theta: np.ndarray | float, p: MTGParameters) -> np.ndar
 
 @dataclass(frozen=True)
 class MTGCapacity:
-    """What a recruitment QP needs of one MTG at a posture: tau_joint = sign (a max_active + passive)."""
+    """What a recruitment QP needs of one MTG at a posture.
+
+    Its joint torque is sign * (a * max_active + passive) for activation a in [0, 1].
+    """
 
     name: str
     sign: float  # +1 flexion, -1 extension
