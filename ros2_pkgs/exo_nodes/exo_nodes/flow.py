@@ -1,0 +1,225 @@
+"""The flow protocol on `/exo/flow`: readiness, acknowledgements, end of stream, done.
+
+Why: the player must never overrun a subscriber's reliable queue, and every node must know
+when the stream is over so it can drain. Each message is a diagnostic_msgs/DiagnosticStatus
+(readable by any ROS tool) with
+
+- `name`    = the sending node,
+- `message` = one of READY, ACK, END, DONE,
+- `values`  = KeyValue pairs:
+    READY: `sub:<topic>` = "0" for every topic the node consumes under flow control,
+    ACK:   `sub:<topic>` = messages of that topic taken so far (cumulative),
+    END:   `sent:<topic>` = messages the node published on that topic in total, plus its
+           drop counters `drop:<topic>:<reason>` = n (see `drop_key`) and free-form notes
+           (`input_truncated`, `repair:<topic>:<rule>`, ...),
+    DONE:  the node drained and is closing (same values as its last ACK).
+
+A producer keeps at most `window` messages unacknowledged per consumer (`FlowWindow`); a
+consumer acknowledges in batches from a timer (`FlowReporter`), so acks cost ~nothing.
+Drop counters use the same `drop:<topic>:<reason>` keys on `/diagnostics`, which is how the
+recorder merges every node's drops into the run summary.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+FLOW_TOPIC = "/exo/flow"
+READY, ACK, END, DONE = "READY", "ACK", "END", "DONE"
+ACK_PERIOD_S = 0.002  # acks are cumulative, so a late or merged one loses nothing
+
+# Transient-local so a node that joins late still hears READY/END; depth covers the burst of
+# acks a node can send between two reads of a busy peer.
+FLOW_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=200,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+
+def drop_key(topic: str, reason: str) -> str:
+    return f"drop:{topic}:{reason}"
+
+
+def parse_drop_key(key: str) -> tuple[str, str] | None:
+    """`drop:/a/b:reason` -> ("/a/b", "reason"); None for any other key.
+    ROS topic names cannot hold ':', so the first one after the topic ends it."""
+    if not key.startswith("drop:"):
+        return None
+    topic, _, reason = key[len("drop:"):].partition(":")
+    return (topic, reason) if topic and reason else None
+
+
+def report_values(sent: Mapping[str, int], drops: Mapping[tuple[str, str], int],
+                  notes: Mapping[str, str]) -> dict[str, str]:
+    """What a producer reports in END and on /diagnostics, as string key -> value pairs."""
+    values = {f"sent:{t}": str(n) for t, n in sent.items()}
+    values.update({drop_key(t, r): str(n) for (t, r), n in drops.items()})
+    values.update({str(k): str(v) for k, v in notes.items()})
+    return values
+
+
+@dataclass
+class FlowStatus:
+    """One `/exo/flow` message, decoded."""
+
+    node: str
+    kind: str
+    counts: dict[str, int] = field(default_factory=dict)  # sub:/sent: values, by topic
+    drops: dict[tuple[str, str], int] = field(default_factory=dict)
+    notes: dict[str, str] = field(default_factory=dict)
+
+    def to_msg(self) -> DiagnosticStatus:
+        if self.kind == END:
+            values = report_values(self.counts, self.drops, self.notes)
+        else:
+            values = {f"sub:{t}": str(n) for t, n in self.counts.items()}
+        return DiagnosticStatus(name=self.node, message=self.kind, hardware_id="exo_flow",
+                                values=[KeyValue(key=k, value=v) for k, v in values.items()])
+
+    @classmethod
+    def from_msg(cls, msg: DiagnosticStatus) -> "FlowStatus":
+        status = cls(node=msg.name, kind=msg.message)
+        for kv in msg.values:
+            drop = parse_drop_key(kv.key)
+            if drop is not None:
+                status.drops[drop] = int(kv.value)
+            elif kv.key.startswith(("sub:", "sent:")):
+                status.counts[kv.key.split(":", 1)[1]] = int(kv.value)
+            else:
+                status.notes[kv.key] = kv.value
+        return status
+
+
+class FlowReporter:
+    """Consumer side: announces READY, acknowledges counts, watches upstream END markers.
+
+    `producers` are the node names whose END this consumer waits for; `drained` turns true
+    once each has sent END and every expected message of the topics in `counts` arrived.
+    """
+
+    def __init__(self, node: Node, topics: list[str], producers: list[str]) -> None:
+        self._node = node
+        self.counts: dict[str, int] = {t: 0 for t in topics}
+        self.ends: dict[str, FlowStatus] = {}
+        self._producers = list(producers)
+        self._acked: dict[str, int] = {}
+        self._last_end_s: float | None = None
+        self._pub = node.create_publisher(DiagnosticStatus, FLOW_TOPIC, FLOW_QOS)
+        node.create_subscription(DiagnosticStatus, FLOW_TOPIC, self._on_flow, FLOW_QOS)
+        self._timer = node.create_timer(ACK_PERIOD_S, self.ack)
+
+    def announce_ready(self) -> None:
+        self._send(READY, {t: 0 for t in self.counts})
+
+    def ack(self) -> None:
+        """Publish counts if they moved since the last ack (called by a timer)."""
+        if self.counts != self._acked:
+            self._acked = dict(self.counts)
+            self._send(ACK, self._acked)
+
+    def announce_done(self) -> None:
+        self._send(DONE, dict(self.counts))
+
+    def expected(self) -> dict[str, int]:
+        """Messages per consumed topic that the producers said they sent (END)."""
+        total = {t: 0 for t in self.counts}
+        for end in self.ends.values():
+            for topic, n in end.counts.items():
+                if topic in total:
+                    total[topic] += n
+        return total
+
+    @property
+    def all_ended(self) -> bool:
+        return all(p in self.ends for p in self._producers)
+
+    @property
+    def drained(self) -> bool:
+        return self.all_ended and all(self.counts[t] >= n for t, n in self.expected().items())
+
+    def seconds_since_last_end(self) -> float:
+        return 0.0 if self._last_end_s is None else time.monotonic() - self._last_end_s
+
+    def _send(self, kind: str, counts: Mapping[str, int]) -> None:
+        name = self._node.get_name()
+        self._pub.publish(FlowStatus(node=name, kind=kind, counts=dict(counts)).to_msg())
+
+    def _on_flow(self, msg: DiagnosticStatus) -> None:
+        if msg.message == END and msg.name in self._producers and msg.name not in self.ends:
+            self.ends[msg.name] = FlowStatus.from_msg(msg)
+            self._last_end_s = time.monotonic()
+
+
+@dataclass
+class _Consumer:
+    topics: frozenset[str]
+    acked: dict[str, int]
+    done: bool = False
+
+
+class FlowWindow:
+    """Producer side: who is ready, what they acknowledged, whether one more may be sent."""
+
+    def __init__(self, node: Node, window: int, on_change: Callable[[], None]) -> None:
+        self.window = window
+        self.sent: dict[str, int] = {}
+        self.consumers: dict[str, _Consumer] = {}
+        self._on_change = on_change
+        self._node = node
+        self._pub = node.create_publisher(DiagnosticStatus, FLOW_TOPIC, FLOW_QOS)
+        node.create_subscription(DiagnosticStatus, FLOW_TOPIC, self._on_flow, FLOW_QOS)
+
+    def ready(self, names: list[str]) -> bool:
+        return all(n in self.consumers for n in names)
+
+    def subscribers_expected(self, topic: str) -> int:
+        return sum(topic in c.topics for c in self.consumers.values())
+
+    def record_sent(self, topic: str) -> None:
+        self.sent[topic] = self.sent.get(topic, 0) + 1
+
+    def in_flight(self) -> int:
+        """Largest number of messages any consumer still has to take."""
+        worst = 0
+        for consumer in self.consumers.values():
+            # Clamped: a topic this producer does not publish (another node's output) may
+            # be acked by the consumer; one producer per topic is assumed.
+            pending = sum(max(0, self.sent.get(t, 0) - consumer.acked.get(t, 0))
+                          for t in consumer.topics)
+            worst = max(worst, pending)
+        return worst
+
+    def open(self) -> bool:
+        return self.in_flight() < self.window
+
+    def all_acked(self) -> bool:
+        return self.in_flight() == 0
+
+    def all_done(self) -> bool:
+        return all(c.done for c in self.consumers.values())
+
+    def send_end(self, drops: Mapping[tuple[str, str], int], notes: Mapping[str, str]) -> None:
+        status = FlowStatus(node=self._node.get_name(), kind=END, counts=dict(self.sent),
+                            drops=dict(drops), notes=dict(notes))
+        self._pub.publish(status.to_msg())
+
+    def _on_flow(self, msg: DiagnosticStatus) -> None:
+        status = FlowStatus.from_msg(msg)
+        if status.kind not in (READY, ACK, DONE):
+            return
+        consumer = self.consumers.setdefault(
+            status.node, _Consumer(topics=frozenset(status.counts), acked={}))
+        if status.kind == READY:
+            consumer.topics = frozenset(status.counts)
+        else:
+            consumer.acked.update(status.counts)
+        consumer.done = consumer.done or status.kind == DONE
+        self._on_change()

@@ -1,0 +1,274 @@
+"""How every suite node lives in a process: one context, one executor, spun in one loop.
+
+Measured on the 2-core CI machine (raw 3 kB Images, reliable, two processes): rclpy's
+per-message dispatch of a SingleThreadedExecutor tops out near 4,000 msgs/s, while a
+subscription callback that goes on taking what is already queued (`drain_subscription`)
+reached ~33,000 msgs/s. So every high-rate subscription of the suite drains its queue in
+batches; the executor stays single-threaded and fair because a batch is bounded.
+
+Raw messages stay raw: `StampReader` reads a message's header stamp from its CDR bytes, so the
+player and the recorder order and time-stamp messages without decoding them.
+
+Shutdown: rclpy's own signal handlers would tear the context down under the nodes'
+feet, so SIGINT/SIGTERM here only ask the nodes to stop; the loop then lets each node close
+(the recorder flushes and closes its bag) before the context goes.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import struct
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Sequence
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from exo_msgs_py.definitions import message_class
+
+# ROS_DOMAIN_ID values that map to valid DDS ports on Linux (REP 2000 / Fast DDS port rules).
+DOMAIN_RANGES: tuple[range, ...] = (range(1, 102), range(215, 233))
+READY_LINE = "exo-node-ready"  # printed on stdout so a launcher can tell a node is up
+NS_PER_S = 1_000_000_000
+SPIN_PERIOD_S = 0.1  # how often the loop returns to Python so signal handlers can run
+
+_domain_counter = itertools.count()
+
+
+class GraphError(RuntimeError):
+    """The node graph could not be brought up or run; carries which node and why."""
+
+    def __init__(self, node: str, problem: str) -> None:
+        super().__init__(f"{node}: {problem}")
+        self.node = node
+        self.problem = problem
+
+
+def allocate_domain_id(seed: int | None = None) -> int:
+    """A ROS_DOMAIN_ID unlikely to be shared with another test graph on this machine.
+
+    Derived from the pid and a per-process counter, folded into the valid domain ranges.
+    """
+    valid = [d for r in DOMAIN_RANGES for d in r]
+    base = os.getpid() if seed is None else seed
+    return valid[(base * 7 + next(_domain_counter)) % len(valid)]
+
+
+def isolated_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
+    """Environment for a graph that hears only itself: own domain, localhost discovery."""
+    env = dict(os.environ if base is None else base)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def data_qos(depth: int, latched: bool = False) -> QoSProfile:
+    """Reliable, deep enough for the flow window: with at most `depth` messages in flight
+    per topic, neither the writer's nor the reader's history can overwrite one."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def drain_subscription(
+    node: Node,
+    msg_type: type,
+    topic: str,
+    handler: Callable[[Any], None],
+    qos: QoSProfile,
+    raw: bool = True,
+    max_batch: int = 512,
+):
+    """A subscription whose callback also takes every message already queued (up to
+    `max_batch`), so one executor wake-up serves a burst instead of one message.
+
+    `max_batch=1` is plain rclpy dispatch (kept for the benchmark's baseline).
+    Uses `Subscription.handle.take_message`, the call rclpy's own executor makes.
+    """
+    holder: list = []
+
+    def on_message(first: Any) -> None:
+        handler(first)
+        sub = holder[0]
+        for _ in range(max_batch - 1):
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            handler(taken[0])
+
+    holder.append(node.create_subscription(msg_type, topic, on_message, qos, raw=raw))
+    return holder[0]
+
+
+class StampReader:
+    """The header stamp of a CDR message without decoding it.
+
+    A message whose first field is a std_msgs/Header (or a builtin_interfaces/Time, as
+    rosgraph_msgs/Clock) has its stamp right after the 4-byte encapsulation header; a message
+    whose first field is a sequence of such messages (visualization_msgs/MarkerArray) has it
+    after the sequence length, in its first element (the same rule as
+    exo_msgs_py.convert.header_stamp_ns). Other types have no stamp: None.
+    """
+
+    def __init__(self) -> None:
+        self._offsets: dict[str, int | None] = {}
+
+    def offset(self, type_name: str) -> int | None:
+        if type_name not in self._offsets:
+            self._offsets[type_name] = self._find_offset(type_name)
+        return self._offsets[type_name]
+
+    @staticmethod
+    def _stamped_first(field_type: str) -> bool:
+        return field_type in ("std_msgs/Header", "builtin_interfaces/Time")
+
+    def _find_offset(self, type_name: str) -> int | None:
+        fields = list(message_class(type_name).get_fields_and_field_types().values())
+        if not fields:
+            return None
+        if self._stamped_first(fields[0]):
+            return 4
+        if fields[0].startswith("sequence<") and "," not in fields[0]:
+            element = fields[0][len("sequence<"):-1]
+            package, name = element.split("/")
+            inner = list(message_class(f"{package}/msg/{name}").get_fields_and_field_types().values())
+            if inner and self._stamped_first(inner[0]):
+                return 8  # after the uint32 element count
+        return None
+
+    def stamp_ns(self, type_name: str, data: bytes) -> int | None:
+        offset = self.offset(type_name)
+        if offset is None or len(data) < offset + 8:
+            return None
+        if offset == 8 and struct.unpack_from(_endian(data) + "I", data, 4)[0] == 0:
+            return None  # an empty sequence has no first element
+        sec, nanosec = struct.unpack_from(_endian(data) + "iI", data, offset)
+        return sec * NS_PER_S + nanosec
+
+
+def _endian(data: bytes) -> str:
+    # CDR encapsulation: byte 1 is 0x01 for little endian (CDR_LE), 0x00 for big endian.
+    return "<" if data[1] & 1 else ">"
+
+
+class SuiteNode(Node):
+    """A node that knows when its work is over (`finished`) and how to close cleanly."""
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        context: Context | None = None,
+        parameter_overrides: Sequence[Parameter] | None = None,
+    ) -> None:
+        super().__init__(name, context=context, parameter_overrides=list(parameter_overrides or []))
+        self._finished = False
+        self.exit_code = 0
+
+    @property
+    def finished(self) -> bool:
+        return self._finished
+
+    def finish(self, exit_code: int = 0) -> None:
+        """Mark this node's work done; the process loop exits once every node is done."""
+        self._finished = True
+        self.exit_code = max(self.exit_code, exit_code)
+
+    def close(self) -> None:
+        """Release what the node holds (files, threads). Called once, before destruction."""
+
+    def request_stop(self) -> None:
+        """A signal asked the process to stop: by default, stop at once."""
+        self.finish()
+
+
+def spin_until_finished(
+    nodes: Iterable[SuiteNode],
+    context: Context,
+    stop_requested: Callable[[], bool] = lambda: False,
+) -> None:
+    """Spin one SingleThreadedExecutor over `nodes` until all are finished or a stop is asked.
+
+    On a stop request every node gets `request_stop()` and the loop keeps spinning until they
+    report finished (a recorder drains), so no node is cut off mid-write by the loop itself.
+    """
+    nodes = list(nodes)
+    executor = SingleThreadedExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    stopping = False
+    try:
+        while context.ok() and not all(n.finished for n in nodes):
+            if stop_requested() and not stopping:
+                stopping = True
+                for node in nodes:
+                    node.request_stop()
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+    finally:
+        for node in nodes:
+            node.close()
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+
+
+def new_context(args: list[str] | None = None, domain_id: int | None = None) -> Context:
+    """An initialised context of its own, without rclpy's signal handlers (see module doc).
+    `domain_id` None: ROS_DOMAIN_ID from the environment."""
+    context = Context()
+    rclpy.init(args=args, context=context, domain_id=domain_id,
+               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    return context
+
+
+@dataclass
+class StopFlag:
+    """Set by SIGINT/SIGTERM; polled by the spin loop."""
+
+    raised: int | None = None
+
+    def install(self) -> None:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum: int, _frame: object) -> None:
+        self.raised = signum
+
+    def __call__(self) -> bool:
+        return self.raised is not None
+
+
+def run_main(factory: Callable[[Context], SuiteNode], args: list[str] | None = None) -> int:
+    """Body of every node's `main()`: its own process, one node, one executor.
+
+    ROS arguments (`--ros-args --params-file f.yaml -r __node:=name`) come from `args`
+    (default sys.argv). Prints READY_LINE once the node is constructed, so a launcher
+    reading stdout can tell every node is up. Returns the process exit code.
+    """
+    context = new_context(sys.argv if args is None else args)
+    stop = StopFlag()
+    stop.install()
+    try:
+        node = factory(context)
+    except Exception as exc:  # construction errors are one clear line, not a traceback
+        print(f"error: {exc}", file=sys.stderr)
+        context.try_shutdown()
+        return 2
+    print(f"{READY_LINE} {node.get_name()}", flush=True)
+    try:
+        spin_until_finished([node], context, stop)
+    finally:
+        context.try_shutdown()
+    return node.exit_code if stop.raised is None else 128 + stop.raised

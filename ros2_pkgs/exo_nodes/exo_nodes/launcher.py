@@ -1,0 +1,247 @@
+"""Starts a node graph, waits until every node is up, lets it run to the end, stops it cleanly.
+
+A graph is a list of `NodeSpec`s. A node module must provide
+
+- `main(args)`: run the node in its own process (graph.run_main), used by default;
+- `make_node(context, name, parameter_overrides)`: construct it, used by `in_process=True`
+  (one process, one executor, every node: for tests and debugging).
+
+Flow control wiring is computed here, not configured by hand: every producer gets the
+parameter `consumers` (the nodes that subscribe to what it publishes) and every consumer gets
+`producers` (the nodes whose END it waits for); see flow.py. Nodes added later (the
+kinematic fitter, the interface estimator) only need a NodeSpec with `subscribes` and
+`publishes`, and declare those two parameters.
+
+A child process's output goes to `<out stem>.<node>.log` beside the output bag; the launcher
+knows a node is up when its log shows graph.READY_LINE.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from importlib import import_module
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+import yaml
+from rclpy.parameter import Parameter
+
+from exo_msgs_py import topics as contract
+from exo_msgs_py.mcap_io import BagReader
+
+from exo_nodes.graph import READY_LINE, GraphError, StopFlag, new_context, spin_until_finished
+from exo_nodes.recorder import summary_path
+
+POLL_S = 0.05
+TERMINATE_GRACE_S = 5.0
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    module: str  # importable module with main() and make_node()
+    name: str
+    parameters: dict[str, Any] = field(default_factory=dict)
+    subscribes: tuple[str, ...] = ()  # topics it consumes under flow control
+    publishes: tuple[str, ...] = ()  # topics it produces (and accounts for in END)
+
+
+@dataclass
+class RunResult:
+    exit_codes: dict[str, int]
+    wall_time_s: float
+    summary_path: Path
+    logs: dict[str, Path]
+
+    @property
+    def ok(self) -> bool:
+        return all(code == 0 for code in self.exit_codes.values())
+
+    def summary(self) -> dict:
+        return json.loads(self.summary_path.read_text())
+
+
+def recording_topics(recording: str | Path) -> list[str]:
+    """The channels of a recording; raises InvalidRecording (one clear line) for a bad file."""
+    return list(BagReader(recording).topics)
+
+
+def default_graph(
+    recording: str | Path,
+    out: str | Path,
+    topics: Sequence[str] = (),
+    rate: float = 1.0,
+    fast: bool = False,
+    check: str = "full",
+    processing: Sequence[NodeSpec] = (),
+    recorder_parameters: dict[str, Any] | None = None,
+) -> list[NodeSpec]:
+    """player -> [processing nodes] -> recorder.
+
+    The recorder writes `topics`; by default the outputs of the processing nodes, or, in a
+    graph without any, the recording's own channels (recorded as received).
+    """
+    channels = recording_topics(recording)
+    if not topics:
+        topics = [t for spec in processing for t in spec.publishes] or channels
+    player = NodeSpec("exo_nodes.player", "player",
+                      {"bag": str(recording), "rate": float(rate), "fast": bool(fast), "check": check},
+                      publishes=tuple(channels))
+    recorder = NodeSpec("exo_nodes.recorder", "recorder",
+                        {"out": str(out), "topics": list(topics), **(recorder_parameters or {})},
+                        subscribes=tuple(t for t in topics if t not in (contract.DIAGNOSTICS, contract.CLOCK)))
+    return wire([player, *processing, recorder])
+
+
+def wire(specs: Sequence[NodeSpec]) -> list[NodeSpec]:
+    """Set `consumers` on every producer and `producers` on every consumer."""
+    wired = []
+    for spec in specs:
+        params = dict(spec.parameters)
+        consumers = [o.name for o in specs if o is not spec and set(o.subscribes) & set(spec.publishes)]
+        producers = [o.name for o in specs if o is not spec and set(o.publishes) & set(spec.subscribes)]
+        if spec.publishes:
+            params["consumers"] = consumers
+        if spec.subscribes:
+            params["producers"] = producers
+        wired.append(NodeSpec(spec.module, spec.name, params, spec.subscribes, spec.publishes))
+    return wired
+
+
+def _overrides(parameters: dict[str, Any]) -> list[Parameter]:
+    # An empty list has no ROS type: leave the parameter at its (empty) default.
+    return [Parameter(k, value=v) for k, v in parameters.items() if v != []]
+
+
+def _params_yaml(parameters: dict[str, Any]) -> str:
+    kept = {k: v for k, v in parameters.items() if v != []}
+    return yaml.safe_dump({"/**": {"ros__parameters": kept}}, sort_keys=True)
+
+
+@contextlib.contextmanager
+def _environ(env: dict[str, str] | None) -> Iterator[None]:
+    """rclpy reads the domain and discovery range from os.environ at context init."""
+    saved = dict(os.environ)
+    if env is not None:
+        os.environ.clear()
+        os.environ.update(env)
+    try:
+        yield
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+
+
+class Launcher:
+    """Runs a graph to completion; `run()` returns a RunResult or raises GraphError."""
+
+    def __init__(self, specs: Sequence[NodeSpec], out: str | Path, env: dict[str, str] | None = None,
+                 ready_timeout_s: float = 60.0, timeout_s: float | None = None) -> None:
+        self.specs = list(specs)
+        self.out = Path(out)
+        self.env = env
+        self.ready_timeout_s = ready_timeout_s
+        self.timeout_s = timeout_s
+        self.processes: dict[str, subprocess.Popen] = {}
+
+    def run(self, in_process: bool = False) -> RunResult:
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        start = time.monotonic()
+        codes = self._run_in_process() if in_process else self._run_processes()
+        logs = {} if in_process else {s.name: self._log_path(s) for s in self.specs}
+        return RunResult(codes, time.monotonic() - start, summary_path(self.out), logs)
+
+    # --- one process, one executor ------------------------------------------------------------
+    def _run_in_process(self) -> dict[str, int]:
+        with _environ(self.env):
+            context = new_context()
+        stop = StopFlag()
+        try:
+            nodes = [import_module(s.module).make_node(context, s.name, _overrides(s.parameters))
+                     for s in self.specs]
+            spin_until_finished(nodes, context, stop)
+        finally:
+            context.try_shutdown()
+        return {s.name: n.exit_code for s, n in zip(self.specs, nodes)}
+
+    # --- a process per node -------------------------------------------------------------------
+    def _log_path(self, spec: NodeSpec) -> Path:
+        return self.out.with_name(f"{self.out.stem}.{spec.name}.log")
+
+    def start(self) -> None:
+        """Start every node's process (the player waits for its consumers on its own)."""
+        for spec in self.specs:
+            params = self._log_path(spec).with_suffix(".params.yaml")
+            params.write_text(_params_yaml(spec.parameters))
+            command = [sys.executable, "-m", spec.module, "--ros-args",
+                       "--params-file", str(params), "-r", f"__node:={spec.name}"]
+            log = open(self._log_path(spec), "w")
+            self.processes[spec.name] = subprocess.Popen(
+                command, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True)
+            log.close()
+
+    def wait_ready(self) -> None:
+        deadline = time.monotonic() + self.ready_timeout_s
+        waiting = {s.name for s in self.specs}
+        while waiting:
+            for name in sorted(waiting):
+                if READY_LINE in self._log_path_of(name).read_text():
+                    waiting.discard(name)
+                elif self.processes[name].poll() is not None:
+                    raise GraphError(name, f"exited with {self.processes[name].returncode} before it "
+                                           f"was ready: {self._last_line(name)}")
+            if waiting and time.monotonic() > deadline:
+                raise GraphError(",".join(sorted(waiting)), f"not ready after {self.ready_timeout_s:.0f} s")
+            time.sleep(POLL_S)
+
+    def wait_finished(self) -> dict[str, int]:
+        """Wait for every process to exit; if one fails, stop the others."""
+        deadline = None if self.timeout_s is None else time.monotonic() + self.timeout_s
+        while any(p.poll() is None for p in self.processes.values()):
+            failed = [n for n, p in self.processes.items() if p.returncode not in (None, 0)]
+            if failed or (deadline is not None and time.monotonic() > deadline):
+                self.stop()
+                break
+            time.sleep(POLL_S)
+        return {n: p.returncode for n, p in self.processes.items()}
+
+    def stop(self) -> None:
+        """SIGTERM every running node (they drain and close), SIGKILL what is left after a grace."""
+        self.signal_all(signal.SIGTERM)
+        deadline = time.monotonic() + TERMINATE_GRACE_S
+        for process in self.processes.values():
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                process.wait(max(0.0, deadline - time.monotonic()))
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+
+    def signal_all(self, signum: int) -> None:
+        for process in self.processes.values():
+            if process.poll() is None:
+                process.send_signal(signum)
+
+    def _run_processes(self) -> dict[str, int]:
+        self.start()
+        try:
+            self.wait_ready()
+            return self.wait_finished()
+        except KeyboardInterrupt:
+            self.signal_all(signal.SIGINT)
+            return self.wait_finished()
+        except BaseException:
+            self.stop()
+            raise
+
+    def _log_path_of(self, name: str) -> Path:
+        return self._log_path(next(s for s in self.specs if s.name == name))
+
+    def _last_line(self, name: str) -> str:
+        lines = [l for l in self._log_path_of(name).read_text().splitlines() if l.strip()]
+        return lines[-1] if lines else "(no output)"

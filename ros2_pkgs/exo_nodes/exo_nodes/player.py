@@ -1,0 +1,327 @@
+"""The player: replays a recording into the graph, in real time, at x k, or as fast as the
+graph takes it, without ever losing a message.
+
+Order of events: open the bag (an invalid file is one clear error line), create one publisher
+per channel, wait until every expected consumer said READY on /exo/flow and is matched on
+every topic it consumes, publish `/recording/info` (transient local) first, then stream.
+Streaming keeps at most `window` messages unacknowledged per consumer (flow.FlowWindow);
+each publisher's and subscriber's reliable history is at least that deep, so nothing can be
+overwritten. `/clock` carries the recording's stamps (sim time). At the end the player sends
+END with what it sent and dropped, and lingers until every consumer says DONE.
+
+Where checking happens (CONTRACT.md "Bad input"; the rules are exo_msgs_py.validate's):
+
+- Stream rules, always, here: the player is the one gate every input passes, and order
+  across messages can only be judged on the stream. `StampGuard` drops a stamp that goes
+  backwards or repeats, per topic; stamps are read from the CDR bytes (graph.StampReader),
+  so nothing is decoded and the raw bytes are forwarded untouched.
+- Content rules (encoding, size, frame, NaN or negative pressure, marker labels, non-finite
+  wrenches, joint names): `validate()` decodes the message, so it runs where a message is
+  decoded for use anyway: in the compute nodes, which take their arrays from `validate()`'s
+  result and report drops on /diagnostics. In a graph without compute nodes (player ->
+  recorder), `check:=full` runs `validate()` here: a message that needed no repair is still
+  forwarded as the bytes read from the file; a repaired one is re-encoded from the repaired
+  arrays; a dropped one is not sent. Measured cost: rclpy decodes a 40-marker MarkerArray
+  in ~4 ms and a WrenchStamped in ~50 us, so `full` caps the player near 3,000 msgs/s,
+  while `stamps` keeps it above the 10,000 msgs/s bar (see `exo bench io`).
+
+Every drop and repair is counted per topic and rule, published on /diagnostics and carried by
+END into the run summary.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from enum import Enum
+from typing import Iterator
+
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+
+from exo_msgs_py import convert, topics
+from exo_msgs_py.definitions import message_class
+from exo_msgs_py.mcap_io import BagMessage, BagReader
+from exo_msgs_py.protocol import mat_frame
+from exo_msgs_py.validate import InvalidMessage, MarkersValue, StampGuard, Validated, validate
+
+from exo_nodes.flow import FlowWindow, report_values
+from exo_nodes.graph import GraphError, StampReader, SuiteNode, data_qos, run_main
+
+NODE_NAME = "player"
+NS_PER_S = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class PlayerSettings:
+    bag: str
+    rate: float  # x real time; ignored when fast
+    fast: bool  # as fast as the slowest consumer acknowledges
+    window: int  # unacknowledged messages allowed per consumer
+    consumers: tuple[str, ...]  # node names that must be READY before the first message
+    topics: tuple[str, ...]  # channels to play; empty = every channel of the bag
+    clock_period_s: float  # sim-time spacing of /clock messages
+    ready_timeout_s: float
+    stall_timeout_s: float  # no acknowledgement for this long while the window is full
+    done_timeout_s: float  # after END, how long to wait for consumers' DONE
+    check: str  # "full" | "stamps" | "none" (see the module doc; none replays a file as is)
+
+    @classmethod
+    def declare(cls, node: SuiteNode) -> "PlayerSettings":
+        p = node.declare_parameter
+        return cls(
+            bag=p("bag", "").value,
+            rate=float(p("rate", 1.0).value),
+            fast=bool(p("fast", False).value),
+            window=int(p("window", 500).value),
+            consumers=tuple(p("consumers", Parameter.Type.STRING_ARRAY).value or ()),
+            topics=tuple(p("topics", Parameter.Type.STRING_ARRAY).value or ()),
+            clock_period_s=float(p("clock_period_s", 0.01).value),
+            ready_timeout_s=float(p("ready_timeout_s", 30.0).value),
+            stall_timeout_s=float(p("stall_timeout_s", 10.0).value),
+            done_timeout_s=float(p("done_timeout_s", 30.0).value),
+            check=p("check", "full").value,
+        )
+
+
+CHECK_MODES = ("full", "stamps")
+
+
+class InputCheck:
+    """The graph's input gate: a message read from the bag in, the bytes to publish (or None)
+    out. `full` applies validate() and the StampGuard, `stamps` only the StampGuard."""
+
+    def __init__(self, mode: str) -> None:
+        if mode not in CHECK_MODES:
+            raise ValueError(f"check must be one of {CHECK_MODES}, got {mode!r}")
+        self.full = mode == "full"
+        self.guard = StampGuard()
+        self.stamps = StampReader()
+        self.dropped: Counter[tuple[str, str]] = Counter()
+        self.repaired: Counter[tuple[str, str]] = Counter()
+
+    def admit(self, message: BagMessage) -> bytes | None:
+        if not self.full:
+            stamp = self.stamps.stamp_ns(message.type_name, message.data)
+            return message.data if self._in_order(message.topic, stamp) else None
+        msg = message.decode()
+        try:
+            checked = validate(message.topic, msg)
+        except InvalidMessage as bad:
+            self.dropped[(message.topic, f"invalid {bad.field}")] += 1
+            return None
+        if not self._in_order(message.topic, checked.stamp_ns):
+            return None
+        if not checked.repairs:
+            return message.data
+        for repair in checked.repairs:
+            self.repaired[(message.topic, repair.rule)] += 1
+        return serialize_message(_rebuild(checked))
+
+    def _in_order(self, topic: str, stamp_ns: int | None) -> bool:
+        return stamp_ns is None or self.guard.check(topic, stamp_ns).accepted
+
+    def drops(self) -> dict[tuple[str, str], int]:
+        return {**self.dropped, **self.guard.dropped}
+
+
+def _rebuild(checked: Validated) -> object:
+    """The repaired message, from the arrays validate() returned (only mats and markers have
+    repair rules; see exo_msgs_py.validate)."""
+    if isinstance(checked.value, MarkersValue):
+        return convert.markers_to_msg(checked.value.labels, checked.value.positions, checked.stamp_ns)
+    side = "right" if checked.topic == topics.MAT_RIGHT else "left"
+    return convert.image_to_msg(checked.value, checked.stamp_ns, mat_frame(side))
+
+
+class Phase(Enum):
+    WAITING = "waiting for consumers"
+    PLAYING = "playing"
+    ENDING = "waiting for consumers to drain"
+
+
+class Player(SuiteNode):
+    def __init__(self, context: Context | None = None, parameter_overrides=None,
+                 name: str = NODE_NAME) -> None:
+        super().__init__(name, context=context, parameter_overrides=parameter_overrides)
+        self.s = PlayerSettings.declare(self)
+        self._reader = BagReader(self.s.bag)  # raises InvalidRecording: one clear line
+        self._check = None if self.s.check == "none" else InputCheck(self.s.check)
+        self._flow = FlowWindow(self, self.s.window, self._pump)
+        self._pubs = self._create_publishers()
+        self._clock_pub = self.create_publisher(Clock, topics.CLOCK, data_qos(10))
+        self._diag_pub = self.create_publisher(
+            message_class(topics.DIAGNOSTIC_ARRAY), topics.DIAGNOSTICS, topics.qos_for(topics.DIAGNOSTICS))
+        self._stream: Iterator[BagMessage] = iter(())
+        self._pending: BagMessage | None = None
+        self._phase = Phase.WAITING
+        self._phase_since = time.monotonic()
+        self._last_progress = time.monotonic()
+        self._start_wall_ns = 0
+        self._t0_ns: int | None = None
+        self._last_clock_ns: int | None = None
+        self.create_timer(0.001, self._tick)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    # --- set-up -----------------------------------------------------------------------------
+    def _channels(self) -> dict[str, str]:
+        available = {t: info.type_name for t, info in self._reader.topics.items()}
+        wanted = self.s.topics or tuple(available)
+        missing = [t for t in wanted if t not in available]
+        if missing:
+            raise GraphError(self.get_name(), f"{self.s.bag}: no channel {', '.join(missing)}")
+        return {t: available[t] for t in wanted}
+
+    def _create_publishers(self) -> dict[str, object]:
+        pubs = {}
+        for topic, type_name in self._channels().items():
+            pubs[topic] = self.create_publisher(message_class(type_name), topic, self._qos(topic))
+        return pubs
+
+    def _qos(self, topic: str):
+        latched = topic == topics.INFO
+        return data_qos(1 if latched else max(self.s.window, topics.STREAM_DEPTH), latched=latched)
+
+    # --- the loop ---------------------------------------------------------------------------
+    def _tick(self) -> None:
+        if self._phase is Phase.WAITING:
+            self._wait_for_consumers()
+        elif self._phase is Phase.PLAYING:
+            self._pump()
+            self._watch_stall()
+        elif self._phase is Phase.ENDING:
+            self._wait_for_done()
+
+    def _wait_for_consumers(self) -> None:
+        if self._consumers_ready():
+            self._start()
+        elif time.monotonic() - self._phase_since > self.s.ready_timeout_s:
+            missing = [c for c in self.s.consumers if c not in self._flow.consumers]
+            self._fail(f"consumers not ready after {self.s.ready_timeout_s:.0f} s: {missing or 'unmatched topics'}")
+
+    def _consumers_ready(self) -> bool:
+        if not self._flow.ready(list(self.s.consumers)):
+            return False
+        return all(pub.get_subscription_count() >= self._flow.subscribers_expected(topic)
+                   for topic, pub in self._pubs.items())
+
+    def _start(self) -> None:
+        info = [m for m in self._reader.messages([topics.INFO])] if topics.INFO in self._pubs else []
+        self._stream = iter([*info[:1], *self._reader.messages([t for t in self._pubs if t != topics.INFO])])
+        self._set_phase(Phase.PLAYING)
+        self._start_wall_ns = time.monotonic_ns()
+        self.get_logger().info(f"playing {self.s.bag} to {sorted(self._flow.consumers)}")
+
+    def _pump(self) -> None:
+        """Publish what is due while the window is open; bounded so acks get read."""
+        if self._phase is not Phase.PLAYING:
+            return
+        for _ in range(self.s.window):
+            if not self._flow.open():
+                return
+            message = self._peek()
+            if message is None:
+                self._end()
+                return
+            if not self._due(message):
+                return
+            self._pending = None
+            self._send(message)
+
+    def _peek(self) -> BagMessage | None:
+        if self._pending is None:
+            self._pending = next(self._stream, None)
+        return self._pending
+
+    def _due(self, message: BagMessage) -> bool:
+        if self._t0_ns is None:
+            self._t0_ns = message.log_time_ns
+        if self.s.fast:
+            return True
+        offset_ns = (message.log_time_ns - self._t0_ns) / self.s.rate
+        return time.monotonic_ns() - self._start_wall_ns >= offset_ns
+
+    def _send(self, message: BagMessage) -> None:
+        self._advance_clock(message.log_time_ns)
+        data = message.data if self._check is None else self._check.admit(message)
+        if data is not None:
+            self._pubs[message.topic].publish(data)
+            self._flow.record_sent(message.topic)
+        self._last_progress = time.monotonic()
+
+    def _advance_clock(self, stamp_ns: int) -> None:
+        """Sim time follows the recording; published every clock_period_s of sim time."""
+        last = self._last_clock_ns
+        if last is None or stamp_ns - last >= self.s.clock_period_s * NS_PER_S:
+            self._last_clock_ns = stamp_ns
+            self._clock_pub.publish(Clock(clock=convert.ns_to_stamp(stamp_ns)))
+
+    def _watch_stall(self) -> None:
+        if self._flow.open():
+            self._last_progress = time.monotonic()
+        elif time.monotonic() - self._last_progress > self.s.stall_timeout_s:
+            self._fail(f"no acknowledgement for {self.s.stall_timeout_s:.0f} s "
+                       f"({self._flow.in_flight()} messages in flight): a consumer died?")
+
+    # --- the end ----------------------------------------------------------------------------
+    def _end(self) -> None:
+        self._set_phase(Phase.ENDING)
+        self._flow.send_end(self._drops(), self._notes())
+        self._publish_diagnostics()
+        sent = sum(self._flow.sent.values())
+        self.get_logger().info(f"end of stream: {sent} messages sent, {sum(self._drops().values())} dropped")
+
+    def _wait_for_done(self) -> None:
+        if self._flow.all_done():
+            self.finish()
+        elif time.monotonic() - self._phase_since > self.s.done_timeout_s:
+            self.get_logger().warning("consumers did not report DONE; stopping anyway")
+            self.finish(1)
+
+    def _fail(self, problem: str) -> None:
+        self.get_logger().error(problem)
+        if self._phase is Phase.PLAYING:
+            self._flow.send_end(self._drops(), self._notes())
+        self.finish(1)
+
+    def request_stop(self) -> None:
+        if self._phase is Phase.PLAYING:
+            self._flow.send_end(self._drops(), self._notes())
+        self.finish()
+
+    def _set_phase(self, phase: Phase) -> None:
+        self._phase = phase
+        self._phase_since = time.monotonic()
+
+    # --- reporting --------------------------------------------------------------------------
+    def _drops(self) -> dict[tuple[str, str], int]:
+        return {} if self._check is None else self._check.drops()
+
+    def _notes(self) -> dict[str, str]:
+        notes = {"input_truncated": str(bool(self._reader.truncated)).lower()}
+        if self._check is not None:
+            notes.update({f"repair:{t}:{rule}": str(n) for (t, rule), n in self._check.repaired.items()})
+        return notes
+
+    def _publish_diagnostics(self) -> None:
+        values = report_values(self._flow.sent, self._drops(), self._notes())
+        stamp = self._last_clock_ns or 0
+        self._diag_pub.publish(convert.diagnostics_to_msg(
+            [convert.node_status(self.get_name(), values, message=self._phase.value)], stamp))
+
+
+def make_node(context: Context, name: str, parameter_overrides: list[Parameter]) -> Player:
+    """The launcher's in-process constructor (see launcher.NodeSpec)."""
+    return Player(context, parameter_overrides, name)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_main(lambda context: Player(context), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
