@@ -17,9 +17,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from rclpy.serialization import serialize_message
 
 from exo_msgs_py import convert, topics
+from exo_msgs_py.cdr import serialize
 from exo_msgs_py.mcap_io import BagReader, BagWriter, type_name_of
 from exo_msgs_py.protocol import PROTOCOL_LABELS, force_plate_frame, mat_frame
 
@@ -79,7 +79,7 @@ class BenchResult:
 def run(seconds: float, out: Path) -> BenchResult:
     streams = _streams(np.random.default_rng(0))
     index, stamps = _schedule(streams, seconds)
-    cdr = [[serialize_message(m) for m in s.messages] for s in streams]
+    cdr = [[serialize(m) for m in s.messages] for s in streams]
     types = [type_name_of(s.messages[0]) for s in streams]
     n = int(index.size)
 

@@ -3,7 +3,9 @@
 Why: a 40-marker frame costs about 3 ms to build and serialize through rclpy message objects
 and about 4 ms to deserialize, at 100 Hz that is a third of a core in every process that
 touches markers. The layout is fixed by the .msg files (Jazzy), so packing the bytes with
-`struct` is ten times cheaper; the tests check the bytes equal `serialize_message`'s output.
+`struct` is several times cheaper. The tests check the bytes decode (rclpy) to what
+`serialize_message`'s output decodes to and have its length; padding bytes differ, as rmw
+leaves them uninitialised.
 
 CDR here is XCDR1 little endian as rmw_fastrtps writes it: a 4-byte encapsulation header
 (00 01 00 00), then each primitive aligned to its own size (at most 8) counted from the end of

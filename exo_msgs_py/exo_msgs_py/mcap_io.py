@@ -30,9 +30,10 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Footer, Header, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 
 from exo_msgs_py import topics
+from exo_msgs_py.cdr import serialize
 from exo_msgs_py.definitions import UnknownMessageType, message_class, msg_definition
 
 PROFILE = "ros2"
@@ -144,8 +145,9 @@ class BagWriter:
 
     # messages
     def write(self, topic: str, msg: object, log_time_ns: int) -> None:
-        """Serialize `msg` to CDR and write it with log_time = publish_time = `log_time_ns`."""
-        self.write_raw(topic, type_name_of(msg), serialize_message(msg), log_time_ns)
+        """Serialize `msg` to CDR (exact length, see cdr.py) and write it with
+        log_time = publish_time = `log_time_ns`."""
+        self.write_raw(topic, type_name_of(msg), serialize(msg), log_time_ns)
 
     def write_raw(self, topic: str, type_name: str, cdr: bytes, log_time_ns: int) -> None:
         """Write CDR bytes as received (the recorder's path: no decode, no re-encode)."""
