@@ -1,0 +1,208 @@
+"""Contact muscles: the seat pads' VFPs (seed 000 section 2.3) and the feet's ground contact.
+
+Each contact point carries five non-negative actuators acting on the human along
+    u_0 = n,   u_1..4 = n + mu t_k,   t_k in {+along, -along, +across, -across}   (not normalised).
+Convention: an actuator's force f_k is the normal load it carries; its force vector is f_k u_k.
+The point's force F = (f_0 + sum f_k) n + mu sum f_k t_k therefore has normal part N = sum f and
+|tangential part| <= mu sum_{k>0} f_k <= mu N along each tangent: F lies in the friction
+pyramid by construction. All five share the point's strength S, so 0 <= f_k <= S.
+
+Seat strengths follow seed 000 eq. (1) per mat row; a cell with zero measured pressure is
+inactive and gets no actuators at all. Numbers: config/contact.yaml.
+
+Columns reach the generalized coordinates through Jacobians the caller supplies:
+`contact_block` takes one (3, nv) point Jacobian per point (any model); `rigid_contact_block`
+takes the carrying body's (6, nv) world-aligned frame Jacobian and factors C = J6^T W, W the
+actuator wrenches [u; (p - o) x u] about the frame origin o, the fast form for the solver.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+import yaml
+
+from exo_core.devices.seat_pad import CELL_AREA_M2, MAT_COLS, MAT_ROWS, Side, pad_grid, strength_gradient
+from exo_core.qp.factored import FactoredMatrix, MatrixBlock
+from exo_core.recruitment import ColumnBlock
+
+CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"
+ACTUATORS_PER_POINT = 5
+EDGE_NAMES = ("n", "+along", "-along", "+across", "-across")
+GRAVITY = 9.81
+
+
+class ContactInputError(ValueError):
+    """Contact data of the wrong shape or with impossible values."""
+
+    def __init__(self, what: str, problem: str) -> None:
+        super().__init__(f"contact {what}: {problem}")
+        self.what = what
+        self.problem = problem
+
+
+@dataclass(frozen=True)
+class SeatConfig:
+    s0: float = 10.0
+    c1: float = 0.8
+    c2: float = 1.2
+
+
+@dataclass(frozen=True)
+class FeetConfig:
+    rows: int = 5
+    cols: int = 3
+    length: float = 0.24
+    width: float = 0.09
+    node_strength_body_weight: float = 0.1
+
+
+@dataclass(frozen=True)
+class ContactConfig:
+    friction_coefficient: float = 0.5
+    seat: SeatConfig = SeatConfig()
+    feet: FeetConfig = FeetConfig()
+
+
+def contact_config_from_mapping(data: Mapping) -> ContactConfig:
+    return ContactConfig(
+        friction_coefficient=float(data.get("friction_coefficient", 0.5)),
+        seat=SeatConfig(**data.get("seat", {})),
+        feet=FeetConfig(**data.get("feet", {})),
+    )
+
+
+def load_contact_config(path: Path | None = None) -> ContactConfig:
+    with open(path or CONFIG_DIR / "contact.yaml") as fh:
+        return contact_config_from_mapping(yaml.safe_load(fh))
+
+
+@dataclass(frozen=True)
+class ContactPoints:
+    """Active contact points of one surface, in the world frame."""
+
+    kind: str  # "seat_r", "seat_l", "sole_r", "sole_l"
+    points: np.ndarray  # (K, 3)
+    directions: np.ndarray  # (K, 5, 3) u_0..u_4 as in the module docstring
+    strength: np.ndarray  # (K,)
+    index: np.ndarray  # (K,) flat cell index (row-major 40 x 20) or node index
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def pyramid_directions(normal: np.ndarray, along: np.ndarray, across: np.ndarray, mu: float) -> np.ndarray:
+    """(K, 5, 3): n, n + mu a, n - mu a, n + mu c, n - mu c."""
+    n = normal[:, None, :]
+    signs = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=float)
+    return n + mu * (signs[None, :, 0, None] * along[:, None, :] + signs[None, :, 1, None] * across[:, None, :])
+
+
+def seat_strength(pressure: np.ndarray, seat: SeatConfig) -> np.ndarray:
+    """(40, 20) seed 000 eq. (1): the row's strength where P > 0, 0 where P == 0."""
+    pressure = np.asarray(pressure, dtype=float)
+    if pressure.shape != (MAT_ROWS, MAT_COLS):
+        raise ContactInputError("pressure", f"shape {pressure.shape}, expected ({MAT_ROWS}, {MAT_COLS})")
+    if np.any(~np.isfinite(pressure)) or np.any(pressure < 0):
+        raise ContactInputError("pressure", "NaN or negative cells (validate the mat image first)")
+    rows = strength_gradient(seat.s0, seat.c1, seat.c2)
+    return np.where(pressure > 0, rows[:, None], 0.0)
+
+
+def seat_contacts(
+    side: Side, pressure: np.ndarray, pad_rotation: np.ndarray, pad_origin: np.ndarray, config: ContactConfig
+) -> ContactPoints:
+    """Active VFPs of one pad, posed in the world by the pad frame's rotation and origin."""
+    strength = seat_strength(pressure, config.seat).reshape(-1)
+    active = np.flatnonzero(strength > 0)
+    centres, normals, along, across = (a[active] for a in pad_grid(side).flat())
+    R = np.asarray(pad_rotation, dtype=float)
+    return ContactPoints(
+        kind=f"seat_{side[0]}",
+        points=centres @ R.T + np.asarray(pad_origin, dtype=float),
+        directions=pyramid_directions(normals @ R.T, along @ R.T, across @ R.T, config.friction_coefficient),
+        strength=strength[active],
+        index=active,
+    )
+
+
+def sole_nodes(heel: np.ndarray, heading: float, feet: FeetConfig) -> np.ndarray:
+    """(rows*cols, 3) node grid on the floor: from the heel point forward along `heading` (rad
+    about world z), centred across the sole."""
+    forward = np.array([np.cos(heading), np.sin(heading), 0.0])
+    left = np.array([-np.sin(heading), np.cos(heading), 0.0])
+    u = (np.arange(feet.rows) + 0.5) / feet.rows * feet.length
+    v = ((np.arange(feet.cols) + 0.5) / feet.cols - 0.5) * feet.width
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    nodes = np.asarray(heel, float) + uu.reshape(-1, 1) * forward + vv.reshape(-1, 1) * left
+    nodes[:, 2] = 0.0
+    return nodes
+
+
+def sole_contacts(side: Side, nodes: np.ndarray, body_mass: float, config: ContactConfig) -> ContactPoints:
+    """Ground contact muscles under one foot: normal world z, tangents world x and y."""
+    nodes = np.asarray(nodes, dtype=float)
+    k = len(nodes)
+    z, x, y = (np.tile(e, (k, 1)) for e in np.eye(3)[[2, 0, 1]])
+    strength = config.feet.node_strength_body_weight * body_mass * GRAVITY
+    return ContactPoints(
+        kind=f"sole_{side[0]}",
+        points=nodes,
+        directions=pyramid_directions(z, x, y, config.friction_coefficient),
+        strength=np.full(k, strength),
+        index=np.arange(k),
+    )
+
+
+def _block(contacts: ContactPoints, C: FactoredMatrix) -> ColumnBlock:
+    strength = np.repeat(contacts.strength, ACTUATORS_PER_POINT)
+    labels = tuple(f"{contacts.kind}_{i}_{e}" for i in contacts.index for e in EDGE_NAMES)
+    return ColumnBlock(contacts.kind, C, strength, np.zeros_like(strength), strength.copy(), labels)
+
+
+def contact_block(contacts: ContactPoints, point_jacobians: np.ndarray) -> ColumnBlock:
+    """Columns J_p^T u from (K, 3, nv) point Jacobians (world axes), dense."""
+    J = np.asarray(point_jacobians, dtype=float)
+    if J.ndim != 3 or J.shape[:2] != (len(contacts), 3):
+        raise ContactInputError("jacobians", f"shape {J.shape}, expected ({len(contacts)}, 3, nv)")
+    columns = np.einsum("kav,kda->vkd", J, contacts.directions).reshape(J.shape[2], -1)
+    return _block(contacts, FactoredMatrix(J.shape[2], (MatrixBlock(None, columns),)))
+
+
+def actuator_wrenches(contacts: ContactPoints, origin: np.ndarray) -> np.ndarray:
+    """(6, 5K) wrench [u; (p - o) x u] of each actuator about `origin`, world axes."""
+    u = contacts.directions
+    r = (contacts.points - np.asarray(origin, float))[:, None, :]
+    return np.concatenate([u, np.cross(r, u)], axis=2).reshape(-1, 6).T
+
+
+def rigid_contact_block(contacts: ContactPoints, frame_jacobian: np.ndarray, frame_origin: np.ndarray) -> ColumnBlock:
+    """Columns J6^T [u; r x u] for points fixed to one body: J6 (6, nv) is the [linear; angular]
+    Jacobian of a frame of that body at `frame_origin`, world-aligned (pinocchio
+    LOCAL_WORLD_ALIGNED). Equal to `contact_block` with J_p = J_lin - [p - o]x J_ang."""
+    J6 = np.asarray(frame_jacobian, dtype=float)
+    if J6.ndim != 2 or J6.shape[0] != 6:
+        raise ContactInputError("frame Jacobian", f"shape {J6.shape}, expected (6, nv)")
+    W = actuator_wrenches(contacts, frame_origin)
+    return _block(contacts, FactoredMatrix(J6.shape[1], (MatrixBlock(J6.T, W),)))
+
+
+def point_forces(contacts: ContactPoints, forces: np.ndarray) -> np.ndarray:
+    """(K, 3) force of each point on the human, from its 5K actuator forces."""
+    f = np.asarray(forces, dtype=float).reshape(len(contacts), ACTUATORS_PER_POINT)
+    return np.einsum("kd,kda->ka", f, contacts.directions)
+
+
+def resultant_wrench(contacts: ContactPoints, forces: np.ndarray, about: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Total force and moment about `about` (world axes) of the surface on the human."""
+    F = point_forces(contacts, forces)
+    return F.sum(axis=0), np.cross(contacts.points - np.asarray(about, float), F).sum(axis=0)
+
+
+def seat_pressure_image(contacts: ContactPoints, forces: np.ndarray) -> np.ndarray:
+    """(40, 20) estimated pressure (Pa): each cell's normal load over its area, 0 where inactive."""
+    normal_load = np.asarray(forces, float).reshape(len(contacts), ACTUATORS_PER_POINT).sum(axis=1)
+    image = np.zeros(MAT_ROWS * MAT_COLS)
+    image[contacts.index] = normal_load / CELL_AREA_M2
+    return image.reshape(MAT_ROWS, MAT_COLS)

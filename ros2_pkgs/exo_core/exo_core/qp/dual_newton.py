@@ -1,0 +1,126 @@
+"""Structure-exploiting solver of `DiagonalQP`: semismooth Newton on the m-dimensional dual.
+
+With a diagonal Hessian, the Lagrangian separates: for multipliers lam (s = C^T lam) the
+minimising x is x_i(lam) = clip((s_i - g_i) / h_i, l_i, u_i). The dual function
+theta(lam) = d . lam + sum_i [1/2 h_i x_i^2 + (g_i - s_i) x_i] is concave, piecewise quadratic
+and C^1, with gradient d - C x(lam) and generalised Hessian -C_F diag(1/h_F) C_F^T on the free
+set F. So a recruitment frame with ~6,000 actuators is an m ~ 30 problem: each Newton step costs
+one C^T product and one m x m solve, and once the free set is right the step is exact.
+
+Globalised by Armijo backtracking on theta. A small Levenberg term, relative to each row's
+curvature, keeps the system solvable while a row has no free actuator. Every iterate satisfies
+stationarity and the bounds exactly; only C x = d is approached, so the stop test is on
+|C x - d|. The Hessian's per-block grams are updated with the columns whose free status changed
+instead of being rebuilt: late iterations change few columns.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from exo_core.qp.diagonal_qp import DiagonalQP, QPSolution
+from exo_core.qp.infeasible import closest_reachable, proves_infeasible
+
+
+@dataclass(frozen=True)
+class DualNewtonOptions:
+    tol_rel: float = 1e-10  # stop when max|C x - d| <= tol_rel * (1 + max|d|)
+    max_iterations: int = 100
+    armijo: float = 1e-4
+    max_backtracks: int = 50
+    ridge_rel: float = 1e-10  # Levenberg term relative to each row's curvature
+    rebuild_fraction: float = 0.25  # rebuild the grams when more columns than this change
+
+
+def _primal(qp: DiagonalQP, inv_h: np.ndarray, s: np.ndarray, lam: np.ndarray):
+    """x(lam), unclipped minimiser z, and the dual value theta(lam)."""
+    z = (s - qp.g) * inv_h
+    x = np.clip(z, qp.lower, qp.upper)
+    theta = float(qp.d @ lam) + float(np.sum(x * (0.5 * qp.h * x + qp.g - s)))
+    return x, z, theta
+
+
+class _Curvature:
+    """C diag(w) C^T for the weights w = 1/h on the free set, kept up to date incrementally."""
+
+    def __init__(self, qp: DiagonalQP, inv_h: np.ndarray, options: DualNewtonOptions) -> None:
+        self.qp, self.inv_h, self.options = qp, inv_h, options
+        self.w: np.ndarray | None = None
+        self.grams: list[np.ndarray] = []
+
+    def matrix(self, z: np.ndarray) -> np.ndarray:
+        # Coordinates exactly on a kink count as free: that Clarke element makes the first step
+        # from lam = 0 (all x at 0) a real Newton step instead of a singular one.
+        w = np.where((z >= self.qp.lower) & (z <= self.qp.upper), self.inv_h, 0.0)
+        changed = None if self.w is None else np.flatnonzero(w != self.w)
+        if changed is None or changed.size > self.options.rebuild_fraction * w.size:
+            self.grams = self.qp.C.block_grams(w)
+        elif changed.size:
+            self.qp.C.update_block_grams(self.grams, changed, w[changed] - self.w[changed])
+        self.w = w
+        return self.qp.C.assemble_gram(self.grams)
+
+
+def _newton_direction(M: np.ndarray, r: np.ndarray, ridge_rel: float) -> np.ndarray:
+    diag = np.diag(M).copy()
+    level = max(float(diag.mean()), 1e-300)
+    M[np.diag_indices_from(M)] += ridge_rel * diag + 1e-14 * level
+    try:
+        return np.linalg.solve(M, r)
+    except np.linalg.LinAlgError:
+        return r / level
+
+
+def solve_dual_newton(
+    qp: DiagonalQP, lam0: np.ndarray | None = None, options: DualNewtonOptions = DualNewtonOptions()
+) -> QPSolution:
+    inv_h = 1.0 / qp.h
+    tol = options.tol_rel * (1.0 + float(np.max(np.abs(qp.d), initial=0.0)))
+    lam = np.zeros(qp.m) if lam0 is None else np.array(lam0, dtype=float)
+    s = qp.C.rmatvec(lam)
+    x, z, theta = _primal(qp, inv_h, s, lam)
+    curvature = _Curvature(qp, inv_h, options)
+    for it in range(options.max_iterations):
+        r = qp.d - qp.C.matvec(x)
+        r_max = float(np.abs(r).max()) if r.size else 0.0
+        if r_max <= tol:
+            return QPSolution(x, lam, "optimal", it, r_max)
+        delta = _newton_direction(curvature.matrix(z), r, options.ridge_rel)
+        t = qp.C.rmatvec(delta)
+        step = _line_search(qp, inv_h, s, lam, theta, delta, t, float(r @ delta), r_max, options)
+        # Only an infeasible d makes the dual unbounded: look for a certificate when the step
+        # struggled, and now and then while the iterations go on.
+        if (step is None or step[0] < 1.0 or it % 8 == 7) and proves_infeasible(qp, delta, t):
+            return _infeasible(qp, lam, it + 1)
+        if step is None:
+            break
+        alpha, x, z, theta = step
+        lam = lam + alpha * delta
+        s = s + alpha * t
+    if proves_infeasible(qp, lam):
+        return _infeasible(qp, lam, options.max_iterations)
+    r_max = float(np.max(np.abs(qp.d - qp.C.matvec(x)), initial=0.0))
+    return QPSolution(x, lam, "max_iterations", options.max_iterations, r_max)
+
+
+def _line_search(qp, inv_h, s, lam, theta, delta, t, slope, r_max, options: DualNewtonOptions):
+    """Armijo backtracking for the concave maximisation; None if no ascent is found.
+
+    Near the solution theta changes below its rounding, so a full step is also accepted when it
+    halves the equality residual: the local semismooth-Newton contraction.
+    """
+    alpha = 1.0
+    for _ in range(options.max_backtracks):
+        x, z, theta_new = _primal(qp, inv_h, s + alpha * t, lam + alpha * delta)
+        if theta_new >= theta + options.armijo * alpha * slope:
+            return alpha, x, z, theta_new
+        if alpha == 1.0 and np.max(np.abs(qp.d - qp.C.matvec(x))) <= 0.5 * r_max:
+            return alpha, x, z, theta_new
+        alpha *= 0.5
+    return None
+
+
+def _infeasible(qp: DiagonalQP, lam: np.ndarray, iterations: int) -> QPSolution:
+    x = closest_reachable(qp)
+    r = float(np.max(np.abs(qp.C.matvec(x) - qp.d)))
+    return QPSolution(x, lam, "infeasible", iterations, r)

@@ -1,0 +1,137 @@
+"""An (m, n) matrix stored as column blocks C_b = L_b R_b, with small inner dimension r_b.
+
+Why: contact actuators on one rigid body all reach the generalized coordinates through that
+body's 6 x nv Jacobian, C_b = J6_b^T W_b with W_b the (6, k_b) actuator wrenches. Keeping the
+factors makes C^T y cost 6 k_b and C diag(w) C^T cost 36 k_b instead of nv k_b and nv^2 k_b.
+A plain dense block is the special case L_b = identity (stored as None).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class FactoredShapeError(ValueError):
+    """A block's factors do not fit together or with the matrix's row count."""
+
+    def __init__(self, block: int, problem: str) -> None:
+        super().__init__(f"factored matrix block {block}: {problem}")
+        self.block = block
+        self.problem = problem
+
+
+@dataclass(frozen=True)
+class MatrixBlock:
+    """Columns left @ right of the full matrix; left None means the identity (a dense block)."""
+
+    left: np.ndarray | None  # (m, r)
+    right: np.ndarray  # (r, k), r = m when left is None
+
+    def __post_init__(self) -> None:
+        # Row-major factors: the products below run twice as fast on them.
+        object.__setattr__(self, "right", np.ascontiguousarray(self.right, dtype=float))
+        if self.left is not None:
+            object.__setattr__(self, "left", np.ascontiguousarray(self.left, dtype=float))
+
+    @property
+    def n_cols(self) -> int:
+        return self.right.shape[1]
+
+    def dense(self) -> np.ndarray:
+        return self.right if self.left is None else self.left @ self.right
+
+
+@dataclass(frozen=True)
+class FactoredMatrix:
+    """Column-blocked matrix with fast products; blocks are placed left to right."""
+
+    n_rows: int
+    blocks: tuple[MatrixBlock, ...]
+    # (block, start, stop) per block, computed once: the products run inside the solver's loop.
+    _spans: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        offsets = np.concatenate([[0], np.cumsum([b.n_cols for b in self.blocks])]).astype(int)
+        spans = tuple((b, int(lo), int(hi)) for b, lo, hi in zip(self.blocks, offsets[:-1], offsets[1:]))
+        object.__setattr__(self, "_spans", spans)
+        for b, block in enumerate(self.blocks):
+            r = block.right.shape[0]
+            if block.right.ndim != 2:
+                raise FactoredShapeError(b, f"right factor must be 2-D, got {block.right.shape}")
+            if block.left is None and r != self.n_rows:
+                raise FactoredShapeError(b, f"dense block has {r} rows, matrix has {self.n_rows}")
+            if block.left is not None and block.left.shape != (self.n_rows, r):
+                raise FactoredShapeError(b, f"left factor {block.left.shape} != ({self.n_rows}, {r})")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.n_rows, (self._spans[-1][2] if self._spans else 0)
+
+    def offsets(self) -> np.ndarray:
+        return np.array([0] + [hi for _, _, hi in self._spans], dtype=int)
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        """C @ x."""
+        out = np.zeros(self.n_rows)
+        for block, lo, hi in self._spans:
+            inner = block.right @ x[lo:hi]
+            out += inner if block.left is None else block.left @ inner
+        return out
+
+    def rmatvec(self, y: np.ndarray) -> np.ndarray:
+        """C^T @ y."""
+        parts = []
+        for block, _, _ in self._spans:
+            inner = y if block.left is None else block.left.T @ y
+            parts.append(inner @ block.right)
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def weighted_gram(self, w: np.ndarray) -> np.ndarray:
+        """C diag(w) C^T, (m, m)."""
+        out = np.zeros((self.n_rows, self.n_rows))
+        for block, lo, hi in self._spans:
+            inner = (block.right * w[lo:hi]) @ block.right.T
+            out += inner if block.left is None else block.left @ inner @ block.left.T
+        return out
+
+    def block_grams(self, w: np.ndarray) -> list[np.ndarray]:
+        """R_b diag(w_b) R_b^T per block, the inner part of `weighted_gram`."""
+        return [(block.right * w[lo:hi]) @ block.right.T for block, lo, hi in self._spans]
+
+    def update_block_grams(self, grams: list[np.ndarray], changed: np.ndarray, dw: np.ndarray) -> None:
+        """Add the contribution of weight changes dw at the sorted column indices `changed`."""
+        cuts = np.searchsorted(changed, [lo for _, lo, _ in self._spans] + [self.shape[1]])
+        for b, (block, lo, _) in enumerate(self._spans):
+            idx = changed[cuts[b] : cuts[b + 1]]
+            if idx.size:
+                cols = block.right[:, idx - lo]
+                grams[b] += (cols * dw[cuts[b] : cuts[b + 1]]) @ cols.T
+
+    def assemble_gram(self, grams: list[np.ndarray]) -> np.ndarray:
+        """sum_b L_b G_b L_b^T: C diag(w) C^T from the block grams."""
+        out = np.zeros((self.n_rows, self.n_rows))
+        for (block, _, _), inner in zip(self._spans, grams):
+            out += inner if block.left is None else block.left @ inner @ block.left.T
+        return out
+
+    def dense(self) -> np.ndarray:
+        if not self.blocks:
+            return np.zeros((self.n_rows, 0))
+        return np.hstack([b.dense() for b in self.blocks])
+
+    def column_subset(self, keep: np.ndarray) -> "FactoredMatrix":
+        """The matrix restricted to the columns where the boolean mask `keep` is true."""
+        blocks = []
+        for block, lo, hi in self._spans:
+            mask = keep[lo:hi]
+            if mask.any():
+                blocks.append(MatrixBlock(block.left, block.right[:, mask]))
+        return FactoredMatrix(self.n_rows, tuple(blocks))
+
+
+def concatenate(matrices: list[FactoredMatrix]) -> FactoredMatrix:
+    """Side-by-side concatenation [C_1, C_2, ...]."""
+    n_rows = {m.n_rows for m in matrices}
+    if len(n_rows) != 1:
+        raise FactoredShapeError(-1, f"blocks disagree on the row count: {sorted(n_rows)}")
+    return FactoredMatrix(n_rows.pop(), tuple(b for m in matrices for b in m.blocks))

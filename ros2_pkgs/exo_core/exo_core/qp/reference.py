@@ -1,0 +1,101 @@
+"""General-purpose QP solvers on the full `DiagonalQP`: the references the fast path is checked
+against, and the fallback for problems the dual method does not cover.
+
+`qpsolvers` back-ends (Clarabel, OSQP, ProxQP) receive the problem as qpsolvers.Problem with a
+sparse diagonal P and box bounds; `proxsuite_dense` calls ProxSuite directly with its native box
+constraints and diagonal-Hessian mode, the most favourable dense formulation it offers.
+Multipliers are returned in the sign of `diagonal_qp` (qpsolvers' y is -lam).
+"""
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import proxsuite
+import qpsolvers
+import scipy.sparse as sp
+
+from exo_core.qp.diagonal_qp import DiagonalQP, QPSolution
+
+
+@dataclass(frozen=True)
+class ReferenceTolerances:
+    """Tight settings so that the references agree to well below the 1e-6 objective test."""
+
+    clarabel: dict = field(default_factory=lambda: {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10})
+    osqp: dict = field(
+        default_factory=lambda: {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 200000}
+    )
+    proxqp: dict = field(default_factory=lambda: {"eps_abs": 1e-9, "eps_rel": 0.0})
+
+
+TOLERANCES = ReferenceTolerances()
+
+
+def _finish(qp: DiagonalQP, x: np.ndarray | None, lam: np.ndarray | None, iterations: int) -> QPSolution:
+    if x is None or not np.all(np.isfinite(x)):
+        return QPSolution(np.zeros(qp.n), np.zeros(qp.m), "solver_failed", iterations, float("inf"))
+    residual = float(np.max(np.abs(qp.C.matvec(x) - qp.d), initial=0.0))
+    lam = np.zeros(qp.m) if lam is None else lam
+    return QPSolution(x, lam, "optimal", iterations, residual)
+
+
+def solve_qpsolvers(qp: DiagonalQP, solver: str) -> QPSolution:
+    problem = qpsolvers.Problem(
+        P=sp.diags(qp.h, format="csc"),
+        q=qp.g,
+        A=sp.csc_matrix(qp.C.dense()),
+        b=qp.d,
+        lb=qp.lower,
+        ub=qp.upper,
+    )
+    settings = getattr(TOLERANCES, solver, {})
+    solution = qpsolvers.solve_problem(problem, solver=solver, **settings)
+    if not solution.found:
+        return _finish(qp, None, None, 0)
+    lam = None if solution.y is None else -np.asarray(solution.y)
+    return _finish(qp, np.asarray(solution.x), lam, _iterations(solution))
+
+
+def _iterations(solution) -> int:
+    extras = solution.extras or {}
+    info = extras.get("info")
+    return int(getattr(info, "iter", 0) or getattr(info, "iterations", 0) or extras.get("iterations", 0) or 0)
+
+
+def solve_proxsuite_dense(qp: DiagonalQP) -> QPSolution:
+    """ProxSuite dense back-end: diagonal Hessian, equality rows, native box constraints."""
+    solver = proxsuite.proxqp.dense.QP(
+        qp.n, qp.m, 0, True, proxsuite.proxqp.dense.HessianType.Diagonal
+    )
+    solver.settings.eps_abs = TOLERANCES.proxqp["eps_abs"]
+    solver.settings.eps_rel = TOLERANCES.proxqp["eps_rel"]
+    solver.init(np.diag(qp.h), qp.g, qp.C.dense(), qp.d, None, None, None, qp.lower, qp.upper)
+    solver.solve()
+    found = solver.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+    x = np.array(solver.results.x) if found else None
+    # ProxSuite's Lagrangian adds +y^T (A x - b): lam = -y.
+    return _finish(qp, x, -np.array(solver.results.y), int(solver.results.info.iter))
+
+
+def solve_proxsuite_sparse(qp: DiagonalQP) -> QPSolution:
+    """ProxSuite sparse back-end; the box enters as the inequality block I x in [l, u]."""
+    solver = proxsuite.proxqp.sparse.QP(qp.n, qp.m, qp.n)
+    solver.settings.eps_abs = TOLERANCES.proxqp["eps_abs"]
+    solver.settings.eps_rel = TOLERANCES.proxqp["eps_rel"]
+    solver.init(
+        sp.diags(qp.h, format="csc"), qp.g, sp.csc_matrix(qp.C.dense()), qp.d,
+        sp.identity(qp.n, format="csc"), qp.lower, qp.upper,
+    )
+    solver.solve()
+    found = solver.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+    x = np.array(solver.results.x) if found else None
+    return _finish(qp, x, -np.array(solver.results.y), int(solver.results.info.iter))
+
+
+REFERENCE_BACKENDS: dict[str, Callable[[DiagonalQP], QPSolution]] = {
+    "clarabel": lambda qp: solve_qpsolvers(qp, "clarabel"),
+    "osqp": lambda qp: solve_qpsolvers(qp, "osqp"),
+    "proxsuite": solve_proxsuite_dense,
+    "proxsuite_sparse": solve_proxsuite_sparse,
+}

@@ -1,0 +1,228 @@
+"""Inverse-dynamics muscle recruitment (AnyBody style, seed 000 section 2.2).
+
+Unknowns f: physiological muscles, contact muscles (seat-pad VFPs and soles) and weak signed
+residual actuators at the pelvis. Equality C f = d, with d the generalized forces the motion
+needs (M qdd + h - known external forces) and column i of C the generalized-force direction of
+actuator i. Criterion sum_i |f_i / N_i|^p, p = 2 ("quadratic", a QP) or p = 3 ("cubic", by SQP
+through the same QP), with 0 <= f_i <= N_i (residuals: |f_i| <= bound_factor N_i).
+
+Back-ends: "fast" = dual semismooth Newton (exo_core.qp.dual_newton), the hot path;
+"proxsuite", "clarabel", "osqp" = general QP solvers on the same QP (exo_core.qp.reference).
+`solve` never raises on an infeasible d: the status says so, with the smallest reachable
+equality residual.
+"""
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal, Mapping, Sequence
+
+import numpy as np
+import yaml
+
+from exo_core.qp.diagonal_qp import DiagonalQP, QPSolution
+from exo_core.qp.dual_newton import DualNewtonOptions, solve_dual_newton
+from exo_core.qp.factored import FactoredMatrix, MatrixBlock, concatenate
+from exo_core.qp.reference import REFERENCE_BACKENDS
+from exo_core.qp.sqp import PolynomialCriterion, SQPOptions, solve_polynomial_sqp
+
+Criterion = Literal["quadratic", "cubic"]
+Backend = Literal["fast", "proxsuite", "clarabel", "osqp"]
+CRITERION_POWER: dict[str, float] = {"quadratic": 2.0, "cubic": 3.0}
+CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"
+
+
+class ProblemBuildError(ValueError):
+    """Pieces of a recruitment problem that do not fit together."""
+
+    def __init__(self, piece: str, problem: str) -> None:
+        super().__init__(f"recruitment problem, {piece}: {problem}")
+        self.piece = piece
+        self.problem = problem
+
+
+@dataclass(frozen=True)
+class ColumnBlock:
+    """Actuators of one kind: their columns of C, strengths and bounds."""
+
+    kind: str  # "muscle", "seat_r", "seat_l", "sole_r", "sole_l", "residual", ...
+    C: FactoredMatrix  # (nv, k)
+    strength: np.ndarray  # (k,) N or N m, > 0
+    lower: np.ndarray  # (k,)
+    upper: np.ndarray  # (k,)
+    labels: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class RecruitmentProblem:
+    C: FactoredMatrix  # (m, n)
+    d: np.ndarray  # (m,)
+    strength: np.ndarray  # (n,)
+    lower: np.ndarray
+    upper: np.ndarray
+    kinds: np.ndarray  # (n,) str, the block kind of each column
+    labels: tuple[str, ...]
+    spans: Mapping[str, slice]  # kind -> its columns (blocks of one kind must be adjacent)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.C.shape
+
+
+def build_problem(d: np.ndarray, blocks: Sequence[ColumnBlock]) -> RecruitmentProblem:
+    d = np.asarray(d, dtype=float)
+    for b in blocks:
+        k = b.C.shape[1]
+        if b.C.n_rows != d.shape[0]:
+            raise ProblemBuildError(b.kind, f"C has {b.C.n_rows} rows, d has {d.shape[0]}")
+        if not (b.strength.shape == b.lower.shape == b.upper.shape == (k,)) or len(b.labels) != k:
+            raise ProblemBuildError(b.kind, f"strength/bounds/labels do not match its {k} columns")
+        if not np.all(b.strength > 0):
+            raise ProblemBuildError(b.kind, "strengths must be > 0 (drop inactive actuators instead)")
+    spans: dict[str, slice] = {}
+    start = 0
+    for b in blocks:
+        stop = start + b.C.shape[1]
+        if b.kind in spans and spans[b.kind].stop != start:
+            raise ProblemBuildError(b.kind, "blocks of one kind must be adjacent")
+        spans[b.kind] = slice(spans[b.kind].start if b.kind in spans else start, stop)
+        start = stop
+    return RecruitmentProblem(
+        C=concatenate([b.C for b in blocks]),
+        d=d,
+        strength=np.concatenate([b.strength for b in blocks]),
+        lower=np.concatenate([b.lower for b in blocks]),
+        upper=np.concatenate([b.upper for b in blocks]),
+        kinds=np.concatenate([np.full(b.C.shape[1], b.kind) for b in blocks]),
+        labels=tuple(label for b in blocks for label in b.labels),
+        spans=spans,
+    )
+
+
+@dataclass(frozen=True)
+class ResidualSettings:
+    force_strength: float = 5.0
+    moment_strength: float = 2.0
+    bound_factor: float = 1e4
+
+
+RESIDUAL_LABELS = ("residual_fx", "residual_fy", "residual_fz", "residual_mx", "residual_my", "residual_mz")
+
+
+def residual_block(pelvis_jacobian: np.ndarray, settings: ResidualSettings = ResidualSettings()) -> ColumnBlock:
+    """Signed pelvis force (3) and moment (3) actuators.
+
+    pelvis_jacobian: (6, nv) [linear; angular] Jacobian of the pelvis frame, world-aligned axes
+    (pinocchio LOCAL_WORLD_ALIGNED), so column k = J^T e_k is a unit force / moment at the pelvis.
+    """
+    J = np.asarray(pelvis_jacobian, dtype=float)
+    if J.ndim != 2 or J.shape[0] != 6:
+        raise ProblemBuildError("residual", f"pelvis Jacobian must be (6, nv), got {J.shape}")
+    strength = np.array([settings.force_strength] * 3 + [settings.moment_strength] * 3)
+    bound = settings.bound_factor * strength
+    return ColumnBlock("residual", FactoredMatrix(J.shape[1], (MatrixBlock(J.T, np.eye(6)),)),
+                       strength, -bound, bound, RESIDUAL_LABELS)
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    residuals: ResidualSettings = field(default_factory=ResidualSettings)
+    dual_newton: DualNewtonOptions = field(default_factory=DualNewtonOptions)
+    sqp: SQPOptions = field(default_factory=SQPOptions)
+    criterion: Criterion = "cubic"
+    backend: Backend = "fast"
+
+
+def settings_from_mapping(data: Mapping) -> SolverSettings:
+    return SolverSettings(
+        residuals=ResidualSettings(**data.get("residuals", {})),
+        dual_newton=DualNewtonOptions(**data.get("dual_newton", {})),
+        sqp=SQPOptions(**data.get("sqp", {})),
+        criterion=data.get("criterion", "cubic"),
+        backend=data.get("backend", "fast"),
+    )
+
+
+def load_settings(path: Path | None = None) -> SolverSettings:
+    with open(path or CONFIG_DIR / "recruitment.yaml") as fh:
+        return settings_from_mapping(yaml.safe_load(fh))
+
+
+@dataclass(frozen=True)
+class RecruitmentResult:
+    forces: np.ndarray  # (n,) N or N m, column order of the problem
+    activations: np.ndarray  # forces / strength
+    status: str  # "optimal" | "infeasible" | "max_iterations" | "solver_failed"
+    iterations: int  # Newton / SQP steps (SQP: outer steps; inner in qp_iterations)
+    solve_time_s: float
+    residual_use: float  # max |activation| of the residual actuators (0 if none)
+    objective: float  # sum |f/N|^p of the criterion solved
+    multipliers: np.ndarray  # (m,) equality multipliers: the warm start of the next frame
+    equality_residual: float  # max |C f - d|
+    criterion: str = "quadratic"
+    backend: str = "fast"
+    qp_iterations: int = 0
+
+
+def _qp_solver(backend: str, settings: SolverSettings):
+    if backend == "fast":
+        return lambda qp, lam0: solve_dual_newton(qp, lam0, settings.dual_newton)
+    if backend not in REFERENCE_BACKENDS:
+        raise ValueError(f"unknown recruitment backend {backend!r}; use fast, {', '.join(REFERENCE_BACKENDS)}")
+    reference = REFERENCE_BACKENDS[backend]
+    return lambda qp, lam0: reference(qp)
+
+
+def solve(
+    problem: RecruitmentProblem,
+    criterion: Criterion = "quadratic",
+    backend: Backend = "fast",
+    warm_start: RecruitmentResult | np.ndarray | None = None,
+    settings: SolverSettings = SolverSettings(),
+) -> RecruitmentResult:
+    """Recruit the actuators of one frame. warm_start: the previous frame's result (or its
+    multipliers); only the multipliers carry over, so the actuator set may change."""
+    if criterion not in CRITERION_POWER:
+        raise ValueError(f"unknown criterion {criterion!r}; use {', '.join(CRITERION_POWER)}")
+    qp_solver = _qp_solver(backend, settings)
+    lam0 = warm_start.multipliers if isinstance(warm_start, RecruitmentResult) else warm_start
+    if lam0 is not None and np.shape(lam0) != (problem.C.n_rows,):
+        lam0 = None  # a different model: nothing to carry over
+    crit = PolynomialCriterion(problem.strength, CRITERION_POWER[criterion])
+    start = time.perf_counter()
+    if criterion == "quadratic":
+        sol = qp_solver(quadratic_qp(problem), lam0)
+        outer, inner = sol.iterations, sol.iterations
+    else:
+        sol = solve_polynomial_sqp(crit, problem.C, problem.d, problem.lower, problem.upper,
+                                   qp_solver, lam0, settings.sqp)
+        outer, inner = sol.iterations, sol.qp_iterations
+    elapsed = time.perf_counter() - start
+    return _result(problem, crit, sol, outer, inner, elapsed, criterion, backend)
+
+
+def quadratic_qp(problem: RecruitmentProblem) -> DiagonalQP:
+    """sum (f/N)^2 as 1/2 f^T diag(2/N^2) f."""
+    n = problem.C.shape[1]
+    return DiagonalQP(2.0 / problem.strength**2, np.zeros(n), problem.C, problem.d,
+                      problem.lower, problem.upper)
+
+
+def _result(problem, crit, sol, outer, inner, elapsed, criterion, backend) -> RecruitmentResult:
+    activations = sol.x / problem.strength
+    residual = problem.spans.get("residual")
+    use = float(np.max(np.abs(activations[residual]), initial=0.0)) if residual is not None else 0.0
+    return RecruitmentResult(
+        forces=sol.x,
+        activations=activations,
+        status=sol.status,
+        iterations=outer,
+        solve_time_s=elapsed,
+        residual_use=use,
+        objective=crit.value(sol.x),
+        multipliers=sol.multipliers,
+        equality_residual=sol.equality_residual,
+        criterion=criterion,
+        backend=backend,
+        qp_iterations=inner,
+    )
