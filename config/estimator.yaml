@@ -1,0 +1,35 @@
+# Interface estimator (exo_core.estimator, exo_nodes.interface_estimator).
+#
+# Recruitment criterion: the brief asks for quadratic by default; seed 000 section 2.2 uses the
+# polynomial criterion of power 3 ("cubic"), selectable here or with --criterion / the node's
+# `criterion` parameter. Back-end: see exo_core.recruitment (fast | proxsuite | clarabel | osqp).
+criterion: quadratic
+backend: fast
+
+# Contact-muscle strength of the seat VFPs, seed 000 eq. (1): S_ij = S0 [c1 + (i-1)(c2-c1)/39].
+# These override config/contact.yaml's seat block for the estimator. c1 = 0.8, c2 = 1.2 is the
+# gradient seed 000 found closest to the measured CoP (section 3.2); S0 sits in the optimal zone
+# that `exo sweep` finds on the lab's comfort-height recording (out/sweep/optimal.json; re-run
+# `exo sweep` after changing the model and update this value).
+seat:
+  s0: 20.0
+  c1: 0.8
+  c2: 1.2
+
+# Coordinates no physiological muscle of config/muscles.yaml crosses (hip ab/adduction and
+# rotation, lumbar bending/rotation, thoracic, neck, arms) get a pair of non-negative torque
+# generators <coordinate>_flexion_mtg (+ direction) and <coordinate>_extension_mtg (- direction)
+# of this strength, so that every joint row of the equilibrium has an actuator and the pelvis
+# residuals stay for what no real force can supply. 200 N m is of the order of the strongest
+# isometric hip and trunk torques (Anderson et al. 2007), so they are recruited like muscles.
+torque_generator_strength_nm: 200.0
+
+# A foot carries ground-contact muscles while its heel and toe are within this height of the
+# floor (quiet sitting keeps both feet flat; a lifted foot must not pull on the floor model).
+foot_contact_height_m: 0.05
+
+# Approximate-time pairing of mat frames with fitted joint states (exo_core.pairing).
+pairing:
+  tolerance_ms: 6.0       # just over half the 100 Hz joint-state period
+  mat_tolerance_ms: 2.0   # right/left frames of one acquisition
+  left_mat: auto          # auto | required | mirror (CONTRACT.md: right only = mirrored left)

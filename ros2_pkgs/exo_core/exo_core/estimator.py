@@ -1,0 +1,387 @@
+"""Per-frame interface-force estimation for the chairless chair (seed 000 sections 2.2-2.3).
+
+One frame: fitted kinematics (q, v, a) of the human model, the two seat-pad poses and the two
+mats' pressure images ->
+  1. inverse dynamics (pin.rnea): the generalized forces the motion needs;
+  2. the recruitment problem: physiological muscles, torque generators on the coordinates no
+     muscle crosses, contact muscles at every loaded mat cell (seed 000's VFP grid, strengths
+     by eq. (1)) and at the sole nodes, weak residuals at the pelvis;
+  3. its solution (quadratic criterion by default, seed 000's cubic selectable);
+  4. the outputs of CONTRACT.md: CoP per pad in mat coordinates, estimated pressure map, pad
+     wrenches, exoskeleton support, net joint moments, muscle activations and forces, support
+     percentage, and what the estimate predicts for each recorded channel (plates, mats).
+
+Sign conventions: every force is the force *on the human*, in world axes. The net joint
+moments are tau_id - sum J^T f_contact on the joint coordinates, i.e. the internal moments the
+body's own actuators supply, positive in the contract's flexion / dorsiflexion sense.
+Support percentage (seed 000 section 2.3): the subject's weight minus the weight the legs carry
+(vertical ground force under the feet), as a percentage of the weight.
+
+The estimator keeps the previous frame's multipliers as the warm start of the next solve; that
+is its only state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Literal, Mapping
+
+import numpy as np
+import pinocchio as pin
+
+from exo_core import config
+from exo_core.contact import (
+    ContactConfig,
+    ContactPoints,
+    load_contact_config,
+    resultant_wrench,
+    rigid_contact_block,
+    seat_contacts,
+    seat_pressure_image,
+    sole_contacts,
+    sole_nodes,
+)
+from exo_core.devices.seat_pad import MAT_COLS, MAT_ROWS, cell_centres_mat
+from exo_core.dynamics import KinematicState, inverse_dynamics
+from exo_core.models.human import HumanModel
+from exo_core.muscles import Muscle, load_muscles, muscle_block
+from exo_core.qp.factored import FactoredMatrix, MatrixBlock
+from exo_core.recruitment import (
+    ColumnBlock,
+    RecruitmentResult,
+    SolverSettings,
+    build_problem,
+    load_settings,
+    residual_block,
+    solve,
+)
+
+Criterion = Literal["quadratic", "cubic"]
+SIDES: tuple[str, ...] = ("right", "left")
+GRAVITY = 9.81
+_FLAT_CELLS = cell_centres_mat().reshape(-1, 2)
+
+
+class EstimationError(ValueError):
+    """A frame the estimator cannot work on; carries the frame stamp and the problem."""
+
+    def __init__(self, stamp_ns: int, problem: str) -> None:
+        super().__init__(f"frame {stamp_ns}: {problem}")
+        self.stamp_ns = stamp_ns
+        self.problem = problem
+
+
+@dataclass(frozen=True)
+class SeatStrength:
+    """Seed 000 eq. (1) parameters."""
+
+    s0: float
+    c1: float = 1.0
+    c2: float = 1.0
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    seat: SeatStrength
+    criterion: Criterion = "quadratic"
+    backend: str = "fast"
+    torque_generator_strength_nm: float = 200.0
+    foot_contact_height_m: float = 0.05
+
+    @staticmethod
+    def from_config(**overrides) -> "EstimatorSettings":
+        """config/estimator.yaml, with keyword overrides (s0, c1, c2 go into `seat`)."""
+        data = config.load("estimator", required=("criterion", "backend", "seat"))
+        seat = SeatStrength(**{k: float(v) for k, v in data["seat"].items()})
+        seat = replace(seat, **{k: float(overrides.pop(k)) for k in ("s0", "c1", "c2") if k in overrides})
+        settings = EstimatorSettings(
+            seat=seat,
+            criterion=data["criterion"],
+            backend=data["backend"],
+            torque_generator_strength_nm=float(data.get("torque_generator_strength_nm", 200.0)),
+            foot_contact_height_m=float(data.get("foot_contact_height_m", 0.05)),
+        )
+        return replace(settings, **overrides)
+
+
+@dataclass(frozen=True)
+class FrameInput:
+    """Everything one estimate needs. Pad poses: world placement of frame exo_<s>_seat."""
+
+    stamp_ns: int
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    pad_poses: Mapping[str, np.ndarray]  # side -> (4, 4) world-from-pad (models/chair.py)
+    pressure: Mapping[str, np.ndarray]  # side -> (40, 20) Pa, the measured mats
+    plate_origins: Mapping[str, np.ndarray] = field(default_factory=dict)  # /recording/info
+
+
+@dataclass(frozen=True)
+class Wrench:
+    """Force (N) and moment (N m) in world axes, the moment taken about `about` (world)."""
+
+    force: np.ndarray
+    moment: np.ndarray
+    about: np.ndarray
+
+    def shifted(self, point: np.ndarray) -> "Wrench":
+        """The same wrench about another point: M' = M + (about - point) x F."""
+        point = np.asarray(point, float)
+        return Wrench(self.force, self.moment + np.cross(self.about - point, self.force), point)
+
+
+@dataclass(frozen=True)
+class PadEstimate:
+    side: str
+    cop: np.ndarray  # (3,) mat coordinates (x from the rear edge, y from the lateral edge, z = 0)
+    pressure: np.ndarray  # (40, 20) Pa, estimated (VFP normal force / cell area)
+    wrench: Wrench  # of the pad on the human, about the pad-frame origin
+    active_cells: int
+    contact_activation_max: float
+
+
+@dataclass(frozen=True)
+class EstimateDiagnostics:
+    status: str
+    iterations: int
+    solve_time_s: float
+    residual_use: float  # max |activation| of the pelvis residual actuators
+    residual_wrench: np.ndarray  # (6,) pelvis residual force/moment actually used
+    objective: float
+    equality_residual: float
+    criterion: str
+    backend: str
+
+
+@dataclass(frozen=True)
+class FrameEstimate:
+    stamp_ns: int
+    pads: dict[str, PadEstimate]
+    support: Wrench  # total of both pads on the human, about the world origin
+    feet: Wrench  # ground on both feet, about the world origin
+    support_pct: float
+    joint_names: tuple[str, ...]
+    joint_moments: np.ndarray  # (J,) N m, net internal moments in the contract's signs
+    muscle_names: tuple[str, ...]  # physiological muscles, then torque generators
+    activations: np.ndarray
+    muscle_forces: np.ndarray  # N, or N m for torque generators
+    contact_activation_max: float  # over both pads' contact muscles
+    predicted: dict[str, object]  # recorded channel -> what this estimate predicts for it
+    diagnostics: EstimateDiagnostics
+
+    def joint_moment(self, name: str) -> float:
+        return float(self.joint_moments[self.joint_names.index(name)])
+
+    def activation(self, name: str) -> float:
+        return float(self.activations[self.muscle_names.index(name)])
+
+
+@dataclass(frozen=True)
+class _Blocks:
+    """The recruitment columns of one frame, with the contact geometry they came from."""
+
+    columns: list[ColumnBlock]
+    contacts: dict[str, ContactPoints]  # kind ("seat_r", "sole_l", ...) -> active points
+
+
+class InterfaceEstimator:
+    """Holds the model and settings; `estimate(frame)` runs the pipeline on one frame."""
+
+    def __init__(
+        self,
+        human: HumanModel,
+        settings: EstimatorSettings,
+        contact: ContactConfig | None = None,
+        muscles: tuple[Muscle, ...] | None = None,
+        solver: SolverSettings | None = None,
+    ) -> None:
+        self.human = human
+        self.settings = settings
+        self.model = human.model
+        self.data = human.model.createData()
+        self.weight = pin.computeTotalMass(self.model) * GRAVITY
+        base = contact or load_contact_config()
+        seat = replace(base.seat, s0=settings.seat.s0, c1=settings.seat.c1, c2=settings.seat.c2)
+        self.contact = replace(base, seat=seat)
+        self.muscles = muscles if muscles is not None else load_muscles()
+        self.solver = solver or load_settings()
+        crossed = {arm.coordinate for m in self.muscles for arm in m.moment_arms}
+        self.tg_coordinates = tuple(n for n in human.joint_names if n not in crossed)
+        self._thigh = {s: human.frame_id(f"{s[0]}_thigh") for s in SIDES}
+        self._foot = {s: human.frame_id(f"{s[0]}_foot") for s in SIDES}
+        self._pelvis = human.frame_id("pelvis")
+        self._warm: RecruitmentResult | None = None
+
+    # -- the pipeline ----------------------------------------------------------------------
+    def estimate(self, frame: FrameInput) -> FrameEstimate:
+        self._check(frame)
+        tau = inverse_dynamics(self.model, self.data, KinematicState(frame.q, frame.v, frame.a))
+        blocks = self._blocks(frame)
+        problem = build_problem(tau, blocks.columns)
+        result = solve(problem, self.settings.criterion, self.settings.backend, self._warm, self.solver)
+        if result.status == "optimal":
+            self._warm = result
+        return self._outputs(frame, tau, problem, result, blocks)
+
+    def _check(self, frame: FrameInput) -> None:
+        for side in SIDES:
+            if side not in frame.pad_poses or side not in frame.pressure:
+                raise EstimationError(frame.stamp_ns, f"no {side} pad pose or pressure image")
+            if np.shape(frame.pressure[side]) != (MAT_ROWS, MAT_COLS):
+                raise EstimationError(frame.stamp_ns, f"{side} pressure image has shape {np.shape(frame.pressure[side])}")
+
+    # -- the recruitment columns -----------------------------------------------------------
+    def _frame_jacobian(self, frame_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """(6, nv) world-aligned Jacobian of a frame and the frame's world origin."""
+        J = pin.getFrameJacobian(self.model, self.data, frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return J, self.data.oMf[frame_id].translation.copy()
+
+    def _blocks(self, frame: FrameInput) -> _Blocks:
+        columns: list[ColumnBlock] = [self._muscles(frame.q)]
+        if self.tg_coordinates:
+            columns.append(self._torque_generators())
+        contacts: dict[str, ContactPoints] = {}
+        for side in SIDES:
+            pose = frame.pad_poses[side]
+            seat = seat_contacts(side, frame.pressure[side], pose[:3, :3], pose[:3, 3], self.contact)
+            if len(seat):
+                contacts[seat.kind] = seat
+                columns.append(rigid_contact_block(seat, *self._frame_jacobian(self._thigh[side])))
+        for side in SIDES:
+            soles = self._soles(side)
+            if soles is not None:
+                contacts[soles.kind] = soles
+                columns.append(rigid_contact_block(soles, *self._frame_jacobian(self._foot[side])))
+        columns.append(residual_block(self._frame_jacobian(self._pelvis)[0], self.solver.residuals))
+        return _Blocks(columns, contacts)
+
+    def _muscles(self, q: np.ndarray) -> ColumnBlock:
+        angles = {n: float(q[self.human.idx_q[n]]) for n in self.human.joint_names}
+        return muscle_block(self.muscles, angles, self.human.idx_v, self.model.nv)
+
+    def _torque_generators(self) -> ColumnBlock:
+        """A +/- pair of non-negative torque actuators on each coordinate no muscle crosses."""
+        k = len(self.tg_coordinates)
+        R = np.zeros((self.model.nv, 2 * k))
+        labels: list[str] = []
+        for j, name in enumerate(self.tg_coordinates):
+            R[self.human.idx_v[name], 2 * j] = 1.0
+            R[self.human.idx_v[name], 2 * j + 1] = -1.0
+            labels += [f"{name}_flexion_mtg", f"{name}_extension_mtg"]
+        strength = np.full(2 * k, self.settings.torque_generator_strength_nm)
+        return ColumnBlock("torque_generator", FactoredMatrix(self.model.nv, (MatrixBlock(None, R),)),
+                           strength, np.zeros(2 * k), strength.copy(), tuple(labels))
+
+    def _soles(self, side: str) -> ContactPoints | None:
+        """Ground nodes under a foot that is on the floor (heel and toe low enough)."""
+        s = side[0]
+        heel = 0.5 * (self._point(f"{s}_sole_1_lat") + self._point(f"{s}_sole_1_med"))
+        toe = 0.5 * (self._point(f"{s}_sole_5_lat") + self._point(f"{s}_sole_5_med"))
+        if max(heel[2], toe[2]) > self.settings.foot_contact_height_m:
+            return None
+        heading = float(np.arctan2(toe[1] - heel[1], toe[0] - heel[0]))
+        nodes = sole_nodes(heel, heading, self.contact.feet)
+        return sole_contacts(side, nodes, self.weight / GRAVITY, self.contact)
+
+    def _point(self, name: str) -> np.ndarray:
+        return self.data.oMf[self.human.frame_id(name)].translation
+
+    # -- outputs -----------------------------------------------------------------------------
+    def _outputs(self, frame: FrameInput, tau: np.ndarray, problem, result: RecruitmentResult,
+                 blocks: _Blocks) -> FrameEstimate:
+        f = result.forces
+        origin = np.zeros(3)
+        tau_contact = np.zeros(self.model.nv)
+        for column in blocks.columns:
+            if column.kind in blocks.contacts:
+                tau_contact += column.C.matvec(f[problem.spans[column.kind]])
+        pads = {s: self._pad(s, frame, blocks, problem, result) for s in SIDES}
+        support = _sum_wrenches([p.wrench.shifted(origin) for p in pads.values()], origin)
+        feet = _sum_wrenches([_wrench(blocks.contacts[k], f[problem.spans[k]], origin)
+                              for k in ("sole_r", "sole_l") if k in blocks.contacts], origin)
+        net = tau - tau_contact
+        physio = [problem.spans[k] for k in ("muscle", "torque_generator") if k in problem.spans]
+        index = np.concatenate([np.arange(sl.start, sl.stop) for sl in physio])
+        residual = problem.spans["residual"]
+        return FrameEstimate(
+            stamp_ns=frame.stamp_ns,
+            pads=pads,
+            support=support,
+            feet=feet,
+            support_pct=100.0 * (1.0 - feet.force[2] / self.weight),
+            joint_names=self.human.joint_names,
+            joint_moments=np.array([net[self.human.idx_v[n]] for n in self.human.joint_names]),
+            muscle_names=tuple(problem.labels[i] for i in index),
+            activations=result.activations[index],
+            muscle_forces=f[index],
+            contact_activation_max=max((p.contact_activation_max for p in pads.values()), default=0.0),
+            predicted=self._predicted(frame, pads, support, feet),
+            diagnostics=EstimateDiagnostics(
+                status=result.status,
+                iterations=result.iterations,
+                solve_time_s=result.solve_time_s,
+                residual_use=result.residual_use,
+                residual_wrench=f[residual].copy(),
+                objective=result.objective,
+                equality_residual=result.equality_residual,
+                criterion=result.criterion,
+                backend=result.backend,
+            ),
+        )
+
+    def _pad(self, side: str, frame: FrameInput, blocks: _Blocks, problem, result) -> PadEstimate:
+        kind = f"seat_{side[0]}"
+        pose = frame.pad_poses[side]
+        contacts = blocks.contacts.get(kind)
+        if contacts is None:  # an unloaded pad: nothing measured, nothing estimated
+            zero = np.zeros(3)
+            return PadEstimate(side, np.full(3, np.nan), np.zeros((MAT_ROWS, MAT_COLS)),
+                               Wrench(zero, zero, pose[:3, 3].copy()), 0, 0.0)
+        f = result.forces[problem.spans[kind]]
+        normal = f.reshape(len(contacts), -1).sum(axis=1)  # N = sum of the five (contact.py)
+        cop_xy = normal @ _FLAT_CELLS[contacts.index] / normal.sum() if normal.sum() > 0 else np.full(2, np.nan)
+        return PadEstimate(
+            side=side,
+            cop=np.array([cop_xy[0], cop_xy[1], 0.0]),
+            pressure=seat_pressure_image(contacts, f),
+            wrench=_wrench(contacts, f, pose[:3, 3]),
+            active_cells=len(contacts),
+            contact_activation_max=float(np.max(result.activations[problem.spans[kind]])),
+        )
+
+    def _predicted(self, frame: FrameInput, pads, support: Wrench, feet: Wrench) -> dict[str, object]:
+        """Recorded channel -> its predicted twin, for the diagnosis stage.
+
+        /force_plate/feet: the ground force on the feet, about the plate origin. /force_plate/exo:
+        the force the plate exerts on the chair legs, from the chair's statics (support reacted
+        plus the legs' weight, CONTRACT.md 1.0 kg each); its moment needs the chair's mass
+        distribution in the world, which the estimator does not model, so it is NaN.
+        /pressure_mat/<side>: the estimated pressure image.
+        """
+        predicted: dict[str, object] = {f"/pressure_mat/{s}": pads[s].pressure for s in SIDES}
+        feet_origin = frame.plate_origins.get("feet")
+        if feet_origin is not None:
+            predicted["/force_plate/feet"] = feet.shifted(feet_origin)
+        exo_origin = frame.plate_origins.get("exo")
+        if exo_origin is not None:
+            force = support.force + np.array([0.0, 0.0, 2 * 1.0 * GRAVITY])
+            predicted["/force_plate/exo"] = Wrench(force, np.full(3, np.nan), np.asarray(exo_origin, float))
+        return predicted
+
+
+def _wrench(contacts: ContactPoints, forces: np.ndarray, about: np.ndarray) -> Wrench:
+    force, moment = resultant_wrench(contacts, forces, about)
+    return Wrench(force, moment, np.asarray(about, float).copy())
+
+
+def _sum_wrenches(wrenches: list[Wrench], about: np.ndarray) -> Wrench:
+    force = sum((w.force for w in wrenches), np.zeros(3))
+    moment = sum((w.shifted(about).moment for w in wrenches), np.zeros(3))
+    return Wrench(force, moment, about)
+
+
+__all__ = [
+    "EstimationError", "SeatStrength", "EstimatorSettings", "FrameInput", "Wrench", "PadEstimate",
+    "EstimateDiagnostics", "FrameEstimate", "InterfaceEstimator",
+]
