@@ -53,6 +53,16 @@ spinal_exo:
   thigh_bar_com_fraction: 0.45            # of the hip-to-cuff distance
   thigh_cuff_ahead: 0.07                  # cuff surface ahead of the femur axis (anterior thigh)
   thigh_cuff_lateral: 0.10                # r/l cuff marker frames outside the hip joint centres
+  # Inertia shapes (our choice): modules as uniform boxes [dx, dy, dz] (m) about their COM; the
+  # thigh bars and beams as thin rods of radius rod_radius along their length. The box y extents
+  # span both sides (lumped); they only enter the out-of-plane inertia.
+  boxes:
+    pelvis_module: [0.12, 0.34, 0.15]
+    thigh_sliders: [0.04, 0.30, 0.06]
+    thigh_cuffs: [0.04, 0.30, 0.10]
+    torso_connector: [0.04, 0.10, 0.06]
+    torso_plate: [0.03, 0.25, 0.15]
+  rod_radius: 0.01
   # Marker plates (x, y, z) in each marker segment's frame; for the thigh cuffs the middle
   # number is lateral, measured outward (toward -y on the right), as the chairless chair's
   # plates in CONTRACT.md; for pelvis and torso plates it is plain y. Our choice.

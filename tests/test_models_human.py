@@ -131,7 +131,7 @@ def test_urdf_round_trip_same_dynamics(c1, tmp_path):
 
 # ----------------------------------------------------------------------------- MuJoCo peer
 
-def _mjcf_from_urdf(path) -> str:
+def _mjcf_from_urdf(path, free: bool = True) -> str:
     """MJCF of a URDF tree; chains of massless links at one joint centre become multi-joint bodies.
 
     MuJoCo rejects massless moving bodies, but applies several joints of one body in order,
@@ -180,9 +180,10 @@ def _mjcf_from_urdf(path) -> str:
         return (f'<body name="{child}" pos="{origin.get("xyz")}" euler="{origin.get("rpy")}">'
                 f'{"".join(joints)}{inertial(child)}{inner}</body>')
 
-    inner = "".join(body(j) for j in children.get(base, []))
+    inner = "".join(body(j) for j in children.get(base, []) if subtree_mass(j.find("child").get("link")))
+    root_joint = '<freejoint name="root"/>' if free else ""
     return (f'<mujoco><compiler angle="radian" eulerseq="XYZ"/><option gravity="0 0 -9.81"/><worldbody>'
-            f'<body name="{base}"><freejoint name="root"/>{inertial(base)}{inner}</body></worldbody></mujoco>')
+            f'<body name="{base}">{root_joint}{inertial(base)}{inner}</body></worldbody></mujoco>')
 
 
 def test_mujoco_peer_mass_com_gravity_and_mass_matrix(c1, tmp_path):

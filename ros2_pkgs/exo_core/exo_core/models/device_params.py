@@ -59,6 +59,8 @@ class SpinalParams:
     thigh_cuff_ahead: float
     thigh_cuff_lateral: float
     marker_plates: dict[str, np.ndarray]
+    boxes: dict[str, np.ndarray]
+    rod_radius: float
 
 
 @lru_cache(maxsize=1)
@@ -88,4 +90,5 @@ def spinal_params() -> SpinalParams:
         thigh_bar_com_fraction=float(s["thigh_bar_com_fraction"]),
         thigh_cuff_ahead=float(s["thigh_cuff_ahead"]), thigh_cuff_lateral=float(s["thigh_cuff_lateral"]),
         marker_plates={k: _vec(v) for k, v in s["marker_plates"].items()},
+        boxes={k: _vec(v) for k, v in s["boxes"].items()}, rod_radius=float(s["rod_radius"]),
     )
