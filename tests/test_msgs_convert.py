@@ -131,3 +131,10 @@ def test_marker_cdr_rejects_cut_and_foreign_bytes():
         markers_from_cdr(data[:-40])
     with pytest.raises(CdrError, match="encapsulation"):
         markers_from_cdr(b"\x00\x00" + data[2:])
+
+
+def test_header_stamp_of_any_contract_message():
+    assert convert.header_stamp_ns(convert.wrench_to_msg([0, 0, 0], [0, 0, 0], 123, "world")) == 123
+    assert convert.header_stamp_ns(convert.markers_to_msg(["head_1"], np.zeros((1, 3)), 456)) == 456
+    assert convert.header_stamp_ns(MarkerArray()) is None
+    assert convert.header_stamp_ns(convert.string_to_msg("x")) is None

@@ -1,6 +1,5 @@
 """BagWriter -> BagReader round trips, other readers, truncation, repair, a simulated kill."""
 
-import shutil
 import time
 from pathlib import Path
 

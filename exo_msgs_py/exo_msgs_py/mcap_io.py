@@ -286,16 +286,14 @@ class BagReader:
 
     def __init__(self, path: str | Path, *, require_info: bool = True) -> None:
         self.path = Path(path)
-        self.truncated = False
         self._check_start()
-        self._complete = _has_footer(self.path)
-        self.truncated = not self._complete
-        self._summary: BagSummary | None = None
-        self._indexed_channels = self._read_indexed_channels() if self._complete else None
+        # Without a footer the file was cut short; reading may also find it broken inside.
+        self.truncated = not _has_footer(self.path)
+        self._summary: BagSummary | None = None if self.truncated else self._summary_from_index()
         self.info: dict | None = self._read_info(require_info)
 
     # opening checks
-    def _fail(self, problem: str) -> InvalidRecording:
+    def _invalid(self, problem: str) -> InvalidRecording:
         return InvalidRecording(self.path, problem)
 
     def _check_start(self) -> None:
@@ -303,19 +301,19 @@ class BagReader:
             with open(self.path, "rb") as f:
                 magic = f.read(len(MCAP_MAGIC))
                 if magic != MCAP_MAGIC:
-                    raise self._fail("not an MCAP file (bad magic bytes)")
+                    raise self._invalid("not an MCAP file (bad magic bytes)")
                 header = next(iter(StreamReader(f, skip_magic=True).records), None)
         except OSError as err:
-            raise self._fail(f"cannot read ({err.strerror})") from err
+            raise self._invalid(f"cannot read ({err.strerror})") from err
         except _TRUNCATION_ERRORS as err:
-            raise self._fail(f"MCAP header unreadable ({err.__class__.__name__})") from err
+            raise self._invalid(f"MCAP header unreadable ({err.__class__.__name__})") from err
         if not isinstance(header, Header):
-            raise self._fail("MCAP file without a header record")
+            raise self._invalid("MCAP file without a header record")
         if header.profile != PROFILE:
-            raise self._fail(f"MCAP profile {header.profile!r}, expected {PROFILE!r} (a ROS 2 bag)")
+            raise self._invalid(f"MCAP profile {header.profile!r}, expected {PROFILE!r} (a ROS 2 bag)")
 
-    def _read_indexed_channels(self) -> dict[str, TopicInfo] | None:
-        """Topics and counts from the summary section, without reading the data."""
+    def _summary_from_index(self) -> BagSummary | None:
+        """Topics, counts and time span from the summary section, without reading the data."""
         try:
             with open(self.path, "rb") as f:
                 summary = make_reader(f).get_summary()
@@ -325,37 +323,35 @@ class BagReader:
             return None
         for channel in summary.channels.values():
             self._check_channel(channel, summary.schemas.get(channel.schema_id))
-        counts = summary.statistics.channel_message_counts
+        stats = summary.statistics
         topics_info = {
-            c.topic: TopicInfo(c.topic, summary.schemas[c.schema_id].name, counts.get(c.id, 0))
+            c.topic: TopicInfo(c.topic, summary.schemas[c.schema_id].name, stats.channel_message_counts.get(c.id, 0))
             for c in summary.channels.values()
         }
-        stats = summary.statistics
         has_messages = stats.message_count > 0
-        self._summary = BagSummary(
+        return BagSummary(
             topics_info,
             stats.message_count,
             stats.message_start_time if has_messages else None,
             stats.message_end_time if has_messages else None,
             truncated=False,
         )
-        return topics_info
 
     def _check_channel(self, channel: Channel, schema: Schema | None) -> None:
         if channel.message_encoding != MESSAGE_ENCODING:
-            raise self._fail(f"channel {channel.topic}: message encoding {channel.message_encoding!r}, expected {MESSAGE_ENCODING!r}")
+            raise self._invalid(f"channel {channel.topic}: message encoding {channel.message_encoding!r}, expected {MESSAGE_ENCODING!r}")
         if schema is None or schema.encoding != SCHEMA_ENCODING:
             found = schema.encoding if schema is not None else "none"
-            raise self._fail(f"channel {channel.topic}: schema encoding {found!r}, expected {SCHEMA_ENCODING!r}")
+            raise self._invalid(f"channel {channel.topic}: schema encoding {found!r}, expected {SCHEMA_ENCODING!r}")
 
     def _read_info(self, require_info: bool) -> dict | None:
-        if self._indexed_channels is not None and topics.INFO not in self._indexed_channels:
+        if self._summary is not None and topics.INFO not in self._summary.topics:
             info_message = None
         else:
             info_message = next(self.messages([topics.INFO]), None)
         if info_message is None:
             if require_info:
-                raise self._fail(f"no {topics.INFO} message: not an exo recording")
+                raise self._invalid(f"no {topics.INFO} message: not an exo recording")
             return None
         return self._parse_info(info_message)
 
@@ -363,11 +359,11 @@ class BagReader:
         try:
             info = yaml.safe_load(message.decode().data)
         except (yaml.YAMLError, AttributeError, TypeError) as err:
-            raise self._fail(f"{topics.INFO} is not YAML ({err.__class__.__name__})") from err
+            raise self._invalid(f"{topics.INFO} is not YAML ({err.__class__.__name__})") from err
         if not isinstance(info, dict) or "format" not in info:
-            raise self._fail(f"{topics.INFO} has no 'format' key")
+            raise self._invalid(f"{topics.INFO} has no 'format' key")
         if info["format"] != RECORDING_FORMAT:
-            raise self._fail(f"unknown recording format {info['format']!r}, expected {RECORDING_FORMAT!r}")
+            raise self._invalid(f"unknown recording format {info['format']!r}, expected {RECORDING_FORMAT!r}")
         return info
 
     # streaming
