@@ -1,0 +1,551 @@
+"""Kinematic fitting, seed 001 section 3.1.1 eq. (1), by Levenberg-Marquardt.
+
+    min_q  sum_i a_i ||m_i^V(q) - m_i^C||^2  +  sum_i b_i ||log3(R_i^V(q)^T R_i^C)||^2
+
+m^V are the model's (virtual) markers, m^C the measured ones; R^V is the orientation of a
+segment's cluster frame on the model, R^C that of the measured cluster (calibration.py builds
+both the same way from three markers). The angle-axis term uses pinocchio's log3 convention.
+
+One evaluation of the residuals and their Jacobian costs one `pin.computeJointJacobians`
+(it runs the forward kinematics too) and one read of each used joint's placement; everything
+else is vectorised numpy. Markers are attached to joints (their segment frame's parent), so
+the WORLD joint Jacobian `data.J` gives every marker's Jacobian as
+J_i = (J_v + J_w x p_i) restricted to the joints that support the marker's joint.
+
+Orientation residual r = log3(E), E = R_V^T R_C. A world angular velocity w of the segment
+changes E to E exp(-[R_C^T w]) to first order, so dr/dq = -Jlog3(E) R_C^T J_w. The solver
+uses Jlog3 ~ I (a Gauss-Newton approximation): since Jlog3(r)^T r = r exactly (its skew terms
+annihilate r), the gradient J^T r, hence the minimum found, is the same as with the exact
+Jacobian; only the curvature estimate differs, by O(|r|) near the fit.
+
+Per frame: labels outside the layout are reported as unknown and ignored; a marker that is
+missing or NaN is skipped; a cluster's orientation term is used only when its three markers are
+seen. A cluster whose markers fit the warm-start prediction much better after exchanging two
+(or rotating all three) of them is repaired and reported as swapped.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+import pinocchio as pin
+
+from exo_core.calibration import SKEW_MAP, MarkerLayout, cluster_frames
+
+_PERMUTATIONS = np.array(list(itertools.permutations(range(3))))  # identity first
+
+
+class FittingError(ValueError):
+    """The fitter cannot be set up or cannot fit a frame; says what and why."""
+
+    def __init__(self, what: str, problem: str) -> None:
+        super().__init__(f"{what}: {problem}")
+        self.what = what
+        self.problem = problem
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    max_iterations: int = 3  # per frame with a warm start
+    cold_max_iterations: int = 60  # from neutral, or after tracking was lost
+    lambda_initial: float = 1e-4  # LM damping, relative to diag(J^T J)
+    lambda_up: float = 10.0
+    lambda_down: float = 0.3
+    regularisation: float = 1e-8  # absolute damping: unobserved DoFs stay where they were
+    step_tolerance: float = 5e-4  # max |dq| (rad, m) below which the fit has converged
+    cost_tolerance: float = 1e-6  # relative cost decrease below which it has converged
+
+
+@dataclass(frozen=True)
+class SwapSettings:
+    min_error_m: float = 0.015  # a cluster fitting worse than this at prediction is checked
+    improvement: float = 0.2  # a relabelling must bring the cluster's cost below this fraction
+
+
+@dataclass(frozen=True)
+class Weights:
+    """a_i and b_i of eq. (1), per segment with a default."""
+
+    position_default: float = 1.0  # 1/m^2
+    orientation_default: float = 0.0  # 1/rad^2
+    position: Mapping[str, float] = field(default_factory=dict)
+    orientation: Mapping[str, float] = field(default_factory=dict)
+
+    def a(self, segment: str) -> float:
+        return float(self.position.get(segment, self.position_default))
+
+    def b(self, segment: str) -> float:
+        return float(self.orientation.get(segment, self.orientation_default))
+
+    def without_orientation(self) -> "Weights":
+        """b_i = 0: the OpenSim peer's problem (its IK has no orientation term)."""
+        return Weights(self.position_default, 0.0, dict(self.position), {})
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    weights: Weights = Weights()
+    solver: SolverSettings = SolverSettings()
+    swap: SwapSettings = SwapSettings()
+
+    @staticmethod
+    def from_mapping(data: Mapping[str, Any]) -> "FitSettings":
+        """From the `fitting:` part of config/fitting.yaml (see that file for the keys)."""
+        w = data.get("weights", {})
+        pos, ori = dict(w.get("position", {})), dict(w.get("orientation", {}))
+        weights = Weights(
+            float(pos.pop("default", 1.0)), float(ori.pop("default", 0.0)), pos, ori
+        )
+        return FitSettings(
+            weights,
+            SolverSettings(**data.get("solver", {})),
+            SwapSettings(**data.get("swap", {})),
+        )
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """One frame's fit. Arrays over the layout's markers are in layout order."""
+
+    q: np.ndarray
+    cost: float
+    iterations: int
+    converged: bool
+    labels: tuple[str, ...]  # the layout's labels
+    residuals_m: np.ndarray  # (N,) |m^V - m^C| per marker, NaN where not seen
+    cluster_segments: tuple[str, ...]
+    orientation_residuals_rad: np.ndarray  # (C,) |log3|, NaN where the term was not used
+    virtual: np.ndarray  # (N, 3) model markers at q
+    markers_used: int
+    clusters_used: int
+    unknown_labels: tuple[str, ...]
+    swapped: tuple[tuple[str, str], ...]  # repaired labels: (label it arrived with, label it is)
+
+
+def log3_batch(rotations: np.ndarray) -> np.ndarray:
+    """Angle-axis vectors (K, 3) of rotation matrices (K, 3, 3) (pinocchio's log3, which is
+    exact up to pi; a loop of its calls beats a vectorised numpy version at K ~ 15)."""
+    return np.array([pin.log3(r) for r in rotations]).reshape(-1, 3)
+
+
+@dataclass
+class _Frame:
+    """One frame's measurements in layout order, and the weights they give the residuals."""
+
+    measured: np.ndarray  # (N, 3), NaN where not seen
+    seen: np.ndarray  # (N,) bool
+    cluster_use: np.ndarray  # (C,) bool: all three markers seen and b > 0
+    cluster_rot: np.ndarray  # (C, 3, 3) measured cluster orientations (identity where unused)
+    cluster_rot_t: np.ndarray  # (C, 3, 3) -R_C^T, the orientation Jacobian's left factor
+    filled: np.ndarray  # (N, 3) measured with 0 where not seen
+    w_pos: np.ndarray  # (N, 1) sqrt(a_i), 0 where not seen
+    w_rows: np.ndarray  # (3N, 1) the same per residual row
+    point_map: np.ndarray  # (3N, 6) [w_i I3, -w_i skew(p_i)]; the skew part is set per evaluation
+    w_ori: np.ndarray  # (C, 1) sqrt(b_i), 0 where unused
+    w_ori_jac: np.ndarray  # (C, 1, nv) sqrt(b_i) times the joint-support mask, 0 where unused
+
+
+@dataclass
+class _Evaluation:
+    """Residuals of eq. (1) at q (cost, weighted stacks) and what their Jacobian needs."""
+
+    q: np.ndarray
+    cost: float
+    res_p: np.ndarray  # (3N,) weighted position residuals
+    res_o: np.ndarray  # (3C,) weighted orientation residuals (empty if no term is used)
+    virtual: np.ndarray  # (N, 3)
+    orientation: np.ndarray  # (C, 3) log3 residuals, unweighted
+    jacobian: np.ndarray  # (6, nv) world joint Jacobian of the whole model at q (data.J)
+
+
+class KinematicFitter:
+    """Fits one model to marker frames; keeps the last solutions for the next warm start."""
+
+    def __init__(
+        self, model: pin.Model, layout: MarkerLayout, q_start: np.ndarray, settings: FitSettings = FitSettings()
+    ) -> None:
+        self.model = model
+        self.layout = layout
+        self.settings = settings
+        self._data = model.createData()
+        self._index = layout.index()
+        self._labels_cache: tuple[tuple[str, ...], np.ndarray, np.ndarray, tuple[str, ...]] | None = None
+        self._setup_markers()
+        self._setup_limits()
+        self.reset(q_start)
+
+    # ---- set-up --------------------------------------------------------------------------
+    def _setup_markers(self) -> None:
+        model, layout = self.model, self.layout
+        frame_ids = {}
+        for segment in dict.fromkeys(layout.segments):
+            if not model.existFrame(segment):
+                raise FittingError("layout", f"segment {segment!r} is not a frame of the model")
+            frame_ids[segment] = model.getFrameId(segment)
+        joint_of = {s: model.frames[f].parentJoint for s, f in frame_ids.items()}
+        placement = {s: model.frames[f].placement for s, f in frame_ids.items()}
+        self._joints = sorted(set(joint_of.values()))
+        slot = {j: k for k, j in enumerate(self._joints)}
+        n = len(layout.labels)
+        self._marker_slot = np.array([slot[joint_of[s]] for s in layout.segments], dtype=int)
+        # Marker positions in their joint's frame: the frame placement is applied once, here.
+        self._marker_local = np.array([placement[s].act(p) for s, p in zip(layout.segments, layout.local)]).reshape(-1, 3)
+        self._segment_rot = np.array([placement[s].rotation for s in layout.segments]).reshape(-1, 3, 3)
+        masks = np.zeros((len(self._joints), model.nv))
+        for j, k in slot.items():
+            for sup in model.supports[j]:
+                if sup > 0:
+                    start, width = model.joints[sup].idx_v, model.joints[sup].nv
+                    masks[k, start : start + width] = 1.0
+        w = self.settings.weights
+        self._sqrt_a = np.sqrt([w.a(s) for s in layout.segments]).reshape(-1, 1)
+        # Rows 3i..3i+2 of the stacked position Jacobian belong to marker i; a marker moves
+        # only with the joints that support its segment.
+        self._pos_mask = np.repeat(masks[self._marker_slot], 3, axis=0)
+        # [I3, -skew(p_i)] per marker maps the world joint Jacobian to the marker's Jacobian.
+        self._eye_stack = np.tile(np.eye(3), (n, 1))
+        clusters = layout.clusters
+        self._cluster_segments = tuple(c.segment for c in clusters)
+        self._cluster_markers = np.array([c.markers for c in clusters], dtype=int).reshape(-1, 3)
+        self._cluster_slot = np.array([slot[joint_of[c.segment]] for c in clusters], dtype=int)
+        self._cluster_offset = np.array(
+            [placement[c.segment].rotation @ c.rotation_in_segment for c in clusters]
+        ).reshape(-1, 3, 3)
+        self._sqrt_b = np.sqrt([w.b(c.segment) for c in clusters]).reshape(-1, 1)
+        self._ori_jac_weight = (masks[self._cluster_slot] * self._sqrt_b)[:, None, :]
+
+    def _setup_limits(self) -> None:
+        """Bounds on the configuration entries of bounded 1-DoF joints (free flyer excluded)."""
+        lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
+        idx = [
+            j.idx_q
+            for j in self.model.joints[1:]
+            if j.nq == 1 and j.nv == 1 and np.isfinite(lo[j.idx_q]) and np.isfinite(hi[j.idx_q])
+            and hi[j.idx_q] > lo[j.idx_q] and abs(hi[j.idx_q]) < 1e10
+        ]
+        self._limit_idx = np.array(idx, dtype=int)
+        self._lower = np.asarray(lo)[self._limit_idx]
+        self._upper = np.asarray(hi)[self._limit_idx]
+
+    # ---- public API ----------------------------------------------------------------------
+    def fit(
+        self, labels: list[str] | tuple[str, ...], positions: np.ndarray, cold_start: np.ndarray | None = None
+    ) -> FitResult:
+        """Fit one frame of markers (labels, (K, 3) world positions).
+
+        Warm start: the last fit extrapolated at constant velocity (frames come at a steady
+        rate, so this halves the distance the solver has to go). With `cold_start`: from that
+        configuration, with the cold iteration budget and no swap check (no prediction).
+        """
+        if cold_start is not None:
+            self.reset(cold_start)
+        frame, unknown = self._frame(labels, positions)
+        swapped = self._repair_swaps(frame)
+        solver = self.settings.solver
+        iterations = solver.max_iterations if cold_start is None else solver.cold_max_iterations
+        q, evaluation, n_iter, converged = self._solve(self._prediction(), frame, iterations)
+        self._previous, self.q = self.q, q
+        self._virtual_last = evaluation.virtual
+        return self._result(q, evaluation, frame, n_iter, converged, unknown, swapped)
+
+    def reset(self, q: np.ndarray) -> None:
+        """Forget the track: the next start is q, no velocity, no swap check until one fit."""
+        self.q = np.asarray(q, dtype=float).copy()
+        self._previous: np.ndarray | None = None
+        self._virtual_last: np.ndarray | None = None
+
+    def virtual_markers(self, q: np.ndarray) -> np.ndarray:
+        """(N, 3) model markers at q, in layout order."""
+        rot, trans = self._joint_placements(q, jacobians=False)
+        return self._markers_world(rot, trans)
+
+    def _prediction(self) -> np.ndarray:
+        if self._previous is None:
+            return self.q
+        return self._project(pin.integrate(self.model, self.q, pin.difference(self.model, self._previous, self.q)))
+
+    # ---- one frame's data ----------------------------------------------------------------
+    def _frame(self, labels: list[str] | tuple[str, ...], positions: np.ndarray) -> tuple[_Frame, tuple[str, ...]]:
+        labels = tuple(labels)
+        positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+        if len(labels) != positions.shape[0]:
+            raise FittingError("frame", f"{len(labels)} labels for {positions.shape[0]} positions")
+        rows, cols, unknown = self._label_map(labels)
+        measured = np.full((len(self.layout.labels), 3), np.nan)
+        measured[cols] = positions[rows]
+        return self._weighted(measured), unknown
+
+    def _weighted(self, measured: np.ndarray) -> _Frame:
+        seen = ~np.isnan(measured).any(axis=1)
+        cm = self._cluster_markers
+        use = seen[cm].all(axis=1) & (self._sqrt_b[:, 0] > 0) if cm.size else np.zeros(0, dtype=bool)
+        w_pos = self._sqrt_a * seen[:, None]
+        w_rows = np.repeat(w_pos, 3, axis=0)
+        point_map = np.empty((w_rows.shape[0], 6))
+        point_map[:, :3] = self._eye_stack * w_rows
+        cluster_rot = self._cluster_rotations(measured, use)
+        return _Frame(
+            measured=measured,
+            seen=seen,
+            cluster_use=use,
+            cluster_rot=cluster_rot,
+            cluster_rot_t=-np.swapaxes(cluster_rot, 1, 2),
+            filled=np.where(seen[:, None], measured, 0.0),
+            w_pos=w_pos,
+            w_rows=w_rows,
+            point_map=point_map,
+            w_ori=self._sqrt_b * use[:, None],
+            w_ori_jac=self._ori_jac_weight * use[:, None, None],
+        )
+
+    def _label_map(self, labels: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+        """Rows of the message that are layout markers, their layout columns, unknown labels.
+        Cached: a mocap system sends the same label list frame after frame."""
+        if self._labels_cache is None or self._labels_cache[0] != labels:
+            rows, cols, unknown = [], [], []
+            for r, label in enumerate(labels):
+                c = self._index.get(label)
+                if c is None:
+                    unknown.append(label)
+                else:
+                    rows.append(r)
+                    cols.append(c)
+            self._labels_cache = (labels, np.array(rows, dtype=int), np.array(cols, dtype=int), tuple(unknown))
+        return self._labels_cache[1], self._labels_cache[2], self._labels_cache[3]
+
+    def _cluster_rotations(self, measured: np.ndarray, use: np.ndarray) -> np.ndarray:
+        cm = self._cluster_markers
+        if not cm.size:
+            return np.zeros((0, 3, 3))
+        # A unit triangle stands in for clusters not seen, so no NaN enters cluster_frames.
+        p = np.where(use[:, None, None], measured[cm], _UNIT_TRIANGLE)
+        return cluster_frames(p[:, 0], p[:, 1], p[:, 2])
+
+    def _repair_swaps(self, frame: _Frame) -> tuple[tuple[str, str], ...]:
+        """Relabel clusters whose markers match the prediction far better permuted.
+
+        Only clusters seen in full whose worst marker is off the prediction by more than
+        `min_error_m` are checked (one distance per marker in the common case)."""
+        if self._virtual_last is None or not frame.cluster_use.any():
+            return ()
+        settings = self.settings.swap
+        off = np.sqrt(((frame.filled - self._virtual_last) ** 2).sum(axis=1))
+        cm = self._cluster_markers
+        suspect = frame.cluster_use & (off[cm].max(axis=1) > settings.min_error_m)
+        if not suspect.any():
+            return ()
+        swapped = []
+        labels = self.layout.labels
+        for k in np.flatnonzero(suspect):
+            markers = cm[k]
+            meas, pred = frame.measured[markers], self._virtual_last[markers]
+            costs = ((meas[_PERMUTATIONS] - pred[None]) ** 2).sum(axis=(1, 2))
+            best = int(costs.argmin())
+            if best == 0 or costs[best] >= settings.improvement * costs[0]:
+                continue
+            perm = _PERMUTATIONS[best]
+            frame.measured[markers] = meas[perm]
+            # Marker j now holds the position that arrived labelled as marker perm[j].
+            swapped.extend((labels[markers[perm[j]]], labels[markers[j]]) for j in range(3) if perm[j] != j)
+        if swapped:
+            repaired = self._weighted(frame.measured)
+            frame.__dict__.update(repaired.__dict__)
+        return tuple(swapped)
+
+    # ---- kinematics ----------------------------------------------------------------------
+    def _joint_placements(self, q: np.ndarray, jacobians: bool) -> tuple[np.ndarray, np.ndarray]:
+        if jacobians:
+            pin.computeJointJacobians(self.model, self._data, q)  # runs the forward kinematics too
+        else:
+            pin.forwardKinematics(self.model, self._data, q)
+        oMi = self._data.oMi
+        h = np.array([oMi[j].homogeneous for j in self._joints])
+        return h[:, :3, :3], h[:, :3, 3]
+
+    def _markers_world(self, rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
+        s = self._marker_slot
+        return (rot[s] @ self._marker_local[:, :, None])[:, :, 0] + trans[s]
+
+    def _evaluate(self, q: np.ndarray, frame: _Frame) -> _Evaluation:
+        """Weighted residuals of eq. (1) at q; keeps the joint Jacobian for `_linearise`."""
+        rot, trans = self._joint_placements(q, jacobians=True)
+        virtual = self._markers_world(rot, trans)
+        res_p = ((virtual - frame.filled) * frame.w_pos).ravel()
+        cost = float(res_p @ res_p)
+        orientation = np.zeros((len(self._cluster_segments), 3))
+        res_o = np.zeros(0)
+        if frame.cluster_use.any():
+            rv = rot[self._cluster_slot] @ self._cluster_offset
+            orientation = log3_batch(np.swapaxes(rv, 1, 2) @ frame.cluster_rot)
+            res_o = (orientation * frame.w_ori).ravel()
+            cost += float(res_o @ res_o)
+        return _Evaluation(q, cost, res_p, res_o, virtual, orientation, self._data.J.copy())
+
+    def _jacobian(self, ev: _Evaluation, frame: _Frame) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted Jacobian (M, nv) of the stacked residuals (M,) at ev.q."""
+        J = ev.jacobian  # (6, nv) WORLD: linear part is the velocity of the point at the origin
+        frame.point_map[:, 3:] = -((ev.virtual * frame.w_pos) @ SKEW_MAP).reshape(-1, 3)
+        jac = (frame.point_map @ J) * self._pos_mask
+        if not ev.res_o.size:
+            return jac, ev.res_p
+        # Jlog3 ~ I, see the module doc: same gradient, same minimum.
+        jac_o = ((frame.cluster_rot_t @ J[3:]) * frame.w_ori_jac).reshape(-1, self.model.nv)
+        return np.vstack([jac, jac_o]), np.concatenate([ev.res_p, ev.res_o])
+
+    def _linearise(self, ev: _Evaluation, frame: _Frame) -> tuple[np.ndarray, np.ndarray]:
+        """J^T J and J^T r of the weighted residuals at ev.q (Gauss-Newton normal equations)."""
+        jac, res = self._jacobian(ev, frame)
+        return jac.T @ jac, jac.T @ res
+
+    def _offset_jacobian(self, ev: _Evaluation, frame: _Frame, static_rot: np.ndarray) -> np.ndarray:
+        """(M, 3) derivative of the stacked residuals by a world offset d of all markers at the
+        static pose (local_i += R_seg_i(static)^T d); orientation rows are zero."""
+        rot, _ = self._joint_placements(ev.q, jacobians=False)
+        seg_rot = rot[self._marker_slot] @ self._segment_rot  # (N, 3, 3) world segment rotations
+        rows = (seg_rot @ np.swapaxes(static_rot, 1, 2) * frame.w_pos[:, :, None]).reshape(-1, 3)
+        return np.vstack([rows, np.zeros((ev.res_o.size, 3))])
+
+    def static_segment_rotations(self, q_static: np.ndarray) -> np.ndarray:
+        """(N, 3, 3) world rotation of each marker's segment at q_static."""
+        rot, _ = self._joint_placements(q_static, jacobians=False)
+        return rot[self._marker_slot] @ self._segment_rot
+
+    def _project(self, q: np.ndarray) -> np.ndarray:
+        if self._limit_idx.size:
+            q[self._limit_idx] = np.clip(q[self._limit_idx], self._lower, self._upper)
+        return q
+
+    def _solve(self, q: np.ndarray, frame: _Frame, max_iterations: int) -> tuple[np.ndarray, _Evaluation, int, bool]:
+        """Levenberg-Marquardt, each step projected onto the joint limits.
+
+        A trial point costs one residual evaluation; the Jacobian is reduced only at accepted
+        points from which another step is taken. Converged when a step is below
+        `step_tolerance` in every coordinate: Gauss-Newton from a warm start then leaves an
+        error far below that step."""
+        s = self.settings.solver
+        current = self._evaluate(self._project(q.copy()), frame)
+        jtj, grad = self._linearise(current, frame)
+        lam = s.lambda_initial
+        iterations = 0
+        converged = False
+        while iterations < max_iterations:
+            iterations += 1
+            dq = np.linalg.solve(jtj + np.diag(lam * np.diag(jtj) + s.regularisation), -grad)
+            small_step = float(np.abs(dq).max()) < s.step_tolerance
+            trial = self._evaluate(self._project(pin.integrate(self.model, current.q, dq)), frame)
+            if trial.cost < current.cost:
+                gain = current.cost - trial.cost
+                current = trial
+                lam = max(lam * s.lambda_down, 1e-12)
+                converged = small_step or gain <= s.cost_tolerance * current.cost
+            else:
+                lam *= s.lambda_up
+                converged = small_step
+            if converged or iterations == max_iterations:
+                break
+            if current is trial:
+                jtj, grad = self._linearise(current, frame)
+        return current.q, current, iterations, converged
+
+    def _result(
+        self, q: np.ndarray, ev: _Evaluation, frame: _Frame, iterations: int, converged: bool,
+        unknown: tuple[str, ...], swapped: tuple[tuple[str, str], ...],
+    ) -> FitResult:
+        residuals = np.sqrt(((ev.virtual - frame.measured) ** 2).sum(axis=1))  # NaN where unseen
+        ori = np.where(frame.cluster_use, np.sqrt((ev.orientation**2).sum(axis=1)), np.nan)
+        return FitResult(
+            q=q, cost=ev.cost, iterations=iterations, converged=converged,
+            labels=self.layout.labels, residuals_m=residuals,
+            cluster_segments=self._cluster_segments, orientation_residuals_rad=ori,
+            virtual=ev.virtual, markers_used=int(frame.seen.sum()), clusters_used=int(frame.cluster_use.sum()),
+            unknown_labels=unknown, swapped=swapped,
+        )
+
+    # ---- quality measures (Table 1 of seed 001) ------------------------------------------
+    def cluster_errors(self, q: np.ndarray, labels: list[str], positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per cluster at q: angle (rad) between the measured and the model's cluster frames,
+        and the mean distance (m) of its three markers; NaN where not seen in full."""
+        frame, _ = self._frame(labels, positions)
+        seen3 = frame.seen[self._cluster_markers].all(axis=1)
+        rot, trans = self._joint_placements(q, jacobians=False)
+        rv = rot[self._cluster_slot] @ self._cluster_offset
+        rc = self._cluster_rotations(frame.measured, seen3)
+        angle = np.sqrt((log3_batch(np.swapaxes(rv, 1, 2) @ rc) ** 2).sum(axis=1))
+        dist = np.sqrt(((self._markers_world(rot, trans) - frame.measured) ** 2).sum(axis=1))
+        mean_dist = dist[self._cluster_markers].mean(axis=1)
+        return np.where(seen3, angle, np.nan), np.where(seen3, mean_dist, np.nan)
+
+
+_UNIT_TRIANGLE = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class OffsetRefinement:
+    """The common marker offset found from moving frames, and the layout it gives."""
+
+    layout: MarkerLayout
+    offset_m: np.ndarray  # (3,) world vector at the static pose added to every marker
+    cost_before: float
+    cost_after: float
+    rounds: int
+    frames: int
+
+
+def refine_common_offset(
+    fitter: KinematicFitter,
+    q_static: np.ndarray,
+    frames: list[tuple[tuple[str, ...], np.ndarray]],
+    q_start: list[np.ndarray],
+    rounds: int = 8,
+    damping: float = 1e-3,
+) -> OffsetRefinement:
+    """Estimate the one vector d the static trial cannot see (see calibration.estimate_base_pose).
+
+    In the static trial every segment has its neutral orientation, so an error d in the
+    assumed base position moves all markers' calibrated positions by the same world vector;
+    once segments rotate against each other it no longer cancels. This solves eq. (1) over
+    the given moving frames jointly for their postures and d (Gauss-Newton with the frames
+    eliminated by a Schur complement, so the 3x3 system for d is all that couples them).
+    """
+    model = fitter.model
+    static_rot = fitter.static_segment_rotations(q_static)
+    weighted = [fitter._frame(labels, positions)[0] for labels, positions in frames]
+    qs = [np.asarray(q, dtype=float).copy() for q in q_start]
+    offset = np.zeros(3)
+    work = fitter
+    cost_before = cost = None
+    done = 0
+    for done in range(1, rounds + 1):
+        schur, rhs, parts, cost = np.zeros((3, 3)), np.zeros(3), [], 0.0
+        for q, frame in zip(qs, weighted):
+            ev = work._evaluate(q, frame)
+            jac, res = work._jacobian(ev, frame)
+            dmat = work._offset_jacobian(ev, frame, static_rot)
+            a = jac.T @ jac
+            a += np.diag(damping * np.diag(a) + 1e-9)
+            sol = np.linalg.solve(a, np.column_stack([jac.T @ res, jac.T @ dmat]))
+            b = jac.T @ dmat
+            schur += dmat.T @ dmat - b.T @ sol[:, 1:]
+            rhs += dmat.T @ res - b.T @ sol[:, 0]
+            parts.append(sol)
+            cost += ev.cost
+        cost_before = cost if cost_before is None else cost_before
+        step = np.linalg.solve(schur + 1e-9 * np.eye(3), -rhs)
+        qs = [work._project(pin.integrate(model, q, -(sol[:, 0] + sol[:, 1:] @ step))) for q, sol in zip(qs, parts)]
+        offset = offset + step
+        work = _with_offset(fitter, static_rot, offset)
+        if np.abs(step).max() < 1e-5:
+            break
+    final = sum(work._evaluate(q, frame).cost for q, frame in zip(qs, weighted))
+    return OffsetRefinement(work.layout, offset, float(cost_before), float(final), done, len(frames))
+
+
+def _with_offset(fitter: KinematicFitter, static_rot: np.ndarray, offset: np.ndarray) -> KinematicFitter:
+    """A fitter like `fitter` whose markers are moved by the world offset at the static pose."""
+    layout = fitter.layout
+    local = layout.local + (np.swapaxes(static_rot, 1, 2) @ offset)
+    moved = MarkerLayout.from_known(dict(zip(layout.labels, local)))
+    return KinematicFitter(fitter.model, moved, fitter.q, fitter.settings)
