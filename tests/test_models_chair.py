@@ -12,6 +12,7 @@ from exo_core.models.chair import (
     ChairGeometryError,
     LegLengths,
     apply,
+    floor_point_for_mount,
     floor_point_in_leg_plane,
     pad_offset_on_thigh,
     pad_pose_from_thigh,
@@ -143,3 +144,21 @@ def test_lengths_from_recording_info():
     assert LegLengths.from_info({"exo": {"lower": 0.47, "upper": 0.44}}) == LegLengths(0.47, 0.44)
     with pytest.raises(ChairGeometryError):
         LegLengths.from_info({"scenario": "chairless_chair"})
+
+
+def test_rigid_mount_variant_reproduces_its_mount_angle(seated):
+    pad = seated.legs["left"].pad_pose
+    foot = floor_point_for_mount("left", pad, -0.3, 0.0, LENGTHS)
+    assert foot[2] == pytest.approx(0.0, abs=1e-12)
+    leg = solve_leg("left", pad, foot, LENGTHS)
+    assert leg.mount_angle == pytest.approx(-0.3, abs=1e-9)
+    assert leg.floor_point[0] < leg.upper_pose[0, 3]  # lower half reaches back to the floor
+
+
+def test_pad_lies_under_the_thigh_axis():
+    h = build_human(BUILTIN_SUBJECTS["C1"])
+    depth = h.geometry.thigh_posterior_depth
+    offset = pad_offset_on_thigh(depth)
+    pose = pad_pose_from_thigh(np.eye(4), offset)
+    axis_point = np.array([0.0, 0.0, offset[2]])  # on the femur line, level with the pad origin
+    assert np.allclose(apply(np.linalg.inv(pose), axis_point), [0.0, 0.0, depth])

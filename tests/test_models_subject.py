@@ -86,6 +86,12 @@ def test_lumped_forearm_matches_parallel_axis_by_hand():
     assert fa.inertia[0, 0] == pytest.approx(ixx, rel=2e-3)
 
 
+def test_parameters_are_read_only():
+    p = segment_parameters(BUILTIN_SUBJECTS["S2"])["r_shank"]
+    with pytest.raises(ValueError):
+        p.com[0] = 1.0
+
+
 def test_lengths_scale_with_height_and_masses_with_mass():
     a = segment_parameters(Subject("a", 70.0, 1.70, "male"))
     b = segment_parameters(Subject("b", 84.0, 1.87, "male"))

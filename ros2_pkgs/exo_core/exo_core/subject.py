@@ -30,7 +30,6 @@ import numpy as np
 from exo_core import config
 
 Sex = Literal["male", "female"]
-Side = Literal["r", "l"]
 
 AXIAL_SEGMENTS: tuple[str, ...] = ("pelvis", "trunk_mid", "trunk_upper", "head")
 LIMB_SEGMENTS: tuple[str, ...] = ("thigh", "shank", "foot", "upper_arm", "forearm")
@@ -186,8 +185,8 @@ def _principal_inertia(mass: float, length: float, row: dict, long_axis: int) ->
     return mass * np.diag(diag)
 
 
-def _segment_along_axis(name: str, source: str, origin_is_proximal: bool, axis: np.ndarray,
-                        mass: float, length: float, row: dict) -> SegmentParameters:
+def _segment_along_axis(name: str, origin_is_proximal: bool, axis: np.ndarray, mass: float, length: float,
+                        row: dict) -> SegmentParameters:
     c = row["com_pct"] * 1e-2
     com_dist = c * length if origin_is_proximal else (1.0 - c) * length
     return _frozen_segment(name, mass, length, axis, com_dist * axis, _principal_inertia(mass, length, row, 2))
@@ -195,9 +194,10 @@ def _segment_along_axis(name: str, source: str, origin_is_proximal: bool, axis: 
 
 def _frozen_segment(name: str, mass: float, length: float, axis: np.ndarray, com: np.ndarray,
                     inertia: np.ndarray) -> SegmentParameters:
-    for a in (axis, com, inertia):
-        a.setflags(write=False)
-    return SegmentParameters(name=name, mass=mass, length=length, axis=axis.copy(), com=com.copy(), inertia=inertia.copy())
+    frozen = [np.array(a, float) for a in (axis, com, inertia)]
+    for a in frozen:
+        a.setflags(write=False)  # the dataclass is frozen; so are its arrays
+    return SegmentParameters(name, float(mass), float(length), *frozen)
 
 
 def _lumped_forearm(name: str, subject: Subject, table: dict, lengths: dict, fractions: dict) -> SegmentParameters:
@@ -263,8 +263,7 @@ def segment_parameters(subject: Subject) -> dict[str, SegmentParameters]:
     base: dict[str, SegmentParameters] = {}
     for seg, (src, prox) in _DE_LEVA_SOURCE.items():
         row = table["segments"][src][subject.sex]
-        base[seg] = _segment_along_axis(seg, src, prox, axes[seg].copy(), fractions[src] * subject.mass,
-                                        lengths[src], row)
+        base[seg] = _segment_along_axis(seg, prox, axes[seg], fractions[src] * subject.mass, lengths[src], row)
     base["foot"] = _foot("foot", subject, table, lengths, fractions)
     base["forearm"] = _lumped_forearm("forearm", subject, table, lengths, fractions)
     out = {name: base[name] for name in AXIAL_SEGMENTS}

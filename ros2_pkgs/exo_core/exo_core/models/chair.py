@@ -224,6 +224,28 @@ def solve_leg(side: Side, pad_pose: np.ndarray, floor_point: np.ndarray, lengths
                     float(np.arctan2(xu_pad[2], xu_pad[0])), foot)
 
 
+def floor_point_for_mount(side: Side, pad_pose: np.ndarray, mount_angle: float, floor_z: float = 0.0,
+                          lengths: LegLengths = LegLengths(), behind: bool = True) -> np.ndarray:
+    """The floor point that a pad-rigid upper half at `mount_angle` (pad x-z plane) implies.
+
+    For a lab that models the upper half as fixed to the pad: the knee is then fixed by the pad
+    pose, and the lower half reaches the floor behind (default) or ahead of the knee.
+    """
+    n = pad_pose[:3, 1]
+    direction = pad_pose[:3, :3] @ np.array([np.cos(mount_angle), 0.0, np.sin(mount_angle)])
+    knee = apply(pad_pose, PAD_JOINT) + lengths.upper * direction
+    u = np.cross(n, [0.0, 0.0, 1.0])  # horizontal, forward, in the leg plane
+    if np.linalg.norm(u) < 1e-9:
+        raise ChairGeometryError(side, "pad y axis is vertical; the leg plane is horizontal")
+    u /= np.linalg.norm(u)
+    w = np.cross(u, n)  # in the leg plane, upward
+    beta = (floor_z - knee[2]) / w[2]
+    if abs(beta) > lengths.lower:
+        raise ChairGeometryError(side, f"knee {knee[2] - floor_z:.3f} m above the floor, beyond the lower half {lengths.lower} m")
+    alpha = np.sqrt(lengths.lower**2 - beta**2) * (-1.0 if behind else 1.0)
+    return knee + alpha * u + beta * w
+
+
 @dataclass(frozen=True)
 class ChairState:
     """Both legs; everything a simulator or an estimator reads off the chair at one instant."""
