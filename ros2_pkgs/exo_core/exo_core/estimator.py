@@ -160,6 +160,7 @@ class FrameEstimate:
     pads: dict[str, PadEstimate]
     support: Wrench  # total of both pads on the human, about the world origin
     feet: Wrench  # ground on both feet, about the world origin
+    ground: dict[str, Wrench]  # side -> ground on that foot, about the world origin
     support_pct: float
     joint_names: tuple[str, ...]
     joint_moments: np.ndarray  # (J,) N m, net internal moments in the contract's signs
@@ -298,8 +299,9 @@ class InterfaceEstimator:
                 tau_contact += column.C.matvec(f[problem.spans[column.kind]])
         pads = {s: self._pad(s, frame, blocks, problem, result) for s in SIDES}
         support = _sum_wrenches([p.wrench.shifted(origin) for p in pads.values()], origin)
-        feet = _sum_wrenches([_wrench(blocks.contacts[k], f[problem.spans[k]], origin)
-                              for k in ("sole_r", "sole_l") if k in blocks.contacts], origin)
+        ground = {s: _wrench(blocks.contacts[f"sole_{s[0]}"], f[problem.spans[f"sole_{s[0]}"]], origin)
+                  for s in SIDES if f"sole_{s[0]}" in blocks.contacts}
+        feet = _sum_wrenches(list(ground.values()), origin)
         net = tau - tau_contact
         physio = [problem.spans[k] for k in ("muscle", "torque_generator") if k in problem.spans]
         index = np.concatenate([np.arange(sl.start, sl.stop) for sl in physio])
@@ -309,6 +311,7 @@ class InterfaceEstimator:
             pads=pads,
             support=support,
             feet=feet,
+            ground=ground,
             support_pct=100.0 * (1.0 - feet.force[2] / self.weight),
             joint_names=self.human.joint_names,
             joint_moments=np.array([net[self.human.idx_v[n]] for n in self.human.joint_names]),
