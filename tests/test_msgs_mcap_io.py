@@ -20,6 +20,7 @@ from exo_nodes.cli import bag_cmds  # noqa: F401  (registers the bag commands)
 from exo_nodes.cli.app import app
 
 SAMPLES = sample_messages()
+STORE = get_typestore(Stores.ROS2_JAZZY)
 
 
 def _write_samples(path: Path) -> list[bytes]:
@@ -81,6 +82,7 @@ def test_channels_carry_ros2_profile_schemas_and_qos(tmp_path):
         schema = summary.schemas[channel.schema_id]
         assert (channel.message_encoding, schema.encoding) == ("cdr", "ros2msg")
         assert channel.metadata["offered_qos_profiles"] == topics.offered_qos_yaml(channel.topic)
+        assert channel.metadata["topic_type_hash"] == STORE.hash_rihs01(schema.name)
 
 
 def test_files_open_in_rosbags(tmp_path):

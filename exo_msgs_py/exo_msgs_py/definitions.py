@@ -9,6 +9,7 @@ sorted order, as rosbag2 keeps them in a `std::set`.
 from __future__ import annotations
 
 import importlib
+import json
 import os
 import re
 import sys
@@ -111,6 +112,20 @@ def msg_definition(type_name: str) -> str:
     parts: list[str] = []
     _append_closure(TypeName.parse(type_name), set(), parts)
     return "".join(parts)
+
+
+@lru_cache(maxsize=None)
+def type_hash(type_name: str) -> str | None:
+    """The type's RIHS01 hash, from the `.json` type description rosidl installs beside the
+    .msg (rosbag2 Jazzy stores it as channel metadata `topic_type_hash`); None without one."""
+    description = msg_file(type_name).with_suffix(".json")
+    if not description.is_file():
+        return None
+    full = TypeName.parse(type_name).full
+    for entry in json.loads(description.read_text()).get("type_hashes", []):
+        if entry.get("type_name") == full:
+            return entry.get("hash_string")
+    return None
 
 
 @lru_cache(maxsize=None)

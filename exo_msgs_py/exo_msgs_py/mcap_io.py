@@ -34,12 +34,13 @@ from rclpy.serialization import deserialize_message
 
 from exo_msgs_py import topics
 from exo_msgs_py.cdr import serialize
-from exo_msgs_py.definitions import UnknownMessageType, message_class, msg_definition
+from exo_msgs_py.definitions import UnknownMessageType, message_class, msg_definition, type_hash
 
 PROFILE = "ros2"
 SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
 QOS_METADATA_KEY = "offered_qos_profiles"
+TYPE_HASH_METADATA_KEY = "topic_type_hash"
 RECORDING_FORMAT = "exo-recording/1"
 LIBRARY = "exo_msgs_py/0.1 (mcap-python)"
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -75,6 +76,15 @@ def default_qos_yaml(topic: str) -> str:
         return topics.offered_qos_yaml(topic)
     except topics.UnknownTopic:
         return topics.offered_qos_yaml(topics.MARKERS)
+
+
+def _default_metadata(topic: str, type_name: str) -> dict[str, str]:
+    """Channel metadata as rosbag2 Jazzy writes it: offered QoS and the RIHS01 type hash."""
+    metadata = {QOS_METADATA_KEY: default_qos_yaml(topic)}
+    digest = type_hash(type_name)
+    if digest is not None:
+        metadata[TYPE_HASH_METADATA_KEY] = digest
+    return metadata
 
 
 @dataclass
@@ -137,7 +147,7 @@ class BagWriter:
             text = definition if definition is not None else msg_definition(type_name)
             schema_id = self._writer.register_schema(type_name, SCHEMA_ENCODING, text.encode())
             self._schemas[type_name] = schema_id
-        channel_metadata = metadata if metadata is not None else {QOS_METADATA_KEY: default_qos_yaml(topic)}
+        channel_metadata = metadata if metadata is not None else _default_metadata(topic, type_name)
         channel_id = self._writer.register_channel(topic, MESSAGE_ENCODING, schema_id, channel_metadata)
         opened = _OpenChannel(channel_id, type_name)
         self._channels[topic] = opened
