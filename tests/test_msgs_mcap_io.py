@@ -188,7 +188,9 @@ def test_kill_loses_only_the_last_second(tmp_path):
         cdr = serialize(convert.wrench_to_msg([0, 0, k], [0, 0, 0], 100 + k, "force_plate_feet"))
         writer.write_raw("/force_plate/feet", topics.WRENCH_STAMPED, cdr, 100 + k)
         before.append(cdr)
-    time.sleep(1.2)  # the flusher closes the chunk while no write arrives
+    size_before_pause = path.stat().st_size
+    time.sleep(1.2)  # the flusher thread closes the chunk while no write arrives
+    assert path.stat().st_size > size_before_pause
     for k in range(50):
         writer.write_raw("/force_plate/feet", topics.WRENCH_STAMPED, before[0], 1000 + k)
     # What a SIGKILL leaves: the bytes on disk now, no summary, no footer.
@@ -204,13 +206,17 @@ def test_kill_loses_only_the_last_second(tmp_path):
 
 def test_write_path_flushes_a_chunk_once_its_oldest_message_is_due(tmp_path):
     path = tmp_path / "busy.mcap"
-    with BagWriter(path, flush_interval_s=0.05) as writer:
+    with BagWriter(path, flush_interval_s=0.05, background_flush=False) as writer:
         writer.write_raw("/force_plate/feet", topics.WRENCH_STAMPED, b"\x00\x01\x00\x00", 1)
-        size_before = path.stat().st_size
-        time.sleep(0.1)
         writer.write_raw("/force_plate/feet", topics.WRENCH_STAMPED, b"\x00\x01\x00\x00", 2)
-        writer.flush()
-        assert path.stat().st_size > size_before
+        size_while_fresh = path.stat().st_size
+        time.sleep(0.1)
+        writer.write_raw("/force_plate/feet", topics.WRENCH_STAMPED, b"\x00\x01\x00\x00", 3)
+        size_after_due_write = path.stat().st_size
+    assert size_after_due_write > size_while_fresh
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[:size_after_due_write])
+    assert [m.log_time_ns for m in BagReader(cut, require_info=False).messages()] == [1, 2, 3]
 
 
 def _plain_mcap(path: Path, profile: str = "ros2", schema_encoding: str = "ros2msg", message_encoding: str = "cdr", info: str | None = INFO_YAML):

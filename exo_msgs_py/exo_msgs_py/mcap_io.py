@@ -104,7 +104,10 @@ class BagWriter:
         flush_interval_s: float = 0.5,
         chunk_size: int = 1024 * 1024,
         compression: CompressionType = CompressionType.ZSTD,
+        background_flush: bool = True,
     ) -> None:
+        """`background_flush=False` leaves flushing to the writes alone (a caller that writes
+        steadily, or a test of that path); the timer thread is what covers an idle stream."""
         if not 0.0 < flush_interval_s <= 1.0:
             raise ValueError(f"flush_interval_s must be in (0, 1] s, got {flush_interval_s}")
         self.path = Path(path)
@@ -120,7 +123,8 @@ class BagWriter:
         self._closed = False
         self._stop = threading.Event()
         self._flusher = threading.Thread(target=self._flush_loop, name=f"BagWriter flush {self.path.name}", daemon=True)
-        self._flusher.start()
+        if background_flush:
+            self._flusher.start()
 
     # channels
     def add_channel(
