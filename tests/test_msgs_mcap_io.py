@@ -9,6 +9,8 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as RosbagsWriter
 from rosbags.typesys import Stores, get_typestore
 from typer.testing import CliRunner
 
@@ -273,3 +275,25 @@ def test_cli_info_and_repair(tmp_path):
     not_a_bag.write_text("hello")
     bad = runner.invoke(app, ["bag", "info", str(not_a_bag)])
     assert bad.exit_code == 2
+
+
+def test_reads_a_recording_written_by_rosbags(tmp_path):
+    string_type, wrench_type = "std_msgs/msg/String", "geometry_msgs/msg/WrenchStamped"
+    wrench = STORE.types[wrench_type](
+        header=STORE.types["std_msgs/msg/Header"](
+            stamp=STORE.types["builtin_interfaces/msg/Time"](sec=2, nanosec=5), frame_id="force_plate_feet"),
+        wrench=STORE.types["geometry_msgs/msg/Wrench"](
+            force=STORE.types["geometry_msgs/msg/Vector3"](x=1.0, y=2.0, z=3.0),
+            torque=STORE.types["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)),
+    )
+    with RosbagsWriter(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        info = writer.add_connection(topics.INFO, string_type, typestore=STORE)
+        plate = writer.add_connection("/force_plate/feet", wrench_type, typestore=STORE)
+        writer.write(info, 1, STORE.serialize_cdr(STORE.types[string_type](data=INFO_YAML), string_type))
+        writer.write(plate, 2_000_000_005, STORE.serialize_cdr(wrench, wrench_type))
+    (path,) = (tmp_path / "bag").glob("*.mcap")
+    reader = BagReader(path)
+    assert reader.info["scenario"] == "chairless_chair"
+    (message,) = reader.messages(["/force_plate/feet"])
+    force, _ = convert.wrench_from_msg(message.decode())
+    assert force.tolist() == [1.0, 2.0, 3.0] and message.log_time_ns == 2_000_000_005
