@@ -221,7 +221,8 @@ def test_write_path_flushes_a_chunk_once_its_oldest_message_is_due(tmp_path):
     assert [m.log_time_ns for m in BagReader(cut, require_info=False).messages()] == [1, 2, 3]
 
 
-def _plain_mcap(path: Path, profile: str = "ros2", schema_encoding: str = "ros2msg", message_encoding: str = "cdr", info: str | None = INFO_YAML):
+def _plain_mcap(path: Path, profile="ros2", schema_encoding="ros2msg", message_encoding="cdr", info=INFO_YAML):
+    """A one-channel MCAP written with plain mcap, to break one rule at a time."""
     writer = Writer(str(path))
     writer.start(profile=profile)
     schema = writer.register_schema("std_msgs/msg/String", schema_encoding, b"string data\n")

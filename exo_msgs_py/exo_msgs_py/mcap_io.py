@@ -140,7 +140,9 @@ class BagWriter:
         with self._lock:
             self._add_channel_locked(topic, type_name, definition, metadata)
 
-    def _add_channel_locked(self, topic: str, type_name: str, definition: str | None, metadata: dict[str, str] | None) -> _OpenChannel:
+    def _add_channel_locked(
+        self, topic: str, type_name: str, definition: str | None, metadata: dict[str, str] | None
+    ) -> _OpenChannel:
         if topic in self._channels:
             existing = self._channels[topic]
             if existing.type_name != type_name:
@@ -353,7 +355,8 @@ class BagReader:
 
     def _check_channel(self, channel: Channel, schema: Schema | None) -> None:
         if channel.message_encoding != MESSAGE_ENCODING:
-            raise self._invalid(f"channel {channel.topic}: message encoding {channel.message_encoding!r}, expected {MESSAGE_ENCODING!r}")
+            raise self._invalid(
+                f"channel {channel.topic}: message encoding {channel.message_encoding!r}, expected {MESSAGE_ENCODING!r}")
         if schema is None or schema.encoding != SCHEMA_ENCODING:
             found = schema.encoding if schema is not None else "none"
             raise self._invalid(f"channel {channel.topic}: schema encoding {found!r}, expected {SCHEMA_ENCODING!r}")
@@ -415,7 +418,9 @@ class BagReader:
             elif isinstance(record, Channel):
                 self._register(record, schemas, channels, wanted)
 
-    def _register(self, record: Channel, schemas: dict[int, Schema], channels: dict[int, ChannelInfo], wanted: set[str] | None) -> None:
+    def _register(
+        self, record: Channel, schemas: dict[int, Schema], channels: dict[int, ChannelInfo], wanted: set[str] | None
+    ) -> None:
         schema = schemas.get(record.schema_id)
         self._check_channel(record, schema)
         if wanted is None or record.topic in wanted:

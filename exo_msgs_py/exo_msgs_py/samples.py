@@ -35,21 +35,21 @@ class Sample:
 def sample_messages(stamp_ns: int = 1_700_000_000_123_456_789, seed: int = 0) -> list[Sample]:
     """A message on every contract topic family (inputs, outputs, infrastructure)."""
     rng = np.random.default_rng(seed)
-    labels = list(PROTOCOL_LABELS[:40])
     flow = UInt64MultiArray(data=[3, 2**63 + 5])
     flow.layout.dim = [MultiArrayDimension(label="received", size=2, stride=2)]
-    return [
-        Sample(topics.INFO, convert.string_to_msg(INFO_YAML), stamp_ns),
-        Sample(topics.MAT_RIGHT, convert.image_to_msg(rng.uniform(0, 2e4, (40, 20)), stamp_ns, mat_frame("right")), stamp_ns),
-        Sample(topics.MARKERS, convert.markers_to_msg(labels, rng.normal(size=(40, 3)), stamp_ns), stamp_ns),
-        Sample(topics.force_plate_topic("feet"), convert.wrench_to_msg(rng.normal(size=3), rng.normal(size=3), stamp_ns, force_plate_frame("feet")), stamp_ns),
-        Sample(topics.EXO_JOINTS, convert.joint_state_to_msg(["exo_knee_r", "exo_knee_l"], [0.3, 0.4], [0.01, -0.02], stamp_ns=stamp_ns), stamp_ns),
-        Sample(topics.cop_topic("left"), convert.point_to_msg([0.1, 0.05, 0.0], stamp_ns, mat_frame("left")), stamp_ns),
-        Sample(
-            topics.DIAGNOSTICS,
-            convert.diagnostics_to_msg([convert.node_status("interface_estimator", {"solver": "proxsuite", "solve_time_s": 0.0012}, level=1, message="slow")], stamp_ns),
-            stamp_ns,
-        ),
-        Sample(topics.CLOCK, Clock(clock=convert.ns_to_stamp(stamp_ns)), stamp_ns),
-        Sample(topics.FLOW, flow, stamp_ns),
-    ]
+    estimator = convert.node_status(
+        "interface_estimator", {"solver": "proxsuite", "solve_time_s": 0.0012}, level=1, message="slow")
+    by_topic = {
+        topics.INFO: convert.string_to_msg(INFO_YAML),
+        topics.MAT_RIGHT: convert.image_to_msg(rng.uniform(0, 2e4, (40, 20)), stamp_ns, mat_frame("right")),
+        topics.MARKERS: convert.markers_to_msg(list(PROTOCOL_LABELS[:40]), rng.normal(size=(40, 3)), stamp_ns),
+        topics.force_plate_topic("feet"): convert.wrench_to_msg(
+            rng.normal(size=3), rng.normal(size=3), stamp_ns, force_plate_frame("feet")),
+        topics.EXO_JOINTS: convert.joint_state_to_msg(
+            ["exo_knee_r", "exo_knee_l"], [0.3, 0.4], [0.01, -0.02], stamp_ns=stamp_ns),
+        topics.cop_topic("left"): convert.point_to_msg([0.1, 0.05, 0.0], stamp_ns, mat_frame("left")),
+        topics.DIAGNOSTICS: convert.diagnostics_to_msg([estimator], stamp_ns),
+        topics.CLOCK: Clock(clock=convert.ns_to_stamp(stamp_ns)),
+        topics.FLOW: flow,
+    }
+    return [Sample(topic, msg, stamp_ns) for topic, msg in by_topic.items()]
