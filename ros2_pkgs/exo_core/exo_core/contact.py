@@ -17,17 +17,15 @@ actuator wrenches [u; (p - o) x u] about the frame origin o, the fast form for t
 """
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Mapping
 
 import numpy as np
-import yaml
 
+from exo_core import config
 from exo_core.devices.seat_pad import CELL_AREA_M2, MAT_COLS, MAT_ROWS, Side, pad_grid, strength_gradient
 from exo_core.qp.factored import FactoredMatrix, MatrixBlock
 from exo_core.recruitment import ColumnBlock
 
-CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"
 ACTUATORS_PER_POINT = 5
 EDGE_NAMES = ("n", "+along", "-along", "+across", "-across")
 GRAVITY = 9.81
@@ -73,9 +71,9 @@ def contact_config_from_mapping(data: Mapping) -> ContactConfig:
     )
 
 
-def load_contact_config(path: Path | None = None) -> ContactConfig:
-    with open(path or CONFIG_DIR / "contact.yaml") as fh:
-        return contact_config_from_mapping(yaml.safe_load(fh))
+def load_contact_config() -> ContactConfig:
+    """From config/contact.yaml (exo_core.config finds and parses it)."""
+    return contact_config_from_mapping(config.load("contact", required=("seat", "feet")))
 
 
 @dataclass(frozen=True)

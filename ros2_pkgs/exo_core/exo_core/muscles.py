@@ -6,16 +6,14 @@ are internal, they cancel in the pelvis' equations. Numbers and sources: config/
 """
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Mapping
 
 import numpy as np
-import yaml
 
+from exo_core import config
 from exo_core.qp.factored import FactoredMatrix, MatrixBlock
 from exo_core.recruitment import ColumnBlock
 
-CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"
 
 
 class MuscleConfigError(ValueError):
@@ -70,9 +68,9 @@ def muscles_from_mapping(data: Mapping) -> tuple[Muscle, ...]:
     return tuple(out)
 
 
-def load_muscles(path: Path | None = None) -> tuple[Muscle, ...]:
-    with open(path or CONFIG_DIR / "muscles.yaml") as fh:
-        return muscles_from_mapping(yaml.safe_load(fh))
+def load_muscles() -> tuple[Muscle, ...]:
+    """From config/muscles.yaml (exo_core.config finds and parses it)."""
+    return muscles_from_mapping(config.load("muscles", required=("muscles",)))
 
 
 def moment_arm_matrix(

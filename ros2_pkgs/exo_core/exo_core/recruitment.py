@@ -14,12 +14,11 @@ equality residual.
 
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Literal, Mapping, Sequence
 
 import numpy as np
-import yaml
 
+from exo_core import config
 from exo_core.qp.diagonal_qp import DiagonalQP, QPSolution
 from exo_core.qp.dual_newton import DualNewtonOptions, solve_dual_newton
 from exo_core.qp.factored import FactoredMatrix, MatrixBlock, concatenate
@@ -29,7 +28,6 @@ from exo_core.qp.sqp import PolynomialCriterion, SQPOptions, solve_polynomial_sq
 Criterion = Literal["quadratic", "cubic"]
 Backend = Literal["fast", "proxsuite", "clarabel", "osqp"]
 CRITERION_POWER: dict[str, float] = {"quadratic": 2.0, "cubic": 3.0}
-CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"
 
 
 class ProblemBuildError(ValueError):
@@ -143,9 +141,9 @@ def settings_from_mapping(data: Mapping) -> SolverSettings:
     )
 
 
-def load_settings(path: Path | None = None) -> SolverSettings:
-    with open(path or CONFIG_DIR / "recruitment.yaml") as fh:
-        return settings_from_mapping(yaml.safe_load(fh))
+def load_settings() -> SolverSettings:
+    """From config/recruitment.yaml (exo_core.config finds and parses it)."""
+    return settings_from_mapping(config.load("recruitment", required=("residuals",)))
 
 
 @dataclass(frozen=True)

@@ -87,11 +87,11 @@ def solve_dual_newton(
             return QPSolution(x, lam, "optimal", it, r_max)
         delta = _newton_direction(curvature.matrix(z), r, options.ridge_rel)
         t = qp.C.rmatvec(delta)
-        step = _line_search(qp, inv_h, s, lam, theta, delta, t, float(r @ delta), r_max, options)
-        # Only an infeasible d makes the dual unbounded: look for a certificate when the step
-        # struggled, and now and then while the iterations go on.
-        if (step is None or step[0] < 1.0 or it % 8 == 7) and proves_infeasible(qp, delta, t):
+        # Only an infeasible d makes the dual unbounded, and then the Newton direction soon
+        # becomes a certificate; checking it costs three n-vector operations.
+        if proves_infeasible(qp, delta, t):
             return _infeasible(qp, lam, it + 1)
+        step = _line_search(qp, inv_h, s, lam, theta, delta, t, float(r @ delta), r_max, options)
         if step is None:
             break
         alpha, x, z, theta = step

@@ -16,6 +16,7 @@ import qpsolvers
 import scipy.sparse as sp
 
 from exo_core.qp.diagonal_qp import DiagonalQP, QPSolution
+from exo_core.qp.infeasible import closest_reachable
 
 
 @dataclass(frozen=True)
@@ -34,13 +35,23 @@ TOLERANCES = ReferenceTolerances()
 
 def _finish(qp: DiagonalQP, x: np.ndarray | None, lam: np.ndarray | None, iterations: int) -> QPSolution:
     if x is None or not np.all(np.isfinite(x)):
-        return QPSolution(np.zeros(qp.n), np.zeros(qp.m), "solver_failed", iterations, float("inf"))
+        return _failed(qp, iterations)
     residual = float(np.max(np.abs(qp.C.matvec(x) - qp.d), initial=0.0))
     lam = np.zeros(qp.m) if lam is None else lam
     return QPSolution(x, lam, "optimal", iterations, residual)
 
 
-def solve_qpsolvers(qp: DiagonalQP, solver: str) -> QPSolution:
+def _failed(qp: DiagonalQP, iterations: int) -> QPSolution:
+    """No solution: "infeasible" with the closest reachable point if d is out of reach, else
+    "solver_failed"."""
+    x = closest_reachable(qp)
+    residual = float(np.max(np.abs(qp.C.matvec(x) - qp.d), initial=0.0))
+    reachable = residual <= 1e-7 * (1.0 + float(np.max(np.abs(qp.d), initial=0.0)))
+    return QPSolution(x, np.zeros(qp.m), "solver_failed" if reachable else "infeasible", iterations, residual)
+
+
+def solve_qpsolvers(qp: DiagonalQP, solver: str, settings: dict | None = None) -> QPSolution:
+    """qpsolvers back-end `solver`; `settings` replaces the tight default tolerances."""
     problem = qpsolvers.Problem(
         P=sp.diags(qp.h, format="csc"),
         q=qp.g,
@@ -49,7 +60,7 @@ def solve_qpsolvers(qp: DiagonalQP, solver: str) -> QPSolution:
         lb=qp.lower,
         ub=qp.upper,
     )
-    settings = getattr(TOLERANCES, solver, {})
+    settings = getattr(TOLERANCES, solver, {}) if settings is None else settings
     solution = qpsolvers.solve_problem(problem, solver=solver, **settings)
     if not solution.found:
         return _finish(qp, None, None, 0)

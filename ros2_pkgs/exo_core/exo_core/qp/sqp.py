@@ -49,7 +49,8 @@ class PolynomialCriterion:
 
 @dataclass(frozen=True)
 class SQPOptions:
-    tol: float = 1e-10  # stop when max |xq - x| / N <= tol
+    tol: float = 1e-9  # stop when max |xq - x| / N <= tol ...
+    decrease_tol: float = 1e-13  # ... or the step's predicted decrease <= this * criterion
     max_iterations: int = 60
     floor_activation: float = 1e-4  # curvature floor: phi'' at this activation
 
@@ -116,7 +117,11 @@ def solve_polynomial_sqp(
             return SQPSolution(x, lam, sol.status, k, total, sol.equality_residual)
         step = sol.x - x
         lam = sol.multipliers
-        if float(np.max(np.abs(step) / crit.strength, initial=0.0)) <= options.tol:
+        # The QP is solved to ~1e-10 of |d|, so steps stall at that noise level: stop as well
+        # when the step can no longer lower the criterion measurably.
+        small = float(np.max(np.abs(step) / crit.strength, initial=0.0)) <= options.tol
+        flat = -float(crit.gradient(x) @ step) <= options.decrease_tol * max(crit.value(x), 1e-300)
+        if small or flat:
             return SQPSolution(sol.x, lam, "optimal", k, total, sol.equality_residual)
         x = x + _exact_line_search(crit, x, step) * step
     residual = float(np.max(np.abs(C.matvec(x) - d), initial=0.0))

@@ -150,3 +150,18 @@ def synthetic_chair_frames(n_frames: int, seed: int = 0, rate_hz: float = 60.0) 
         scale = 1.0 + 0.03 * np.sin(1.7 * phase)
         frames.append(chair_frame(body, q, {"r": seat_pressure(rng, scale), "l": seat_pressure(rng, scale)}, contact))
     return frames
+
+
+def sparse_chair_frame(cells_per_pad: int, seed: int = 0, sway: float = 0.0) -> RecruitmentProblem:
+    """One seated frame with only `cells_per_pad` loaded cells per pad (drawn inside the
+    footprint): the realistic structure at a size every reference solver handles quickly."""
+    rng = np.random.default_rng(seed)
+    body = build_body()
+    pressures = {}
+    for s in SIDES:
+        full = seat_pressure(rng, 1.0).reshape(-1)
+        keep = rng.choice(np.flatnonzero(full > 0), size=cells_per_pad, replace=False)
+        sparse = np.zeros_like(full)
+        sparse[keep] = full[keep]
+        pressures[s] = sparse.reshape(MAT_ROWS, MAT_COLS)
+    return chair_frame(body, seated_configuration(body, sway), pressures, load_contact_config())

@@ -1,0 +1,145 @@
+"""`exo bench qp`: the recruitment solver's speed and accuracy on a sequence of frames.
+
+The hot path runs every frame in order, warm-started from the previous frame as the live
+estimator does (plus a cold pass for comparison); the references run on a subset of frames in
+the same process: Clarabel (accuracy reference: objective and forces), OSQP, and ProxSuite on
+the full problem (its most favourable dense formulation: diagonal Hessian, native box
+constraints; and the sparse back-end). Frames come from `bench_frames`, the one function to
+switch to the demo recording once it exists.
+"""
+
+import time
+from dataclasses import asdict, dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from exo_core.qp.diagonal_qp import DiagonalQP, QPSolution
+from exo_core.qp.reference import solve_proxsuite_dense, solve_proxsuite_sparse, solve_qpsolvers
+from exo_core.qp.synthetic_chair import synthetic_chair_frames
+from exo_core.recruitment import RecruitmentProblem, quadratic_qp, solve
+
+
+OSQP_SPEED_SETTINGS = {"eps_abs": 1e-5, "eps_rel": 1e-5, "polishing": True, "max_iter": 100000}
+
+
+def bench_frames(n_frames: int) -> list[RecruitmentProblem]:
+    """Frames of the benchmark: synthetic chair frames until the demo recording exists."""
+    return synthetic_chair_frames(n_frames)
+
+
+@dataclass(frozen=True)
+class ReferenceRun:
+    name: str
+    median_ms: float
+    frames: int
+    max_rel_objective_error: float  # vs Clarabel, on the same frames
+    status: str  # worst status seen
+
+
+@dataclass(frozen=True)
+class QPBenchReport:
+    frames: int
+    n_variables: int  # of the first frame
+    n_rows: int
+    median_ms: float  # fast back-end, warm-started frame to frame, quadratic criterion
+    p99_ms: float
+    max_ms: float
+    cold_median_ms: float  # same frames, no warm start
+    median_iterations: float
+    max_rel_objective_error: float  # fast vs Clarabel on the reference frames
+    max_force_error_per_strength: float  # max |f - f_clarabel| / N
+    cubic_median_ms: float  # polynomial criterion p = 3 by SQP, warm-started
+    clarabel_ms: float
+    osqp_ms: float
+    naive_proxsuite_ms: float | None  # the faster ProxSuite formulation; None if not run
+    references: tuple[ReferenceRun, ...]
+
+    def to_dict(self) -> dict:
+        """Plain JSON-ready mapping; a non-finite figure (a failed reference) becomes None."""
+        return _finite_or_none(asdict(self))
+
+
+def _finite_or_none(value):
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+def _timed(run: Callable[[], object]) -> tuple[object, float]:
+    start = time.perf_counter()
+    out = run()
+    return out, 1e3 * (time.perf_counter() - start)
+
+
+def _rel(value: float, reference: float) -> float:
+    return abs(value - reference) / max(abs(reference), 1e-300)
+
+
+def _reference(name: str, solver: Callable[[DiagonalQP], QPSolution], qps: Sequence[DiagonalQP],
+               clarabel_objectives: Sequence[float]) -> ReferenceRun:
+    times, errors, statuses = [], [], []
+    for qp, ref in zip(qps, clarabel_objectives):
+        sol, ms = _timed(lambda: solver(qp))
+        times.append(ms)
+        statuses.append(sol.status)
+        errors.append(_rel(qp.objective(sol.x), ref) if sol.status == "optimal" else float("inf"))
+    worst = next((s for s in statuses if s != "optimal"), "optimal")
+    return ReferenceRun(name, float(np.median(times)), len(qps), float(max(errors)), worst)
+
+
+def bench_qp(frames: Sequence[RecruitmentProblem], reference_frames: int = 5, proxsuite_frames: int = 1,
+             osqp_settings: dict | None = None) -> QPBenchReport:
+    """Time the fast path on every frame; check it against Clarabel on `reference_frames`
+    frames spread over the sequence; time OSQP there and ProxSuite on the first
+    `proxsuite_frames` of them (seconds each on a full frame)."""
+    warm, prev = [], None
+    for problem in frames:
+        prev = solve(problem, "quadratic", "fast", warm_start=prev)
+        warm.append(prev)
+    cold = [solve(p, "quadratic", "fast") for p in frames]
+    cubic, prev = [], None
+    for problem in frames:
+        prev = solve(problem, "cubic", "fast", warm_start=prev)
+        cubic.append(prev)
+    picks = np.unique(np.linspace(0, len(frames) - 1, min(reference_frames, len(frames))).astype(int))
+    qps = [quadratic_qp(frames[i]) for i in picks]
+    clarabel = [_timed(lambda: solve_qpsolvers(qp, "clarabel")) for qp in qps]
+    ref_obj = [qp.objective(sol.x) for qp, (sol, _) in zip(qps, clarabel)]
+    obj_err = max(_rel(warm[i].objective, r) for i, r in zip(picks, ref_obj))
+    force_err = max(float(np.max(np.abs(warm[i].forces - sol.x) / frames[i].strength))
+                    for i, (sol, _) in zip(picks, clarabel))
+    # OSQP at its default tolerances with polishing: how it would be used for speed.
+    osqp_solver = lambda qp: solve_qpsolvers(qp, "osqp", osqp_settings or OSQP_SPEED_SETTINGS)
+    references = (
+        ReferenceRun("clarabel", float(np.median([ms for _, ms in clarabel])), len(qps), 0.0,
+                     next((s.status for s, _ in clarabel if s.status != "optimal"), "optimal")),
+        _reference("osqp", osqp_solver, qps, ref_obj),
+    )
+    if proxsuite_frames > 0:
+        references += (
+            _reference("proxsuite_dense_box", solve_proxsuite_dense, qps[:proxsuite_frames], ref_obj),
+            _reference("proxsuite_sparse", solve_proxsuite_sparse, qps[:proxsuite_frames], ref_obj),
+        )
+    warm_ms = np.array([1e3 * r.solve_time_s for r in warm])
+    return QPBenchReport(
+        frames=len(frames),
+        n_variables=frames[0].shape[1],
+        n_rows=frames[0].shape[0],
+        median_ms=float(np.median(warm_ms)),
+        p99_ms=float(np.percentile(warm_ms, 99)),
+        max_ms=float(warm_ms.max()),
+        cold_median_ms=float(np.median([1e3 * r.solve_time_s for r in cold])),
+        median_iterations=float(np.median([r.iterations for r in warm])),
+        max_rel_objective_error=float(obj_err),
+        max_force_error_per_strength=force_err,
+        cubic_median_ms=float(np.median([1e3 * r.solve_time_s for r in cubic])),
+        clarabel_ms=references[0].median_ms,
+        osqp_ms=references[1].median_ms,
+        naive_proxsuite_ms=min((r.median_ms for r in references[2:]), default=None),
+        references=references,
+    )
