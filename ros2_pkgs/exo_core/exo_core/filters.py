@@ -1,18 +1,20 @@
-"""Low-pass filtering and differentiation of fitted joint trajectories.
+"""Low-pass filtering and differentiation of fitted trajectories.
 
-Two filters, one design (second-order Butterworth low-pass):
+One design, the seed's: a second-order Butterworth low-pass.
 
-- offline: the seed's filter (seed 001 section 2.1: "bidirectional second-order Butterworth
-  filter with a cut-off frequency of 5 Hz"), run forward and backward with
-  `scipy.signal.sosfiltfilt`, so zero phase lag. As in the seed the 5 Hz is the design cut-off
-  of each pass; run twice, the -3 dB point of the pair falls to ~0.8 of it (not corrected,
-  because the seed does not say it was).
-- live: the same second-order Butterworth run causally (`sosfilt` with kept state), then
-  backward differences of the filtered signal for velocity and acceleration. Causal means a
-  lag: the group delay of a 2nd-order Butterworth at low frequency is sqrt(2)/(2 pi fc), 37 ms at
-  the default 6 Hz live cut-off. The live filter assumes the nominal sample rate; a gap in the
-  stamps longer than `max_gap_s` restarts it from the new sample, so a pause does not create
-  a spike of velocity.
+- offline: seed 001 section 2.1, "bidirectional second-order Butterworth filter with a cut-off
+  frequency of 5 Hz", run forward and backward with `scipy.signal.sosfiltfilt`: zero lag. As
+  in the seed the 5 Hz is the design cut-off of each pass (the pair's -3 dB point falls to
+  ~0.8 of it; not corrected, because the seed does not say it was).
+- live: the same filter run causally (`sosfilt` with kept state). Causal means lag: the group
+  delay of a 2nd-order Butterworth at low frequency is sqrt(2)/(2 pi fc), 37 ms at the default
+  6 Hz live cut-off. A gap in the stamps longer than `max_gap_s` (or a stamp going back)
+  restarts it at rest on the new sample, so a pause does not become a velocity spike.
+
+Configurations live on a Lie group (the free-flyer base), so velocities are taken as
+`pin.difference(q_prev, q) / dt` (exact body velocity between two samples) and it is that
+velocity which is filtered; the acceleration is the finite difference of the filtered velocity.
+For plain joint angles this equals filtering the angle and differencing (the filter is linear).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 from scipy import signal
 
 
@@ -50,9 +53,8 @@ class FilterSettings:
 
 @dataclass(frozen=True)
 class Derivatives:
-    """Filtered position, velocity and acceleration; arrays shaped like the input."""
+    """Velocity and acceleration, (T, nv) offline or (nv,) live."""
 
-    position: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
 
@@ -66,61 +68,77 @@ def zero_lag_lowpass(x: np.ndarray, settings: FilterSettings = FilterSettings())
     x = np.asarray(x, dtype=float)
     if not np.all(np.isfinite(x)):
         raise FilterError("zero_lag_lowpass", "input holds NaN or inf; fill gaps first")
+    if x.shape[0] < 2:
+        raise FilterError("zero_lag_lowpass", f"needs at least 2 samples, got {x.shape[0]}")
     sos = butterworth_sos(settings.offline_cutoff_hz, settings.sample_rate_hz, settings.order)
-    # sosfiltfilt pads by reflecting; it needs more samples than its pad length.
+    # sosfiltfilt pads by reflection; the pad must be shorter than the signal.
     padlen = min(3 * (2 * len(sos) + 1), x.shape[0] - 1)
     return signal.sosfiltfilt(sos, x, axis=0, padlen=padlen)
 
 
+def tangent_velocities(model: pin.Model, time_s: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(T, nv) central-difference velocities of a configuration trajectory (T, nq)."""
+    time_s = np.asarray(time_s, dtype=float)
+    forward = np.array([pin.difference(model, q[k], q[k + 1]) for k in range(len(q) - 1)])
+    dt = np.diff(time_s)[:, None]
+    step = forward / dt  # velocity over each interval, assigned to its midpoint
+    v = np.empty((len(q), model.nv))
+    v[0], v[-1] = step[0], step[-1]
+    v[1:-1] = 0.5 * (step[:-1] + step[1:])
+    return v
+
+
 def offline_derivatives(
-    x: np.ndarray, time_s: np.ndarray, settings: FilterSettings = FilterSettings()
+    model: pin.Model, time_s: np.ndarray, q: np.ndarray, settings: FilterSettings = FilterSettings()
 ) -> Derivatives:
-    """Zero-lag filtered trajectory and its central-difference velocity and acceleration."""
-    position = zero_lag_lowpass(x, settings)
-    velocity = np.gradient(position, time_s, axis=0)
-    acceleration = np.gradient(velocity, time_s, axis=0)
-    return Derivatives(position, velocity, acceleration)
+    """Zero-lag filtered velocities and their central-difference accelerations."""
+    velocity = zero_lag_lowpass(tangent_velocities(model, time_s, q), settings)
+    return Derivatives(velocity, np.gradient(velocity, np.asarray(time_s, dtype=float), axis=0))
 
 
-class CausalDifferentiator:
-    """Live filter: causal Butterworth per channel, then backward differences.
+class CausalLowpass:
+    """The live Butterworth over n channels, one sample at a time; `restart` sets it at rest."""
 
-    `update(t, x)` takes one sample (all channels) and returns the filtered position and the
-    velocity and acceleration at that sample. The first samples after a (re)start give zero
-    velocity/acceleration rather than a guess.
-    """
-
-    def __init__(self, n_channels: int, settings: FilterSettings = FilterSettings()) -> None:
-        self._settings = settings
-        self._sos = butterworth_sos(settings.live_cutoff_hz, settings.sample_rate_hz, settings.order)
-        self._zi_unit = signal.sosfilt_zi(self._sos)  # steady state for a unit step
+    def __init__(self, n_channels: int, cutoff_hz: float, settings: FilterSettings = FilterSettings()) -> None:
+        self._sos = butterworth_sos(cutoff_hz, settings.sample_rate_hz, settings.order)
+        self._zi_unit = signal.sosfilt_zi(self._sos)  # state of a filter at rest at 1
         self._n = n_channels
-        self._dt = 1.0 / settings.sample_rate_hz
-        self.reset()
-
-    def reset(self) -> None:
         self._zi: np.ndarray | None = None
-        self._last_t: float | None = None
-        self._last_pos: np.ndarray | None = None
-        self._last_vel: np.ndarray | None = None
 
-    def update(self, t_s: float, x: np.ndarray) -> Derivatives:
+    def restart(self, x: np.ndarray) -> None:
+        self._zi = self._zi_unit[:, :, None] * np.asarray(x, dtype=float)[None, None, :]
+
+    def update(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         if x.shape != (self._n,):
-            raise FilterError("CausalDifferentiator.update", f"expected {self._n} channels, got {x.shape}")
-        gap = None if self._last_t is None else t_s - self._last_t
-        if gap is None or gap > self._settings.max_gap_s or gap < 0.0:
-            self._start(x)
-        position, self._zi = signal.sosfilt(self._sos, x[None, :], axis=0, zi=self._zi)
-        position = position[0]
-        velocity = np.zeros(self._n) if self._last_pos is None else (position - self._last_pos) / self._dt
-        acceleration = np.zeros(self._n) if self._last_vel is None else (velocity - self._last_vel) / self._dt
-        self._last_t, self._last_vel = t_s, (None if self._last_pos is None else velocity)
-        self._last_pos = position
-        return Derivatives(position, velocity, acceleration)
+            raise FilterError("CausalLowpass.update", f"expected {self._n} channels, got {x.shape}")
+        if self._zi is None:
+            self.restart(x)
+        y, self._zi = signal.sosfilt(self._sos, x[None, :], axis=0, zi=self._zi)
+        return y[0]
 
-    def _start(self, x: np.ndarray) -> None:
-        # Start at rest on the first sample, so the filter does not ring up from zero.
-        self._zi = self._zi_unit[:, :, None] * x[None, None, :]
-        self._last_pos = None
-        self._last_vel = None
+
+class LiveDerivatives:
+    """Causal velocity and acceleration of a configuration stream (see module doc).
+
+    The first sample after a (re)start gives zero velocity and acceleration, not a guess.
+    """
+
+    def __init__(self, model: pin.Model, settings: FilterSettings = FilterSettings()) -> None:
+        self._model = model
+        self._settings = settings
+        self._lowpass = CausalLowpass(model.nv, settings.live_cutoff_hz, settings)
+        self._last: tuple[float, np.ndarray, np.ndarray] | None = None  # t, q, filtered v
+
+    def update(self, t_s: float, q: np.ndarray) -> Derivatives:
+        zero = np.zeros(self._model.nv)
+        last = self._last
+        if last is None or not 0.0 < t_s - last[0] <= self._settings.max_gap_s:
+            self._lowpass.restart(zero)
+            self._last = (t_s, np.array(q, dtype=float), zero)
+            return Derivatives(zero, zero.copy())
+        dt = t_s - last[0]
+        velocity = self._lowpass.update(pin.difference(self._model, last[1], q) / dt)
+        acceleration = (velocity - last[2]) / dt
+        self._last = (t_s, np.array(q, dtype=float), velocity)
+        return Derivatives(velocity, acceleration)

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 import pinocchio as pin
@@ -49,7 +49,7 @@ class FittingError(ValueError):
 
 @dataclass(frozen=True)
 class SolverSettings:
-    max_iterations: int = 3  # per frame with a warm start
+    max_iterations: int = 2  # per frame with a warm start
     cold_max_iterations: int = 60  # from neutral, or after tracking was lost
     lambda_initial: float = 1e-4  # LM damping, relative to diag(J^T J)
     lambda_up: float = 10.0
@@ -155,9 +155,9 @@ class _Evaluation:
     q: np.ndarray
     cost: float
     res_p: np.ndarray  # (3N,) weighted position residuals
-    res_o: np.ndarray  # (3C,) weighted orientation residuals (empty if no term is used)
+    cluster_rot: np.ndarray | None  # (C, 3, 3) model cluster orientations R_V (None: no term used)
+    angles: np.ndarray  # (C,) |log3(R_V^T R_C)| (meaningless where the term is not used)
     virtual: np.ndarray  # (N, 3)
-    orientation: np.ndarray  # (C, 3) log3 residuals, unweighted
     jacobian: np.ndarray  # (6, nv) world joint Jacobian of the whole model at q (data.J)
 
 
@@ -193,6 +193,9 @@ class KinematicFitter:
         self._marker_slot = np.array([slot[joint_of[s]] for s in layout.segments], dtype=int)
         # Marker positions in their joint's frame: the frame placement is applied once, here.
         self._marker_local = np.array([placement[s].act(p) for s, p in zip(layout.segments, layout.local)]).reshape(-1, 3)
+        self._marker_local_h = np.vstack([self._marker_local.T, np.ones((1, n))])
+        self._marker_rows = 3 * self._marker_slot[:, None] + np.arange(3)[None, :]
+        self._marker_cols = np.arange(n)[:, None]
         self._segment_rot = np.array([placement[s].rotation for s in layout.segments]).reshape(-1, 3, 3)
         masks = np.zeros((len(self._joints), model.nv))
         for j, k in slot.items():
@@ -216,6 +219,7 @@ class KinematicFitter:
         ).reshape(-1, 3, 3)
         self._sqrt_b = np.sqrt([w.b(c.segment) for c in clusters]).reshape(-1, 1)
         self._ori_jac_weight = (masks[self._cluster_slot] * self._sqrt_b)[:, None, :]
+        self._no_angles = np.zeros(len(clusters))
 
     def _setup_limits(self) -> None:
         """Bounds on the configuration entries of bounded 1-DoF joints (free flyer excluded)."""
@@ -251,6 +255,10 @@ class KinematicFitter:
         self._virtual_last = evaluation.virtual
         return self._result(q, evaluation, frame, n_iter, converged, unknown, swapped)
 
+    def known_count(self, labels: Iterable[str]) -> int:
+        """How many of these labels are markers of this fitter's layout."""
+        return sum(1 for label in labels if label in self._index)
+
     def reset(self, q: np.ndarray) -> None:
         """Forget the track: the next start is q, no velocity, no swap check until one fit."""
         self.q = np.asarray(q, dtype=float).copy()
@@ -259,8 +267,7 @@ class KinematicFitter:
 
     def virtual_markers(self, q: np.ndarray) -> np.ndarray:
         """(N, 3) model markers at q, in layout order."""
-        rot, trans = self._joint_placements(q, jacobians=False)
-        return self._markers_world(rot, trans)
+        return self._markers_world(self._joint_placements(q, jacobians=False))
 
     def _prediction(self) -> np.ndarray:
         if self._previous is None:
@@ -356,44 +363,56 @@ class KinematicFitter:
         return tuple(swapped)
 
     # ---- kinematics ----------------------------------------------------------------------
-    def _joint_placements(self, q: np.ndarray, jacobians: bool) -> tuple[np.ndarray, np.ndarray]:
+    def _joint_placements(self, q: np.ndarray, jacobians: bool) -> np.ndarray:
+        """(J, 3, 4) [R | t] of the used joints at q."""
         if jacobians:
             pin.computeJointJacobians(self.model, self._data, q)  # runs the forward kinematics too
         else:
             pin.forwardKinematics(self.model, self._data, q)
         oMi = self._data.oMi
-        h = np.array([oMi[j].homogeneous for j in self._joints])
-        return h[:, :3, :3], h[:, :3, 3]
+        return np.array([oMi[j].homogeneous[:3] for j in self._joints])
 
-    def _markers_world(self, rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
-        s = self._marker_slot
-        return (rot[s] @ self._marker_local[:, :, None])[:, :, 0] + trans[s]
+    def _markers_world(self, placements: np.ndarray) -> np.ndarray:
+        # Every joint applied to every marker is one small matmul; picking each marker's own
+        # joint out of it is one gather. Cheaper in numpy than gathering 3x3 blocks first.
+        every = placements.reshape(-1, 4) @ self._marker_local_h  # (3J, N)
+        return every[self._marker_rows, self._marker_cols]
 
     def _evaluate(self, q: np.ndarray, frame: _Frame) -> _Evaluation:
-        """Weighted residuals of eq. (1) at q; keeps the joint Jacobian for `_linearise`."""
-        rot, trans = self._joint_placements(q, jacobians=True)
-        virtual = self._markers_world(rot, trans)
+        """Weighted residuals of eq. (1) at q; keeps the joint Jacobian for `_linearise`.
+
+        The orientation cost needs only each angle, |log3(E)| = arccos((tr E - 1) / 2) with
+        tr(R_V^T R_C) the elementwise product sum; the angle-axis vectors are taken (log3)
+        only where the Jacobian is reduced."""
+        placements = self._joint_placements(q, jacobians=True)
+        virtual = self._markers_world(placements)
         res_p = ((virtual - frame.filled) * frame.w_pos).ravel()
         cost = float(res_p @ res_p)
-        orientation = np.zeros((len(self._cluster_segments), 3))
-        res_o = np.zeros(0)
+        rv, angles = None, self._no_angles
         if frame.cluster_use.any():
-            rv = rot[self._cluster_slot] @ self._cluster_offset
-            orientation = log3_batch(np.swapaxes(rv, 1, 2) @ frame.cluster_rot)
-            res_o = (orientation * frame.w_ori).ravel()
-            cost += float(res_o @ res_o)
-        return _Evaluation(q, cost, res_p, res_o, virtual, orientation, self._data.J.copy())
+            rv = placements[self._cluster_slot, :, :3] @ self._cluster_offset
+            cos = np.clip(0.5 * ((rv * frame.cluster_rot).sum(axis=(1, 2)) - 1.0), -1.0, 1.0)
+            angles = np.arccos(cos)
+            cost += float(((angles * frame.w_ori[:, 0]) ** 2).sum())
+        return _Evaluation(q, cost, res_p, rv, angles, virtual, self._data.J.copy())
 
     def _jacobian(self, ev: _Evaluation, frame: _Frame) -> tuple[np.ndarray, np.ndarray]:
         """Weighted Jacobian (M, nv) of the stacked residuals (M,) at ev.q."""
         J = ev.jacobian  # (6, nv) WORLD: linear part is the velocity of the point at the origin
         frame.point_map[:, 3:] = -((ev.virtual * frame.w_pos) @ SKEW_MAP).reshape(-1, 3)
         jac = (frame.point_map @ J) * self._pos_mask
-        if not ev.res_o.size:
+        if ev.cluster_rot is None:
             return jac, ev.res_p
+        res_o = (self.orientation_residuals(ev, frame) * frame.w_ori).ravel()
         # Jlog3 ~ I, see the module doc: same gradient, same minimum.
         jac_o = ((frame.cluster_rot_t @ J[3:]) * frame.w_ori_jac).reshape(-1, self.model.nv)
-        return np.vstack([jac, jac_o]), np.concatenate([ev.res_p, ev.res_o])
+        return np.vstack([jac, jac_o]), np.concatenate([ev.res_p, res_o])
+
+    def orientation_residuals(self, ev: _Evaluation, frame: _Frame) -> np.ndarray:
+        """(C, 3) log3(R_V^T R_C), unweighted; zero where the term is not used."""
+        if ev.cluster_rot is None:
+            return np.zeros((len(self._cluster_segments), 3))
+        return log3_batch(np.swapaxes(ev.cluster_rot, 1, 2) @ frame.cluster_rot)
 
     def _linearise(self, ev: _Evaluation, frame: _Frame) -> tuple[np.ndarray, np.ndarray]:
         """J^T J and J^T r of the weighted residuals at ev.q (Gauss-Newton normal equations)."""
@@ -403,14 +422,14 @@ class KinematicFitter:
     def _offset_jacobian(self, ev: _Evaluation, frame: _Frame, static_rot: np.ndarray) -> np.ndarray:
         """(M, 3) derivative of the stacked residuals by a world offset d of all markers at the
         static pose (local_i += R_seg_i(static)^T d); orientation rows are zero."""
-        rot, _ = self._joint_placements(ev.q, jacobians=False)
-        seg_rot = rot[self._marker_slot] @ self._segment_rot  # (N, 3, 3) world segment rotations
+        seg_rot = self.static_segment_rotations(ev.q)  # (N, 3, 3) world segment rotations at ev.q
         rows = (seg_rot @ np.swapaxes(static_rot, 1, 2) * frame.w_pos[:, :, None]).reshape(-1, 3)
-        return np.vstack([rows, np.zeros((ev.res_o.size, 3))])
+        n_orientation = 0 if ev.cluster_rot is None else 3 * len(self._cluster_segments)
+        return np.vstack([rows, np.zeros((n_orientation, 3))])
 
     def static_segment_rotations(self, q_static: np.ndarray) -> np.ndarray:
         """(N, 3, 3) world rotation of each marker's segment at q_static."""
-        rot, _ = self._joint_placements(q_static, jacobians=False)
+        rot = self._joint_placements(q_static, jacobians=False)[:, :, :3]
         return rot[self._marker_slot] @ self._segment_rot
 
     def _project(self, q: np.ndarray) -> np.ndarray:
@@ -433,7 +452,10 @@ class KinematicFitter:
         converged = False
         while iterations < max_iterations:
             iterations += 1
-            dq = np.linalg.solve(jtj + np.diag(lam * np.diag(jtj) + s.regularisation), -grad)
+            damped = jtj.copy()
+            damped.flat[:: self.model.nv + 1] *= 1.0 + lam
+            damped.flat[:: self.model.nv + 1] += s.regularisation
+            dq = np.linalg.solve(damped, -grad)
             small_step = float(np.abs(dq).max()) < s.step_tolerance
             trial = self._evaluate(self._project(pin.integrate(self.model, current.q, dq)), frame)
             if trial.cost < current.cost:
@@ -455,7 +477,7 @@ class KinematicFitter:
         unknown: tuple[str, ...], swapped: tuple[tuple[str, str], ...],
     ) -> FitResult:
         residuals = np.sqrt(((ev.virtual - frame.measured) ** 2).sum(axis=1))  # NaN where unseen
-        ori = np.where(frame.cluster_use, np.sqrt((ev.orientation**2).sum(axis=1)), np.nan)
+        ori = np.where(frame.cluster_use, ev.angles, np.nan)
         return FitResult(
             q=q, cost=ev.cost, iterations=iterations, converged=converged,
             labels=self.layout.labels, residuals_m=residuals,
@@ -470,11 +492,11 @@ class KinematicFitter:
         and the mean distance (m) of its three markers; NaN where not seen in full."""
         frame, _ = self._frame(labels, positions)
         seen3 = frame.seen[self._cluster_markers].all(axis=1)
-        rot, trans = self._joint_placements(q, jacobians=False)
-        rv = rot[self._cluster_slot] @ self._cluster_offset
+        placements = self._joint_placements(q, jacobians=False)
+        rv = placements[self._cluster_slot, :, :3] @ self._cluster_offset
         rc = self._cluster_rotations(frame.measured, seen3)
         angle = np.sqrt((log3_batch(np.swapaxes(rv, 1, 2) @ rc) ** 2).sum(axis=1))
-        dist = np.sqrt(((self._markers_world(rot, trans) - frame.measured) ** 2).sum(axis=1))
+        dist = np.sqrt(((self._markers_world(placements) - frame.measured) ** 2).sum(axis=1))
         mean_dist = dist[self._cluster_markers].mean(axis=1)
         return np.where(seen3, angle, np.nan), np.where(seen3, mean_dist, np.nan)
 

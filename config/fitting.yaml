@@ -1,0 +1,47 @@
+# Kinematic fitting (exo_core.fitting, exo_core.fit_session): seed 001 section 3.1.1 eq. (1)
+#   min_q  sum_i a_i ||m_i^V(q) - m_i^C||^2 + sum_i b_i ||angle_axis(R_i^V(q)^T R_i^C)||^2
+# solved per frame by Levenberg-Marquardt. The seed gives no values for a_i, b_i: ours are
+# chosen on simulated lab recordings (1 mm noise, soft-tissue artefact), see the README.
+fitting:
+  weights:
+    # a_i in 1/m^2, per segment, `default` for the rest.
+    position: {default: 1.0}
+    # b_i in 1/rad^2. 0.01 makes 1 deg of cluster rotation cost as much as 1.7 mm of one
+    # marker: the orientation term steadies the fit against the translation part of the
+    # soft-tissue artefact without letting the cluster's own orientation noise (1 mm over a
+    # ~7 cm brace ~ 0.8 deg) dominate.
+    orientation: {default: 0.01}
+  solver:
+    max_iterations: 2          # per frame, warm-started (constant-velocity prediction): the
+                               # second step is already ~1e-5 rad (quadratic convergence)
+    cold_max_iterations: 60    # first frame after calibration
+    lambda_initial: 1.0e-4     # LM damping relative to diag(J^T J)
+    lambda_up: 10.0
+    lambda_down: 0.3
+    regularisation: 1.0e-8     # absolute damping: DoFs without markers stay where they were
+    step_tolerance: 5.0e-4     # rad or m: converged when every coordinate moved less
+    cost_tolerance: 1.0e-6     # converged when the cost fell by less than this fraction
+  swap:
+    min_error_m: 0.015         # a fully seen cluster this far off its prediction is checked
+    improvement: 0.2           # relabelling must cut the cluster's cost below this fraction
+
+calibration:
+  min_fraction_seen: 0.5       # of the calibration window's frames
+  outlier_m: 0.01              # samples this far from a marker's median are ignored
+  scale_segments: false        # report OpenSim-scale-like segment factors (not applied)
+
+refine:                        # the common marker offset the static trial cannot see
+  enabled: true
+  sample_every: 5
+  max_samples: 30
+  min_samples: 10
+  min_excursion_rad: 0.8
+
+filters:
+  sample_rate_hz: 100.0        # CONTRACT.md: /mocap/markers at 100 Hz
+  offline_cutoff_hz: 5.0       # seed 001 section 2.1: bidirectional 2nd-order Butterworth, 5 Hz
+  live_cutoff_hz: 6.0          # causal 2nd-order Butterworth (lag ~37 ms)
+  order: 2
+  max_gap_s: 0.1               # a longer gap restarts the live filter
+
+min_markers: 6                 # fewer body markers in a frame: the frame is not fitted

@@ -1,0 +1,260 @@
+"""A marker stream in, fitted kinematics out: calibration, refinement, fitting, derivatives.
+
+The live order of work, shared by the kinematic_fitter node and the offline tools:
+
+1. Buffer the frames of the calibration window (`/recording/info` calibration.start..end, in s
+   after the first marker stamp), and when the first frame after it arrives calibrate
+   (calibration.py) and fit every buffered frame, so each input frame still gets its output
+   with its own stamp.
+2. Fit each frame (fitting.py), warm-started; exoskeleton plates by rigid fits (rigid_fit.py).
+3. While fitting, keep every `sample_every`-th frame; once the body has moved far enough from
+   the static posture (`min_excursion_rad` on any joint), estimate the common marker offset the
+   static trial cannot see (fitting.refine_common_offset) and go on with the refined layout.
+4. Velocities and accelerations from the causal filter (filters.LiveDerivatives).
+
+`fit_offline` runs the same steps, then refits the whole stream with the final layout and
+derives with the seed's zero-lag filter: what `exo fit-report` and the accuracy tests use.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+import pinocchio as pin
+
+from exo_core import config
+from exo_core.calibration import Calibration, CalibrationSettings, MarkerLayout, calibrate_static, label_segment
+from exo_core.filters import FilterSettings, LiveDerivatives, offline_derivatives
+from exo_core.fitting import FitResult, FitSettings, KinematicFitter, OffsetRefinement, refine_common_offset
+from exo_core.rigid_fit import PlateFitter, PlatePoses
+
+NS_PER_S = 1_000_000_000
+TOO_FEW_MARKERS = "too few markers to fit"
+
+
+@dataclass(frozen=True)
+class RefineSettings:
+    enabled: bool = True
+    sample_every: int = 5  # frames between kept samples
+    max_samples: int = 30  # frames used by the refinement
+    min_samples: int = 10
+    min_excursion_rad: float = 0.8  # any joint this far from the static posture
+
+
+@dataclass(frozen=True)
+class SessionSettings:
+    fit: FitSettings = FitSettings()
+    calibration: CalibrationSettings = CalibrationSettings()
+    refine: RefineSettings = RefineSettings()
+    filters: FilterSettings = FilterSettings()
+    min_markers: int = 6  # a frame with fewer markers of the body is not fitted
+
+    @staticmethod
+    def from_mapping(data: Mapping[str, Any]) -> "SessionSettings":
+        return SessionSettings(
+            fit=FitSettings.from_mapping(data.get("fitting", {})),
+            calibration=CalibrationSettings(**data.get("calibration", {})),
+            refine=RefineSettings(**data.get("refine", {})),
+            filters=FilterSettings(**data.get("filters", {})),
+            min_markers=int(data.get("min_markers", 6)),
+        )
+
+    @staticmethod
+    def load() -> "SessionSettings":
+        """config/fitting.yaml."""
+        return SessionSettings.from_mapping(config.load("fitting", required=("fitting", "filters")))
+
+
+@dataclass(frozen=True)
+class FrameOutput:
+    stamp_ns: int
+    q: np.ndarray  # (nq,)
+    v: np.ndarray  # (nv,)
+    a: np.ndarray  # (nv,)
+    result: FitResult
+    plates: PlatePoses | None
+
+
+@dataclass
+class _Pending:
+    stamp_ns: int
+    labels: tuple[str, ...]
+    positions: np.ndarray
+
+
+@dataclass
+class SessionCounts:
+    frames_in: int = 0
+    fitted: int = 0
+    dropped: Counter = field(default_factory=Counter)  # reason -> frames
+    swapped_repaired: int = 0
+    unknown_labels: Counter = field(default_factory=Counter)  # label -> frames
+
+
+class FitSession:
+    """The live state machine (see module doc). `push` returns the outputs it can give now."""
+
+    def __init__(
+        self,
+        model: pin.Model,
+        q_neutral: np.ndarray,
+        calibration_window_s: tuple[float, float],
+        plate_layout: MarkerLayout | None = None,
+        settings: SessionSettings = SessionSettings(),
+    ) -> None:
+        self.model = model
+        self.q_neutral = np.asarray(q_neutral, dtype=float)
+        self.window = calibration_window_s
+        self.settings = settings
+        self.plates = PlateFitter(plate_layout) if plate_layout is not None and plate_layout.labels else None
+        self.calibration: Calibration | None = None
+        self.refinement: OffsetRefinement | None = None
+        self.fitter: KinematicFitter | None = None
+        self.counts = SessionCounts()
+        self._t0_ns: int | None = None
+        self._buffer: list[_Pending] = []
+        self._samples: list[tuple[tuple[str, ...], np.ndarray, np.ndarray]] = []
+        self._excursion = 0.0
+        self._derivatives = LiveDerivatives(model, settings.filters)
+        self._joint_q = np.array([j.idx_q for j in model.joints[1:] if j.nq == 1], dtype=int)
+
+    @property
+    def calibrated(self) -> bool:
+        return self.fitter is not None
+
+    def push(self, stamp_ns: int, labels: Iterable[str], positions: np.ndarray) -> list[FrameOutput]:
+        frame = _Pending(int(stamp_ns), tuple(labels), np.asarray(positions, dtype=float).reshape(-1, 3))
+        self.counts.frames_in += 1
+        if self._t0_ns is None:
+            self._t0_ns = frame.stamp_ns
+        if self.fitter is None:
+            if self._seconds(frame.stamp_ns) <= self.window[1]:
+                self._buffer.append(frame)
+                return []
+            self._calibrate()
+            return self._drain_buffer() + self._track(frame)
+        return self._track(frame)
+
+    def flush(self) -> list[FrameOutput]:
+        """End of stream: calibrate from what was buffered if that never happened."""
+        if self.fitter is None and self._buffer:
+            self._calibrate()
+            return self._drain_buffer()
+        return []
+
+    # ---- steps ---------------------------------------------------------------------------
+    def _seconds(self, stamp_ns: int) -> float:
+        return (stamp_ns - (stamp_ns if self._t0_ns is None else self._t0_ns)) / NS_PER_S
+
+    def _calibrate(self) -> None:
+        start, end = self.window
+        frames = [f for f in self._buffer if start <= self._seconds(f.stamp_ns) <= end] or self._buffer
+        labels = sorted({label for f in frames for label in f.labels if self._is_body(label)})
+        column = {label: i for i, label in enumerate(labels)}
+        samples = np.full((len(frames), len(labels), 3), np.nan)
+        for k, f in enumerate(frames):
+            for label, p in zip(f.labels, f.positions):
+                if label in column:
+                    samples[k, column[label]] = p
+        self.calibration = calibrate_static(self.model, self.q_neutral, labels, samples, self.settings.calibration)
+        self.fitter = KinematicFitter(self.model, self.calibration.layout, self.calibration.q_static, self.settings.fit)
+        self._cold = True
+
+    def _is_body(self, label: str) -> bool:
+        segment = label_segment(label)
+        return self.model.existFrame(segment) and (self.plates is None or segment not in self.plates.segments)
+
+    def _drain_buffer(self) -> list[FrameOutput]:
+        buffered, self._buffer = self._buffer, []
+        return [out for f in buffered for out in self._track(f)]
+
+    def _track(self, frame: _Pending) -> list[FrameOutput]:
+        assert self.fitter is not None and self.calibration is not None
+        if self.fitter.known_count(frame.labels) < self.settings.min_markers:
+            self.counts.dropped[TOO_FEW_MARKERS] += 1
+            return []
+        result = self.fitter.fit(frame.labels, frame.positions, cold_start=self.calibration.q_static if self._cold else None)
+        self._cold = False
+        self._account(result)
+        self._maybe_refine(frame, result)
+        d = self._derivatives.update(frame.stamp_ns / NS_PER_S, result.q)
+        plates = self.plates.fit(frame.labels, frame.positions) if self.plates is not None else None
+        return [FrameOutput(frame.stamp_ns, result.q, d.velocity, d.acceleration, result, plates)]
+
+    def _account(self, result: FitResult) -> None:
+        self.counts.fitted += 1
+        self.counts.swapped_repaired += len(result.swapped)
+        for label in result.unknown_labels:
+            if self.plates is None or label_segment(label) not in self.plates.segments:
+                self.counts.unknown_labels[label] += 1
+
+    def _maybe_refine(self, frame: _Pending, result: FitResult) -> None:
+        s = self.settings.refine
+        if not s.enabled or self.refinement is not None or self.calibration is None:
+            return
+        if self.counts.fitted % s.sample_every == 0:
+            self._samples.append((frame.labels, frame.positions, result.q.copy()))
+            moved = np.abs(result.q[self._joint_q] - self.calibration.q_static[self._joint_q]).max(initial=0.0)
+            self._excursion = max(self._excursion, float(moved))
+        if self._excursion < s.min_excursion_rad or len(self._samples) < s.min_samples:
+            return
+        pick = np.unique(np.linspace(0, len(self._samples) - 1, s.max_samples).astype(int))
+        chosen = [self._samples[k] for k in pick]
+        assert self.fitter is not None
+        self.refinement = refine_common_offset(
+            self.fitter, self.calibration.q_static, [(l, p) for l, p, _ in chosen], [q for _, _, q in chosen]
+        )
+        q_now = self.fitter.q
+        self.fitter = KinematicFitter(self.model, self.refinement.layout, q_now, self.settings.fit)
+        self._samples.clear()
+
+
+@dataclass(frozen=True)
+class OfflineFit:
+    stamps_ns: np.ndarray  # (T,)
+    q: np.ndarray  # (T, nq)
+    v: np.ndarray  # (T, nv) zero-lag filtered
+    a: np.ndarray  # (T, nv)
+    results: list[FitResult]
+    plates: list[PlatePoses | None]
+    calibration: Calibration
+    refinement: OffsetRefinement | None
+    fitter: KinematicFitter  # with the final layout
+
+
+def fit_offline(
+    model: pin.Model,
+    q_neutral: np.ndarray,
+    calibration_window_s: tuple[float, float],
+    frames: list[tuple[int, tuple[str, ...], np.ndarray]],
+    plate_layout: MarkerLayout | None = None,
+    settings: SessionSettings = SessionSettings(),
+) -> OfflineFit:
+    """Two passes over a recorded stream: the live steps to find the calibration and its
+    refinement, then every frame again with the final layout (zero-lag derivatives)."""
+    session = FitSession(model, q_neutral, calibration_window_s, plate_layout, settings)
+    for stamp, labels, positions in frames:
+        session.push(stamp, labels, positions)
+    session.flush()
+    if session.calibration is None or session.fitter is None:
+        raise ValueError("fit_offline: the stream holds no frame to calibrate from")
+    layout = session.refinement.layout if session.refinement is not None else session.calibration.layout
+    fitter = KinematicFitter(model, layout, session.calibration.q_static, settings.fit)
+    stamps, qs, results, plates = [], [], [], []
+    cold: np.ndarray | None = session.calibration.q_static
+    for stamp, labels, positions in frames:
+        if fitter.known_count(labels) < settings.min_markers:
+            continue
+        result = fitter.fit(labels, positions, cold_start=cold)
+        cold = None
+        stamps.append(stamp)
+        qs.append(result.q)
+        results.append(result)
+        plates.append(session.plates.fit(labels, positions) if session.plates is not None else None)
+    stamps_arr, q = np.array(stamps, dtype=np.int64), np.array(qs)
+    d = offline_derivatives(model, stamps_arr / NS_PER_S, q, settings.filters)
+    return OfflineFit(stamps_arr, q, d.velocity, d.acceleration, results, plates, session.calibration,
+                      session.refinement, fitter)
