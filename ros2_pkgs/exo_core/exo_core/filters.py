@@ -88,12 +88,33 @@ def tangent_velocities(model: pin.Model, time_s: np.ndarray, q: np.ndarray) -> n
     return v
 
 
+def zero_lag_configurations(
+    model: pin.Model, q: np.ndarray, settings: FilterSettings = FilterSettings()
+) -> np.ndarray:
+    """The seed's filter on a configuration trajectory (T, nq): applied to the tangent
+    coordinates about the first sample (pin.difference), so a free-flyer base stays a pose."""
+    origin = q[0]
+    tangent = np.array([pin.difference(model, origin, qk) for qk in q])
+    smooth = zero_lag_lowpass(tangent, settings)
+    return np.array([pin.integrate(model, origin, x) for x in smooth])
+
+
+@dataclass(frozen=True)
+class OfflineTrajectory:
+    position: np.ndarray  # (T, nq) zero-lag filtered configurations
+    velocity: np.ndarray  # (T, nv)
+    acceleration: np.ndarray  # (T, nv)
+
+
 def offline_derivatives(
     model: pin.Model, time_s: np.ndarray, q: np.ndarray, settings: FilterSettings = FilterSettings()
-) -> Derivatives:
-    """Zero-lag filtered velocities and their central-difference accelerations."""
-    velocity = zero_lag_lowpass(tangent_velocities(model, time_s, q), settings)
-    return Derivatives(velocity, np.gradient(velocity, np.asarray(time_s, dtype=float), axis=0))
+) -> OfflineTrajectory:
+    """Zero-lag filtered configurations, and their central-difference velocities and
+    accelerations."""
+    time_s = np.asarray(time_s, dtype=float)
+    position = zero_lag_configurations(model, np.asarray(q, dtype=float), settings)
+    velocity = tangent_velocities(model, time_s, position)
+    return OfflineTrajectory(position, velocity, np.gradient(velocity, time_s, axis=0))
 
 
 class CausalLowpass:

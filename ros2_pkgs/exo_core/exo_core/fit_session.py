@@ -215,8 +215,8 @@ class FitSession:
 @dataclass(frozen=True)
 class OfflineFit:
     stamps_ns: np.ndarray  # (T,)
-    q: np.ndarray  # (T, nq)
-    v: np.ndarray  # (T, nv) zero-lag filtered
+    q: np.ndarray  # (T, nq) zero-lag filtered (the per-frame fits are in `results`)
+    v: np.ndarray  # (T, nv)
     a: np.ndarray  # (T, nv)
     results: list[FitResult]
     plates: list[PlatePoses | None]
@@ -254,7 +254,7 @@ def fit_offline(
         qs.append(result.q)
         results.append(result)
         plates.append(session.plates.fit(labels, positions) if session.plates is not None else None)
-    stamps_arr, q = np.array(stamps, dtype=np.int64), np.array(qs)
-    d = offline_derivatives(model, stamps_arr / NS_PER_S, q, settings.filters)
-    return OfflineFit(stamps_arr, q, d.velocity, d.acceleration, results, plates, session.calibration,
+    stamps_arr = np.array(stamps, dtype=np.int64)
+    d = offline_derivatives(model, stamps_arr / NS_PER_S, np.array(qs), settings.filters)
+    return OfflineFit(stamps_arr, d.position, d.velocity, d.acceleration, results, plates, session.calibration,
                       session.refinement, fitter)

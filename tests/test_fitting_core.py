@@ -1,0 +1,254 @@
+"""Kinematic fitting core: derivatives, calibration, eq. (1) fits, bad markers, limits, filters."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from exo_core.calibration import MarkerLayout, calibrate_static, cluster_frames, skew_batch
+from exo_core.filters import FilterSettings, LiveDerivatives, offline_derivatives, zero_lag_lowpass
+from exo_core.fit_session import FitSession, SessionSettings, fit_offline
+from exo_core.fitting import FitSettings, KinematicFitter, Weights, log3_batch, refine_common_offset
+from exo_core.rigid_fit import PlateFitter, rigid_transform
+from test_fitting_synth import brace_markers, joint_errors_deg, make_trial
+
+NS = 1_000_000_000
+
+
+@pytest.fixture(scope="module")
+def clean():
+    return make_trial(duration=3.0, noise_m=0.0, sta_m=0.0, sta_rad=0.0, occlusion=0.0)
+
+
+@pytest.fixture(scope="module")
+def noisy():
+    return make_trial(duration=5.0, noise_m=0.001, sta_m=0.002, sta_rad=0.008, occlusion=0.03, seed=3)
+
+
+def _frames(trial):
+    stamps = (1_700_000_000 * NS + np.round(trial.time * 1e9)).astype(np.int64)
+    return [(int(s), trial.labels, trial.markers[k]) for k, s in enumerate(stamps)]
+
+
+def _true_pose_calibration(trial):
+    h = trial.human
+    static = trial.time < trial.calibration_end
+    pose = pin.XYZQUATToSE3(trial.q[0, :7]).homogeneous
+    return calibrate_static(h.model, h.q_neutral(), list(trial.labels), trial.markers[static], base_pose=pose)
+
+
+def test_log3_and_skew_match_pinocchio():
+    rng = np.random.default_rng(1)
+    rotations = np.array([pin.exp3(rng.normal(size=3) * s) for s in (1e-7, 0.05, 1.0, 3.0)])
+    assert np.allclose(log3_batch(rotations), [pin.log3(r) for r in rotations], atol=1e-12)
+    v = rng.normal(size=(5, 3))
+    assert np.allclose(skew_batch(v), [pin.skew(x) for x in v])
+
+
+def test_cluster_frame_is_a_rotation_attached_to_the_markers():
+    p = np.array([[0.1, 0.2, 0.3], [0.17, 0.21, 0.3], [0.12, 0.2, 0.36]])
+    r = cluster_frames(p[0], p[1], p[2])[0]
+    assert np.allclose(r.T @ r, np.eye(3)) and np.isclose(np.linalg.det(r), 1.0)
+    turn = pin.exp3(np.array([0.3, -0.2, 0.5]))
+    moved = p @ turn.T + 1.0
+    assert np.allclose(cluster_frames(moved[0], moved[1], moved[2])[0], turn @ r)
+
+
+def test_gradient_matches_finite_differences_of_the_cost(clean):
+    """J^T r (with the Jlog3 ~ I approximation) is the exact half-gradient of eq. (1)."""
+    cal = _true_pose_calibration(clean)
+    model = clean.human.model
+    fitter = KinematicFitter(model, cal.layout, cal.q_static, FitSettings(weights=Weights(1.0, 0.05)))
+    rng = np.random.default_rng(0)
+    q = pin.integrate(model, clean.q[200], rng.normal(scale=0.05, size=model.nv))
+    frame, _ = fitter._frame(clean.labels, clean.markers[200])
+    ev = fitter._evaluate(q, frame)
+    _jtj, grad = fitter._linearise(ev, frame)
+    h = 1e-6
+    numeric = np.array([
+        (fitter._evaluate(pin.integrate(model, q, h * e), frame).cost
+         - fitter._evaluate(pin.integrate(model, q, -h * e), frame).cost) / (2 * h)
+        for e in np.eye(model.nv)
+    ])
+    assert np.allclose(2 * grad, numeric, rtol=1e-4, atol=1e-7)
+
+
+def test_calibration_recovers_marker_positions_up_to_the_common_offset(clean):
+    cal = calibrate_static(clean.human.model, clean.human.q_neutral(), list(clean.labels),
+                           clean.markers[clean.time < clean.calibration_end])
+    true = brace_markers()
+    local = dict(zip(cal.layout.labels, cal.layout.local))
+    diff = np.array([local[label] - true[label] for label in cal.layout.labels])
+    # Every segment is world-aligned in the static trial: one common vector, here the error
+    # of the estimated base position, which is only horizontal (the height is q_neutral's).
+    assert np.allclose(diff, diff[0], atol=1e-9)
+    assert abs(diff[0][2]) < 1e-9 and np.linalg.norm(diff[0]) > 0.005
+    assert len(cal.layout.clusters) == 14 and cal.skipped == ()
+
+
+def test_refinement_finds_the_offset_and_the_fit_is_exact_on_clean_data(clean):
+    h = clean.human
+    cal = calibrate_static(h.model, h.q_neutral(), list(clean.labels), clean.markers[clean.time < clean.calibration_end])
+    true_offset = (cal.base_pose[:3, 3] - clean.q[0, :3])
+    fitter = KinematicFitter(h.model, cal.layout, cal.q_static)
+    qs = [fitter.fit(clean.labels, m, cold_start=cal.q_static if k == 0 else None).q for k, m in enumerate(clean.markers)]
+    pick = np.linspace(110, len(qs) - 1, 20).astype(int)
+    ref = refine_common_offset(fitter, cal.q_static, [(clean.labels, clean.markers[k]) for k in pick], [qs[k] for k in pick])
+    # The lateral component is seen only through hip adduction/rotation (small here): looser.
+    assert np.allclose(ref.offset_m, true_offset, atol=5e-4)
+    assert abs(ref.offset_m[0] - true_offset[0]) < 1e-5
+    assert ref.cost_after < 1e-6 * ref.cost_before
+    refit = KinematicFitter(h.model, ref.layout, cal.q_static)
+    q = np.array([refit.fit(clean.labels, m, cold_start=cal.q_static if k == 0 else None).q
+                  for k, m in enumerate(clean.markers)])
+    assert max(joint_errors_deg(h, q, clean.q).values()) < 0.01
+
+
+def test_accuracy_with_noise_artefact_and_occlusions(noisy):
+    """1 mm noise, a 2 mm / 0.5 deg soft-tissue artefact, 3 % occluded: RMSE <= 1 deg per joint."""
+    h = noisy.human
+    off = fit_offline(h.model, h.q_neutral(), (0.0, 0.9), _frames(noisy), None, SessionSettings.load())
+    assert off.refinement is not None
+    errors = joint_errors_deg(h, off.q, noisy.q)
+    assert max(errors.values()) <= 1.0, errors
+    # Position terms only (b = 0) must still be good, and differ from the b > 0 fit.
+    flat = SessionSettings.load()
+    flat = SessionSettings(FitSettings(flat.fit.weights.without_orientation(), flat.fit.solver, flat.fit.swap),
+                           flat.calibration, flat.refine, flat.filters, flat.min_markers)
+    off0 = fit_offline(h.model, h.q_neutral(), (0.0, 0.9), _frames(noisy), None, flat)
+    assert max(joint_errors_deg(h, off0.q, noisy.q).values()) <= 1.2
+    assert not np.allclose(off0.q, off.q)
+
+
+def test_live_session_gives_every_frame_with_its_stamp(noisy):
+    h = noisy.human
+    session = FitSession(h.model, h.q_neutral(), (0.0, 0.9), None, SessionSettings.load())
+    frames = _frames(noisy)
+    outputs = [o for f in frames for o in session.push(*f)] + session.flush()
+    assert [o.stamp_ns for o in outputs] == [f[0] for f in frames]
+    assert session.refinement is not None and session.counts.fitted == len(frames)
+    q = np.array([o.q for o in outputs])
+    after = noisy.time > 2.0  # once the offset is refined
+    errors = joint_errors_deg(h, q[after], noisy.q[after])
+    assert max(errors.values()) <= 1.5, errors
+
+
+def _tracking_fitter(trial, k):
+    cal = _true_pose_calibration(trial)
+    fitter = KinematicFitter(trial.human.model, cal.layout, cal.q_static, SessionSettings.load().fit)
+    fitter.fit(trial.labels, trial.markers[k - 2], cold_start=trial.q[k - 2])
+    fitter.fit(trial.labels, trial.markers[k - 1])
+    return fitter
+
+
+def test_occluded_and_nan_markers_are_skipped(clean):
+    k = 200
+    fitter = _tracking_fitter(clean, k)
+    labels = list(clean.labels)
+    positions = clean.markers[k].copy()
+    drop = [labels.index("r_shank_2"), labels.index("l_forearm_1")]
+    positions[labels.index("r_thigh_3")] = np.nan
+    keep = [i for i in range(len(labels)) if i not in drop]
+    result = fitter.fit([labels[i] for i in keep], positions[keep])
+    assert result.markers_used == len(labels) - 3
+    assert result.clusters_used == 14 - 3  # those three clusters lose their orientation term
+    assert np.isnan(result.residuals_m[list(result.labels).index("r_thigh_3")])
+    assert max(joint_errors_deg(clean.human, result.q[None], clean.q[k][None]).values()) < 0.05
+
+
+def test_unknown_labels_are_reported_and_ignored(clean):
+    k = 150
+    fitter = _tracking_fitter(clean, k)
+    labels = list(clean.labels) + ["r_thigh_9", "box_1"]
+    positions = np.vstack([clean.markers[k], [[5.0, 5.0, 5.0], [-3.0, 0.0, 1.0]]])
+    result = fitter.fit(labels, positions)
+    assert set(result.unknown_labels) == {"r_thigh_9", "box_1"}
+    assert max(joint_errors_deg(clean.human, result.q[None], clean.q[k][None]).values()) < 0.05
+
+
+def test_swapped_cluster_markers_are_detected_and_repaired(clean):
+    k = 250
+    labels = list(clean.labels)
+    a, b = labels.index("r_shank_1"), labels.index("r_shank_3")
+    swapped = labels.copy()
+    swapped[a], swapped[b] = swapped[b], swapped[a]
+    result = _tracking_fitter(clean, k).fit(swapped, clean.markers[k])
+    assert sorted(result.swapped) == [("r_shank_1", "r_shank_3"), ("r_shank_3", "r_shank_1")]
+    assert max(joint_errors_deg(clean.human, result.q[None], clean.q[k][None]).values()) < 0.05
+    # Without the repair the same frame is fitted badly: the check is what saves it.
+    fitter = _tracking_fitter(clean, k)
+    fitter.settings = FitSettings(fitter.settings.weights, fitter.settings.solver,
+                                  type(fitter.settings.swap)(min_error_m=10.0))
+    bad = fitter.fit(swapped, clean.markers[k])
+    assert bad.swapped == () and max(joint_errors_deg(clean.human, bad.q[None], clean.q[k][None]).values()) > 1.0
+
+
+def test_joint_limits_are_respected(clean):
+    """Markers of a forearm bent past straight (elbow < 0, its lower limit) give elbow = 0."""
+    k = 20  # static trial: elbow at 0
+    h = clean.human
+    fitter = _tracking_fitter(clean, k)
+    q_bad = clean.q[k].copy()
+    q_bad[h.idx_q["elbow_flexion_r"]] = -0.3
+    data = h.model.createData()
+    pin.framesForwardKinematics(h.model, data, q_bad)
+    positions = clean.markers[k].copy()
+    local = brace_markers()
+    for i, label in enumerate(clean.labels):
+        if label.startswith("r_forearm"):
+            positions[i] = data.oMf[h.model.getFrameId("r_forearm")].act(local[label])
+    result = fitter.fit(clean.labels, positions)
+    assert result.q[h.idx_q["elbow_flexion_r"]] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_zero_lag_filter_keeps_slow_motion_without_lag_and_removes_noise():
+    fs = 100.0
+    t = np.arange(0, 4, 1 / fs)
+    slow = np.sin(2 * np.pi * 0.5 * t)
+    noise = 0.05 * np.sin(2 * np.pi * 30 * t)
+    out = zero_lag_lowpass((slow + noise)[:, None], FilterSettings())[:, 0]
+    core = slice(50, -50)
+    assert np.abs(out[core] - slow[core]).max() < 0.01  # no lag, 30 Hz gone
+    assert np.abs(out - slow).max() < 0.05
+
+
+def test_live_derivatives_of_a_ramp_and_restart_on_gap(clean):
+    model = clean.human.model
+    live = LiveDerivatives(model)
+    idx = clean.human.idx_v["knee_flexion_r"]
+    q0 = clean.human.q_neutral()
+    rate = 0.8  # rad/s
+    for k in range(100):
+        q = q0.copy()
+        q[clean.human.idx_q["knee_flexion_r"]] = rate * k / 100.0
+        d = live.update(k / 100.0, q)
+    assert d.velocity[idx] == pytest.approx(rate, rel=1e-3)
+    assert abs(d.acceleration[idx]) < 1e-2
+    assert np.allclose(live.update(5.0, q).velocity, 0.0)  # 4 s gap: restart at rest
+
+
+def test_offline_derivatives_of_a_sine():
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelRY(), pin.SE3.Identity(), "j")
+    t = np.arange(0, 3, 0.01)
+    q = (0.5 * np.sin(2 * np.pi * 0.5 * t))[:, None]
+    d = offline_derivatives(model, t, q)
+    v_true = 0.5 * np.pi * np.cos(np.pi * t)
+    core = slice(30, -30)
+    assert np.abs(d.position[core] - q[core]).max() < 0.005
+    assert np.abs(d.velocity[core, 0] - v_true[core]).max() < 0.02 * np.pi * 0.5
+
+
+def test_plate_poses_by_rigid_fit():
+    rng = np.random.default_rng(4)
+    local = {f"exo_r_upper_{k}": p for k, p in enumerate(rng.normal(scale=0.1, size=(3, 3)), start=1)}
+    layout = MarkerLayout.from_known(local)
+    pose = np.eye(4)
+    pose[:3, :3] = pin.exp3(np.array([0.2, -1.0, 0.4]))
+    pose[:3, 3] = [0.3, -0.1, 0.5]
+    measured = layout.local @ pose[:3, :3].T + pose[:3, 3]
+    assert np.allclose(rigid_transform(layout.local, measured), pose)
+    fitted = PlateFitter(layout).fit(list(layout.labels[:2]) + ["exo_r_upper_3"], measured)
+    assert np.allclose(fitted.poses["exo_r_upper"], pose) and fitted.unseen == ()
+    assert PlateFitter(layout).fit(list(layout.labels[:2]), measured[:2]).unseen == ("exo_r_upper",)
