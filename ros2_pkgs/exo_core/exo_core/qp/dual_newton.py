@@ -7,8 +7,8 @@ and C^1, with gradient d - C x(lam) and generalised Hessian -C_F diag(1/h_F) C_F
 set F. So a recruitment frame with ~6,000 actuators is an m ~ 30 problem: each Newton step costs
 one C^T product and one m x m solve, and once the free set is right the step is exact.
 
-Globalised by Armijo backtracking on theta. A small Levenberg term, relative to each row's
-curvature, keeps the system solvable while a row has no free actuator. Every iterate satisfies
+Globalised by an exact line search on theta (from its slope). A small Levenberg term, relative
+to each row's curvature, keeps the system solvable while a row has no free actuator. Every iterate satisfies
 stationarity and the bounds exactly; only C x = d is approached, so the stop test is on
 |C x - d|. The Hessian's per-block grams are updated with the columns whose free status changed
 instead of being rebuilt: late iterations change few columns.
@@ -26,18 +26,15 @@ from exo_core.qp.infeasible import closest_reachable, proves_infeasible
 class DualNewtonOptions:
     tol_rel: float = 1e-10  # stop when max|C x - d| <= tol_rel * (1 + max|d|)
     max_iterations: int = 100
-    armijo: float = 1e-4
-    max_backtracks: int = 50
+    max_backtracks: int = 60  # regula-falsi steps of the line search
     ridge_rel: float = 1e-10  # Levenberg term relative to each row's curvature
     rebuild_fraction: float = 0.25  # rebuild the grams when more columns than this change
 
 
-def _primal(qp: DiagonalQP, inv_h: np.ndarray, s: np.ndarray, lam: np.ndarray):
-    """x(lam), unclipped minimiser z, and the dual value theta(lam)."""
+def _primal(qp: DiagonalQP, inv_h: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x(lam) for s = C^T lam, and the unclipped minimiser z."""
     z = (s - qp.g) * inv_h
-    x = np.clip(z, qp.lower, qp.upper)
-    theta = float(qp.d @ lam) + float(np.sum(x * (0.5 * qp.h * x + qp.g - s)))
-    return x, z, theta
+    return np.clip(z, qp.lower, qp.upper), z
 
 
 class _Curvature:
@@ -78,7 +75,7 @@ def solve_dual_newton(
     tol = options.tol_rel * (1.0 + float(np.max(np.abs(qp.d), initial=0.0)))
     lam = np.zeros(qp.m) if lam0 is None else np.array(lam0, dtype=float)
     s = qp.C.rmatvec(lam)
-    x, z, theta = _primal(qp, inv_h, s, lam)
+    x, z = _primal(qp, inv_h, s)
     curvature = _Curvature(qp, inv_h, options)
     for it in range(options.max_iterations):
         r = qp.d - qp.C.matvec(x)
@@ -91,10 +88,7 @@ def solve_dual_newton(
         # becomes a certificate; checking it costs three n-vector operations.
         if proves_infeasible(qp, delta, t):
             return _infeasible(qp, lam, it + 1)
-        step = _line_search(qp, inv_h, s, lam, theta, delta, t, float(r @ delta), r_max, options)
-        if step is None:
-            break
-        alpha, x, z, theta = step
+        alpha, x, z = _line_search(qp, inv_h, s, delta, t, float(r @ delta), options)
         lam = lam + alpha * delta
         s = s + alpha * t
     if proves_infeasible(qp, lam):
@@ -103,21 +97,42 @@ def solve_dual_newton(
     return QPSolution(x, lam, "max_iterations", options.max_iterations, r_max)
 
 
-def _line_search(qp, inv_h, s, lam, theta, delta, t, slope, r_max, options: DualNewtonOptions):
-    """Armijo backtracking for the concave maximisation; None if no ascent is found.
+def _line_search(qp, inv_h, s, delta, t, slope0: float, options: DualNewtonOptions):
+    """Exact maximisation of theta along lam + alpha delta, alpha in (0, 1].
 
-    Near the solution theta changes below its rounding, so a full step is also accepted when it
-    halves the equality residual: the local semismooth-Newton contraction.
+    theta's slope along the ray, g(alpha) = delta . d - t . x(alpha), is non-increasing and
+    piecewise linear, so the maximiser is found from slopes alone (Illinois regula falsi), free
+    of the rounding that makes comparisons of theta values unreliable when the curvatures h span
+    ten decades (the cubic criterion's SQP steps). The full step is taken whenever it does not
+    overshoot.
     """
-    alpha = 1.0
+    d_delta = float(qp.d @ delta)
+
+    def at(alpha: float):
+        x, z = _primal(qp, inv_h, s + alpha * t)
+        return x, z, d_delta - float(t @ x)
+
+    x, z, g = at(1.0)
+    if g >= 0.0:
+        return 1.0, x, z
+    lo, g_lo, hi, g_hi = 0.0, slope0, 1.0, g
+    alpha, kept = 1.0, 0
     for _ in range(options.max_backtracks):
-        x, z, theta_new = _primal(qp, inv_h, s + alpha * t, lam + alpha * delta)
-        if theta_new >= theta + options.armijo * alpha * slope:
-            return alpha, x, z, theta_new
-        if alpha == 1.0 and np.max(np.abs(qp.d - qp.C.matvec(x))) <= 0.5 * r_max:
-            return alpha, x, z, theta_new
-        alpha *= 0.5
-    return None
+        alpha = hi - g_hi * (hi - lo) / (g_hi - g_lo)
+        x, z, g = at(alpha)
+        if abs(g) <= 1e-12 * slope0 or hi - lo <= 1e-15:
+            break
+        if g > 0.0:
+            lo, g_lo = alpha, g
+            kept = kept + 1 if kept >= 0 else 1
+            if kept >= 2:
+                g_hi *= 0.5  # Illinois: the same end kept twice, halve the other's weight
+        else:
+            hi, g_hi = alpha, g
+            kept = kept - 1 if kept <= 0 else -1
+            if kept <= -2:
+                g_lo *= 0.5
+    return alpha, x, z
 
 
 def _infeasible(qp: DiagonalQP, lam: np.ndarray, iterations: int) -> QPSolution:

@@ -5,6 +5,12 @@ against, and the fallback for problems the dual method does not cover.
 sparse diagonal P and box bounds; `proxsuite_dense` calls ProxSuite directly with its native box
 constraints and diagonal-Hessian mode, the most favourable dense formulation it offers.
 Multipliers are returned in the sign of `diagonal_qp` (qpsolvers' y is -lam).
+
+The first-order / proximal back-ends (OSQP, ProxSuite) get the problem in scaled variables
+y = x sqrt(h) (for the recruitment: the activations up to a constant), so their Hessian is the
+identity: strengths from 2 N m to 6 kN otherwise spread h over eight decades, OSQP stalls at a
+visibly worse objective and ProxSuite needs ten times longer. Clarabel (interior point) gets
+the problem as it is: scaled, it ends "AlmostSolved" on the SQP steps of the cubic criterion.
 """
 
 from dataclasses import dataclass, field
@@ -50,22 +56,34 @@ def _failed(qp: DiagonalQP, iterations: int) -> QPSolution:
     return QPSolution(x, np.zeros(qp.m), "solver_failed" if reachable else "infeasible", iterations, residual)
 
 
+@dataclass(frozen=True)
+class _Scaled:
+    """The QP in y = x / sigma, sigma = 1 / sqrt(h): Hessian I, A = C diag(sigma)."""
+
+    sigma: np.ndarray
+    g: np.ndarray
+    A: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+def _scaled(qp: DiagonalQP, scale: bool = True) -> _Scaled:
+    sigma = 1.0 / np.sqrt(qp.h) if scale else np.ones(qp.n)
+    return _Scaled(sigma, qp.g * sigma, qp.C.dense() * sigma, qp.lower / sigma, qp.upper / sigma)
+
+
 def solve_qpsolvers(qp: DiagonalQP, solver: str, settings: dict | None = None) -> QPSolution:
     """qpsolvers back-end `solver`; `settings` replaces the tight default tolerances."""
+    sc = _scaled(qp, scale=solver != "clarabel")
     problem = qpsolvers.Problem(
-        P=sp.diags(qp.h, format="csc"),
-        q=qp.g,
-        A=sp.csc_matrix(qp.C.dense()),
-        b=qp.d,
-        lb=qp.lower,
-        ub=qp.upper,
+        P=sp.diags(qp.h * sc.sigma**2, format="csc"), q=sc.g, A=sp.csc_matrix(sc.A), b=qp.d, lb=sc.lower, ub=sc.upper
     )
     settings = getattr(TOLERANCES, solver, {}) if settings is None else settings
     solution = qpsolvers.solve_problem(problem, solver=solver, **settings)
     if not solution.found:
         return _finish(qp, None, None, 0)
     lam = None if solution.y is None else -np.asarray(solution.y)
-    return _finish(qp, np.asarray(solution.x), lam, _iterations(solution))
+    return _finish(qp, sc.sigma * np.asarray(solution.x), lam, _iterations(solution))
 
 
 def _iterations(solution) -> int:
@@ -74,33 +92,36 @@ def _iterations(solution) -> int:
     return int(getattr(info, "iter", 0) or getattr(info, "iterations", 0) or extras.get("iterations", 0) or 0)
 
 
-def solve_proxsuite_dense(qp: DiagonalQP) -> QPSolution:
-    """ProxSuite dense back-end: diagonal Hessian, equality rows, native box constraints."""
+def solve_proxsuite_dense(qp: DiagonalQP, scale: bool = True, tolerances: bool = True) -> QPSolution:
+    """ProxSuite dense back-end: diagonal Hessian, equality rows, native box constraints.
+    scale=False, tolerances=False is the naive call: the QP as given, ProxSuite's defaults."""
     solver = proxsuite.proxqp.dense.QP(
         qp.n, qp.m, 0, True, proxsuite.proxqp.dense.HessianType.Diagonal
     )
-    solver.settings.eps_abs = TOLERANCES.proxqp["eps_abs"]
-    solver.settings.eps_rel = TOLERANCES.proxqp["eps_rel"]
-    solver.init(np.diag(qp.h), qp.g, qp.C.dense(), qp.d, None, None, None, qp.lower, qp.upper)
+    if tolerances:
+        solver.settings.eps_abs = TOLERANCES.proxqp["eps_abs"]
+        solver.settings.eps_rel = TOLERANCES.proxqp["eps_rel"]
+    sc = _scaled(qp, scale)
+    solver.init(np.diag(qp.h * sc.sigma**2), sc.g, sc.A, qp.d, None, None, None, sc.lower, sc.upper)
     solver.solve()
     found = solver.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-    x = np.array(solver.results.x) if found else None
+    x = sc.sigma * np.array(solver.results.x) if found else None
     # ProxSuite's Lagrangian adds +y^T (A x - b): lam = -y.
     return _finish(qp, x, -np.array(solver.results.y), int(solver.results.info.iter))
 
 
-def solve_proxsuite_sparse(qp: DiagonalQP) -> QPSolution:
+def solve_proxsuite_sparse(qp: DiagonalQP, scale: bool = True, tolerances: bool = True) -> QPSolution:
     """ProxSuite sparse back-end; the box enters as the inequality block I x in [l, u]."""
     solver = proxsuite.proxqp.sparse.QP(qp.n, qp.m, qp.n)
-    solver.settings.eps_abs = TOLERANCES.proxqp["eps_abs"]
-    solver.settings.eps_rel = TOLERANCES.proxqp["eps_rel"]
-    solver.init(
-        sp.diags(qp.h, format="csc"), qp.g, sp.csc_matrix(qp.C.dense()), qp.d,
-        sp.identity(qp.n, format="csc"), qp.lower, qp.upper,
-    )
+    if tolerances:
+        solver.settings.eps_abs = TOLERANCES.proxqp["eps_abs"]
+        solver.settings.eps_rel = TOLERANCES.proxqp["eps_rel"]
+    sc = _scaled(qp, scale)
+    eye = sp.identity(qp.n, format="csc")
+    solver.init(sp.diags(qp.h * sc.sigma**2, format="csc"), sc.g, sp.csc_matrix(sc.A), qp.d, eye, sc.lower, sc.upper)
     solver.solve()
     found = solver.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-    x = np.array(solver.results.x) if found else None
+    x = sc.sigma * np.array(solver.results.x) if found else None
     return _finish(qp, x, -np.array(solver.results.y), int(solver.results.info.iter))
 
 

@@ -26,8 +26,9 @@ from exo_core.recruitment import RecruitmentProblem, ResidualSettings, build_pro
 MASS_FRACTION = {"pelvis": 0.1117, "trunk": 0.1633 + 0.1596 + 0.0694, "upper_arm": 0.0271,
                  "forearm": 0.0162 + 0.0061, "thigh": 0.1416, "shank": 0.0433, "foot": 0.0137}
 SIDES = {"r": -1.0, "l": 1.0}
-# Pad frame in the thigh frame: x along the thigh toward the knee, z into the thigh (anterior).
-PAD_IN_THIGH = pin.SE3(np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]), np.array([-0.07, 0.0, -0.10]))
+# Pad frame in the thigh frame: x along the thigh toward the knee, z into the thigh (anterior);
+# rear edge 2 cm below the hip joint centre along the thigh, as devices.yaml pad_rear_from_hip.
+PAD_IN_THIGH = pin.SE3(np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]), np.array([-0.07, 0.0, -0.02]))
 TORQUE_COORDINATES = tuple(
     ["lumbar_bending", "lumbar_rotation"]
     + [f"{c}_{s}" for s in SIDES for c in ("hip_adduction", "hip_rotation", "ankle_inversion",

@@ -1,0 +1,145 @@
+"""Contact muscles: seed 000 eq. (1) strengths, inactive cells, friction pyramid, Jacobians."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from exo_core.contact import (
+    ContactConfig, ContactInputError, SeatConfig, contact_block, point_forces, pyramid_directions,
+    resultant_wrench, rigid_contact_block, seat_contacts, seat_pressure_image, seat_strength,
+    sole_contacts, sole_nodes,
+)
+from exo_core.devices.seat_pad import CELL_AREA_M2
+from exo_core.qp.synthetic_chair import build_body, chair_frame, seat_pressure, seated_configuration
+from exo_core.recruitment import solve
+
+CONFIG = ContactConfig(friction_coefficient=0.5, seat=SeatConfig(s0=10.0, c1=0.8, c2=1.2))
+
+
+def test_eq1_strength_per_row():
+    pressure = np.ones((40, 20))
+    S = seat_strength(pressure, CONFIG.seat)
+    for paper_row in range(1, 41):  # seed 000 numbers rows from 1 at the rear edge
+        expected = 10.0 * (0.8 + (paper_row - 1) * (1.2 - 0.8) / 39)
+        assert np.all(S[paper_row - 1] == pytest.approx(expected, rel=1e-12))
+    assert S[0, 0] == pytest.approx(8.0) and S[39, 0] == pytest.approx(12.0)
+
+
+def test_zero_pressure_cells_have_no_actuators():
+    pressure = np.full((40, 20), 5e3)
+    pressure[10, :] = 0.0
+    pressure[:, 3] = 0.0
+    contacts = seat_contacts("right", pressure, np.eye(3), np.zeros(3), CONFIG)
+    rows, cols = np.divmod(contacts.index, 20)
+    assert len(contacts) == 39 * 19
+    assert not np.any(rows == 10) and not np.any(cols == 3)
+
+
+def test_bad_pressure_is_rejected():
+    with pytest.raises(ContactInputError):
+        seat_strength(np.full((40, 20), -1.0), CONFIG.seat)
+    with pytest.raises(ContactInputError):
+        seat_strength(np.zeros((20, 40)), CONFIG.seat)
+
+
+def test_pyramid_edges_have_unit_normal_part_and_mu_shear():
+    rng = np.random.default_rng(0)
+    n = rng.normal(size=(4, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    a = np.cross(n, rng.normal(size=(4, 3)))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    c = np.cross(n, a)
+    u = pyramid_directions(n, a, c, 0.5)
+    np.testing.assert_allclose(np.einsum("kda,ka->kd", u, n), 1.0)
+    np.testing.assert_allclose(np.einsum("kda,ka->kd", u, a), [[0, 0.5, -0.5, 0, 0]] * 4, atol=1e-15)
+    np.testing.assert_allclose(np.einsum("kda,ka->kd", u, c), [[0, 0, 0, 0.5, -0.5]] * 4, atol=1e-15)
+
+
+@pytest.fixture(scope="module")
+def solved_chair():
+    body = build_body()
+    q = seated_configuration(body, 0.0)
+    rng = np.random.default_rng(4)
+    pressures = {s: seat_pressure(rng, 0.9) for s in "rl"}
+    problem = chair_frame(body, q, pressures, CONFIG)
+    data = body.model.createData()
+    pin.framesForwardKinematics(body.model, data, q)
+    pose = data.oMf[body.model.getFrameId("exo_r_seat")]
+    contacts = seat_contacts("right", pressures["r"], pose.rotation, pose.translation, CONFIG)
+    return problem, solve(problem, "cubic"), contacts, pressures["r"]
+
+
+def test_inactive_cells_carry_no_force_and_friction_stays_in_the_pyramid(solved_chair):
+    problem, result, contacts, pressure = solved_chair
+    assert result.status == "optimal"
+    f = result.forces[problem.spans["seat_r"]]
+    image = seat_pressure_image(contacts, f)
+    assert np.all(image[pressure == 0] == 0.0) and np.any(pressure == 0)
+    assert image.sum() > 0
+    F = point_forces(contacts, f)
+    normal = contacts.directions[:, 0, :]
+    along = (contacts.directions[:, 1, :] - normal) / 0.5
+    across = (contacts.directions[:, 3, :] - normal) / 0.5
+    Fn = np.einsum("ka,ka->k", F, normal)
+    assert np.all(Fn >= -1e-12)
+    assert np.all(np.abs(np.einsum("ka,ka->k", F, along)) <= 0.5 * Fn + 1e-9)
+    assert np.all(np.abs(np.einsum("ka,ka->k", F, across)) <= 0.5 * Fn + 1e-9)
+    # The pressure image integrates to the pad's normal load.
+    assert image.sum() * CELL_AREA_M2 == pytest.approx(Fn.sum(), rel=1e-12)
+
+
+def test_pads_and_feet_carry_the_weight(solved_chair):
+    problem, result, contacts, _ = solved_chair
+    vertical = sum(result.forces[problem.spans[k]].sum() for k in ("sole_r", "sole_l"))
+    force, _ = resultant_wrench(contacts, result.forces[problem.spans["seat_r"]], np.zeros(3))
+    # Both pads hold most of the 724 N weight (seat's world z up), the feet the rest.
+    assert 0.3 * problem.d[2] < force[2] < 0.5 * problem.d[2]
+    assert vertical > 0
+
+
+def _fd_point_jacobian(body, q, frame, local_point, eps=1e-7):
+    """(3, nv) Jacobian of a point fixed in `frame`, by central differences of its position."""
+    model, data = body.model, body.model.createData()
+    fid = model.getFrameId(frame)
+
+    def position(qq):
+        pin.framesForwardKinematics(model, data, qq)
+        return data.oMf[fid].act(local_point)
+
+    J = np.zeros((3, model.nv))
+    for k in range(model.nv):
+        dv = np.zeros(model.nv)
+        dv[k] = eps
+        J[:, k] = (position(pin.integrate(model, q, dv)) - position(pin.integrate(model, q, -dv))) / (2 * eps)
+    return J
+
+
+def test_rigid_block_equals_point_jacobian_columns():
+    body = build_body()
+    q = seated_configuration(body, 0.02)
+    model, data = body.model, body.model.createData()
+    pin.computeJointJacobians(model, data, q)
+    pin.framesForwardKinematics(model, data, q)
+    fid = model.getFrameId("exo_l_seat")
+    pose = data.oMf[fid]
+    pressure = np.zeros((40, 20))
+    pressure[[0, 17, 39], [0, 9, 19]] = 1e4
+    contacts = seat_contacts("left", pressure, pose.rotation, pose.translation, CONFIG)
+    J6 = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    rigid = rigid_contact_block(contacts, J6, pose.translation).C.dense()
+    local = (contacts.points - pose.translation) @ pose.rotation  # points in the pad frame
+    J_points = np.stack([_fd_point_jacobian(body, q, "exo_l_seat", p) for p in local])
+    dense = contact_block(contacts, J_points).C.dense()
+    np.testing.assert_allclose(rigid, dense, atol=1e-6)
+    assert np.abs(rigid).max() > 0.1
+
+
+def test_sole_contacts_point_up_and_sit_on_the_floor():
+    nodes = sole_nodes(np.array([0.1, -0.1, 0.02]), np.pi / 6, CONFIG.feet)
+    soles = sole_contacts("right", nodes, 73.8, CONFIG)
+    assert np.all(soles.points[:, 2] == 0.0)
+    np.testing.assert_allclose(soles.directions[:, 0], [[0, 0, 1]] * len(soles))
+    assert soles.strength[0] == pytest.approx(CONFIG.feet.node_strength_body_weight * 73.8 * 9.81)
+    heading = np.array([np.cos(np.pi / 6), np.sin(np.pi / 6)])
+    extent = (nodes[:, :2] - nodes[0, :2]) @ heading
+    assert extent.max() == pytest.approx(CONFIG.feet.length * (1 - 1 / CONFIG.feet.rows))
