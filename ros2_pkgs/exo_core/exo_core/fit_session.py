@@ -258,3 +258,70 @@ def fit_offline(
     d = offline_derivatives(model, stamps_arr / NS_PER_S, np.array(qs), settings.filters)
     return OfflineFit(stamps_arr, d.position, d.velocity, d.acceleration, results, plates, session.calibration,
                       session.refinement, fitter)
+
+
+# ---- the pose message: one spelling for the node and whoever reads it ---------------------
+# EXO_POSE_TOPIC is a sensor_msgs/JointState whose `position` holds, per fitted frame F, the
+# world-from-F pose as F_x, F_y, F_z, F_qx, F_qy, F_qz, F_qw (first the human base `pelvis`,
+# then each exoskeleton plate segment seen in that frame), then the base velocity as
+# pelvis_vx .. pelvis_wz: pinocchio's free-flyer velocity (linear, angular; LOCAL pelvis axes),
+# so the human model's (q, v) is /human/joint_states plus this. `velocity` is left empty.
+EXO_POSE_TOPIC = "/exo/pose_fitted"
+POSE_FIELDS = ("x", "y", "z", "qx", "qy", "qz", "qw")
+BASE_VELOCITY_FIELDS = ("vx", "vy", "vz", "wx", "wy", "wz")
+BASE_FRAME = "pelvis"
+
+
+def pack_pose_state(poses: Mapping[str, np.ndarray], base_velocity: np.ndarray) -> tuple[list[str], np.ndarray]:
+    """(names, values) for EXO_POSE_TOPIC from frame -> 4x4 (the base first) and base v (6)."""
+    names: list[str] = []
+    values: list[np.ndarray] = []
+    for frame, pose in poses.items():
+        names += [f"{frame}_{f}" for f in POSE_FIELDS]
+        values.append(pin.SE3ToXYZQUAT(pin.SE3(pose[:3, :3], pose[:3, 3])))
+    names += [f"{BASE_FRAME}_{f}" for f in BASE_VELOCITY_FIELDS]
+    values.append(np.asarray(base_velocity, dtype=float)[:6])
+    return names, np.concatenate(values)
+
+
+def unpack_pose_state(names: list[str], values: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+    """Inverse of pack_pose_state: frame -> 4x4, and the base velocity (None if absent)."""
+    at = {name: i for i, name in enumerate(names)}
+    frames = [n[: -len("_x")] for n in names if n.endswith("_x") and f"{n[:-2]}_qw" in at]
+    poses = {}
+    for frame in frames:
+        xyzquat = np.array([values[at[f"{frame}_{f}"]] for f in POSE_FIELDS])
+        poses[frame] = pin.XYZQUATToSE3(xyzquat).homogeneous
+    keys = [f"{BASE_FRAME}_{f}" for f in BASE_VELOCITY_FIELDS]
+    velocity = np.array([values[at[k]] for k in keys]) if all(k in at for k in keys) else None
+    return poses, velocity
+
+
+def output_poses(output: FrameOutput) -> dict[str, np.ndarray]:
+    """The frames EXO_POSE_TOPIC carries for one output: the base, then the plates seen."""
+    poses = {BASE_FRAME: pin.XYZQUATToSE3(output.q[:7]).homogeneous}
+    if output.plates is not None:
+        poses.update(output.plates.poses)
+    return poses
+
+
+def chair_plate_layout() -> MarkerLayout:
+    """The chairless chair's plate markers in their segment frames (models/chair.py)."""
+    from exo_core.models.chair import SIDES, marker_positions_local
+
+    return MarkerLayout.from_known({label: local for side in SIDES
+                                    for label, (_frame, local) in marker_positions_local(side).items()})
+
+
+def model_plate_layout(model: pin.Model, labels: Iterable[str]) -> MarkerLayout:
+    """Plate markers of a device model whose markers are frames named by label (the spinal
+    exoskeleton, models/spinal.py): each expressed in its segment's frame at neutral."""
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    local = {}
+    for label in labels:
+        segment = label_segment(label)
+        if model.existFrame(label) and model.existFrame(segment):
+            seg = data.oMf[model.getFrameId(segment)]
+            local[label] = seg.actInv(data.oMf[model.getFrameId(label)].translation)
+    return MarkerLayout.from_known(local)

@@ -1,1 +1,175 @@
-"""Commands of this area register on exo_nodes.cli.app (filled in by its owner)."""
+"""`exo fit-report BAG` and `exo bench fit BAG`: the kinematic fitting on a recording.
+
+Both read `/mocap/markers` through exo_msgs_py (decoded and checked as the node does) and run
+exo_core.fit_session.fit_offline: calibration from the static window, refinement, fits of
+every frame with the final layout.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import typer
+
+from exo_core.bench_fit import bench_fit
+from exo_core.fit_session import OfflineFit, SessionSettings, fit_offline
+from exo_core.models.human import HumanModel
+from exo_msgs_py import topics
+from exo_msgs_py.marker_cdr import markers_from_cdr
+from exo_msgs_py.mcap_io import BagReader, InvalidRecording
+from exo_msgs_py.validate import StampGuard, validate_markers
+from exo_nodes.cli.app import app, bench_app
+from exo_nodes.kinematic_fitter import session_for
+
+NS_PER_S = 1_000_000_000
+
+
+def _error(message: str, code: int = 2) -> typer.Exit:
+    typer.echo(f"error: {message}", err=True)
+    return typer.Exit(code=code)
+
+
+@dataclass(frozen=True)
+class MarkerRecording:
+    info: dict
+    frames: list[tuple[int, tuple[str, ...], np.ndarray]]  # (stamp ns, labels, positions)
+
+
+def read_markers(path: Path, seconds: float | None = None) -> MarkerRecording:
+    """The checked marker frames of a recording (stamps strictly increasing, as the node)."""
+    reader = BagReader(path)
+    guard = StampGuard()
+    frames = []
+    for message in reader.messages(topics=[topics.MARKERS]):
+        checked = validate_markers(topics.MARKERS, markers_from_cdr(message.data))
+        if checked.stamp_ns is None or not guard.check(topics.MARKERS, checked.stamp_ns).accepted:
+            continue
+        if seconds is not None and frames and checked.stamp_ns - frames[0][0] > seconds * NS_PER_S:
+            break
+        frames.append((checked.stamp_ns, tuple(checked.value.labels), checked.value.positions))
+    if not frames:
+        raise InvalidRecording(path, f"no {topics.MARKERS} frame")
+    return MarkerRecording(dict(reader.info or {}), frames)
+
+
+def fit_recording(path: Path, seconds: float | None = None, settings: SessionSettings | None = None
+                  ) -> tuple[HumanModel, MarkerRecording, OfflineFit]:
+    recording = read_markers(path, seconds)
+    settings = settings or SessionSettings.load()
+    human, session = session_for(recording.info, settings)
+    fit = fit_offline(human.model, human.q_neutral(), session.window, recording.frames,
+                      session.plates.layout if session.plates is not None else None, settings)
+    return human, recording, fit
+
+
+# ---- Table 1 of seed 001 ------------------------------------------------------------------
+def cluster_table(recording: MarkerRecording, fit: OfflineFit) -> list[tuple[str, float, float, float, float, int]]:
+    """Per segment: mean and std of the angle (deg) and of the marker distance (cm) between
+    the recorded and the fitted clusters, over the frames the cluster was seen in full."""
+    by_stamp = {stamp: (labels, positions) for stamp, labels, positions in recording.frames}
+    angles, dists = [], []
+    for stamp, result in zip(fit.stamps_ns, fit.results):
+        a, d = fit.fitter.cluster_errors(result.q, *by_stamp[int(stamp)])
+        angles.append(a)
+        dists.append(d)
+    angles, dists = np.degrees(np.array(angles)), 100.0 * np.array(dists)
+    rows = []
+    for k, segment in enumerate(fit.results[0].cluster_segments):
+        seen = np.isfinite(angles[:, k])
+        if seen.any():
+            rows.append((segment, float(angles[seen, k].mean()), float(angles[seen, k].std()),
+                         float(dists[seen, k].mean()), float(dists[seen, k].std()), int(seen.sum())))
+    return rows
+
+
+def truth_path(bag: Path) -> Path:
+    return bag.with_name(bag.name[: -len(".mcap")] + ".truth.npz" if bag.name.endswith(".mcap") else bag.name + ".truth.npz")
+
+
+def joint_rmse(human: HumanModel, fit: OfflineFit, truth: Path, recording: MarkerRecording) -> dict[str, float]:
+    """RMS error (deg) per joint against the truth file (time, joint_names, q), matched to the
+    fitted frames by time (truth `time` in s after the first marker stamp, or in ns)."""
+    data = np.load(truth, allow_pickle=False)
+    t_truth = np.asarray(data["time"], dtype=float)
+    t_fit = fit.stamps_ns.astype(float)
+    if t_truth.max() < 1e12:  # seconds: relative to the recording's first marker stamp
+        t_fit = (fit.stamps_ns - recording.frames[0][0]) / NS_PER_S
+    names = [str(n) for n in data["joint_names"]]
+    q_truth = np.asarray(data["q"], dtype=float)
+    nearest = np.clip(np.searchsorted(t_truth, t_fit), 1, len(t_truth) - 1)
+    nearest -= (t_fit - t_truth[nearest - 1]) < (t_truth[nearest] - t_fit)
+    out = {}
+    for name in human.joint_names:
+        if name not in names:
+            continue
+        column = names.index(name)
+        truth_q = q_truth[nearest, column] if q_truth.shape[1] == len(names) else q_truth[nearest, human.idx_q[name]]
+        err = fit.q[:, human.idx_q[name]] - truth_q
+        out[name] = float(np.degrees(np.sqrt(np.mean(err**2))))
+    return out
+
+
+@app.command("fit-report")
+def fit_report_command(
+    bag: Path = typer.Argument(..., help="MCAP recording with /mocap/markers."),
+    seconds: Optional[float] = typer.Option(None, "--seconds", help="Only the first this many seconds."),
+    as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
+) -> None:
+    """Fit BAG and print seed 001 Table 1 (cluster angle and position errors per segment) and,
+    with BAG.truth.npz beside it, the joint-angle RMSE per joint."""
+    if not bag.is_file():
+        raise _error(f"{bag}: no such recording file")
+    try:
+        human, recording, fit = fit_recording(bag, seconds)
+    except InvalidRecording as err:
+        raise _error(str(err)) from err
+    rows = cluster_table(recording, fit)
+    truth = truth_path(bag)
+    rmse = joint_rmse(human, fit, truth, recording) if truth.is_file() else {}
+    report = {
+        "frames": len(fit.results),
+        "refined_offset_m": None if fit.refinement is None else fit.refinement.offset_m.round(4).tolist(),
+        "clusters": [dict(segment=r[0], angle_deg=r[1], angle_std_deg=r[2], position_cm=r[3],
+                          position_std_cm=r[4], frames=r[5]) for r in rows],
+        "joint_rmse_deg": rmse,
+    }
+    if as_json:
+        typer.echo(json.dumps(report, indent=2))
+        return
+    typer.echo(f"{bag}: {len(fit.results)} frames fitted (seed 001 eq. (1)); common offset "
+               f"{report['refined_offset_m']} m")
+    typer.echo(f"{'segment':<14} {'avg. angle error':>17} {'[std]':>7} {'avg. position error':>20} {'[std]':>7}")
+    for segment, angle, angle_std, dist, dist_std, _n in rows:
+        typer.echo(f"{segment:<14} {angle:>16.2f}° {f'[{angle_std:.2f}]':>7} {dist:>17.2f} cm {f'[{dist_std:.2f}]':>7}")
+    if rmse:
+        typer.echo(f"joint-angle RMSE against {truth.name} (deg):")
+        for name, value in rmse.items():
+            typer.echo(f"  {name:<22} {value:6.2f}")
+        typer.echo(f"  {'max':<22} {max(rmse.values()):6.2f}")
+
+
+@bench_app.command("fit")
+def bench_fit_command(
+    bag: Path = typer.Argument(..., help="MCAP recording with /mocap/markers."),
+    seconds: Optional[float] = typer.Option(20.0, "--seconds", help="Only the first this many seconds."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+) -> None:
+    """Per-frame fitting time over BAG (warm start, all markers) against a cold-start baseline."""
+    if not bag.is_file():
+        raise _error(f"{bag}: no such recording file")
+    try:
+        _human, recording, fit = fit_recording(bag, seconds)
+    except InvalidRecording as err:
+        raise _error(str(err)) from err
+    result = bench_fit(fit.fitter, fit.calibration.q_static, [(l, p) for _s, l, p in recording.frames])
+    if as_json:
+        typer.echo(json.dumps(result.to_dict(), indent=2))
+        return
+    typer.echo(f"fit: {result.frames} frames, {result.markers} markers: median {result.median_ms:.3f} ms, "
+               f"p99 {result.p99_ms:.3f} ms, {result.mean_iterations:.2f} iterations; cold start "
+               f"(baseline, {result.baseline_frames} frames) median {result.baseline_median_ms:.3f} ms: "
+               f"x{result.ratio:.1f}")

@@ -1,0 +1,243 @@
+"""The kinematic_fitter node: /mocap/markers in, fitted human kinematics and device poses out.
+
+A thin adapter over exo_core.fit_session.FitSession (calibration from the static window,
+eq. (1) fits, common-offset refinement, causal derivatives; see that module):
+
+- in: `/recording/info` (latched: subject, calibration window, scenario) and `/mocap/markers`
+  (raw CDR, decoded by exo_msgs_py.marker_cdr and checked by exo_msgs_py.validate; stamps that
+  go backwards or repeat are dropped by StampGuard).
+- out, every stamp equal to its input frame's:
+  `/human/joint_states` (name = the human model's joint names, position rad, velocity rad/s),
+  `/human/markers_fitted` (the model's markers at the fit, same labels),
+  `/exo/pose_fitted` (sensor_msgs/JointState; the pelvis pose and velocity and the
+  exoskeleton plate segments' poses, spelled by fit_session.pack_pose_state).
+- `/exo/flow`: READY, cumulative acks of /mocap/markers taken (so the player never overruns
+  this node), END with what it published and dropped once its producers ended and it drained,
+  then waits for its consumers' DONE.
+- `/diagnostics` (1 Hz and at the end): frames in / fitted / dropped by reason, calibration and
+  refinement state, fit iterations and time, repaired swaps, unknown labels.
+
+Frames before `/recording/info` are held (the player sends it first, so this is a guard).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+
+import numpy as np
+import yaml
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from exo_core.fit_session import (
+    EXO_POSE_TOPIC, FitSession, SessionSettings, chair_plate_layout, model_plate_layout, output_poses,
+    pack_pose_state,
+)
+from exo_core.models.human import HumanModel, build_human
+from exo_core.subject import BUILTIN_SUBJECTS, Subject
+from exo_msgs_py import convert, topics
+from exo_msgs_py.definitions import message_class
+from exo_msgs_py.marker_cdr import CdrError, markers_from_cdr, markers_to_cdr
+from exo_msgs_py.validate import InvalidMessage, StampGuard, validate_markers
+
+from exo_nodes.flow import DEFAULT_WINDOW, FlowReporter, FlowWindow, drop_key
+from exo_nodes.graph import SuiteNode, data_qos, drain_subscription, run_main
+
+NODE_NAME = "kinematic_fitter"
+NS_PER_S = 1_000_000_000
+OUTPUTS = (topics.HUMAN_JOINTS, topics.MARKERS_FITTED, EXO_POSE_TOPIC)
+DIAG_PERIOD_S = 1.0
+
+
+def subject_from_info(info: dict) -> Subject:
+    """The recording's subject; a built-in one of the same id keeps its extra parameters."""
+    s = info["subject"]
+    known = BUILTIN_SUBJECTS.get(str(s["id"]))
+    if known is not None and np.isclose(known.mass, float(s["mass"])) and np.isclose(known.height, float(s["height"])):
+        return known
+    return Subject(str(s["id"]), float(s["mass"]), float(s["height"]), str(s.get("sex", "male")))
+
+
+def session_for(info: dict, settings: SessionSettings) -> tuple[HumanModel, FitSession]:
+    """Human model and fit session for a recording's /recording/info."""
+    subject = subject_from_info(info)
+    human = build_human(subject)
+    if info.get("scenario") == "spinal_lift":
+        from exo_core.models.spinal import build_spinal
+
+        spinal = build_spinal(subject, human)
+        plates = model_plate_layout(spinal.model, spinal.marker_labels())
+    else:
+        plates = chair_plate_layout()
+    window = info.get("calibration", {})
+    calibration = (float(window.get("start", 0.0)), float(window.get("end", 2.0)))
+    return human, FitSession(human.model, human.q_neutral(), calibration, plates, settings)
+
+
+class KinematicFitter(SuiteNode):
+    def __init__(self, context: Context | None = None, parameter_overrides=None, name: str = NODE_NAME) -> None:
+        super().__init__(name, context=context, parameter_overrides=parameter_overrides)
+        self._producers = list(self.declare_parameter("producers", ["player"]).value or [])
+        window = int(self.declare_parameter("window", DEFAULT_WINDOW).value)
+        self._settings = SessionSettings.load()
+        self._human: HumanModel | None = None
+        self._session: FitSession | None = None
+        self._held: list[bytes] = []
+        self._guard = StampGuard()
+        self._drops: Counter[tuple[str, str]] = Counter()
+        self._fit_ms: list[float] = []
+        self._iterations: list[int] = []
+        self._ended = False
+        depth = max(window, topics.STREAM_DEPTH)
+        self._pubs = {
+            topics.HUMAN_JOINTS: self.create_publisher(message_class(topics.JOINT_STATE), topics.HUMAN_JOINTS, data_qos(depth)),
+            topics.MARKERS_FITTED: self.create_publisher(message_class(topics.MARKER_ARRAY), topics.MARKERS_FITTED, data_qos(depth)),
+            EXO_POSE_TOPIC: self.create_publisher(JointState, EXO_POSE_TOPIC, data_qos(depth)),
+        }
+        self._diag = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.DIAGNOSTICS,
+                                           topics.qos_for(topics.DIAGNOSTICS))
+        self._out = FlowWindow(self, window, lambda: None)
+        self._flow = FlowReporter(self, [topics.MARKERS], self._producers)
+        self.create_subscription(String, topics.INFO, self._on_info, data_qos(1, latched=True))
+        drain_subscription(self, message_class(topics.MARKER_ARRAY), topics.MARKERS, self._on_markers,
+                           data_qos(depth), raw=True)
+        self.create_timer(DIAG_PERIOD_S, self._publish_diagnostics)
+        self.create_timer(0.02, self._check_end)
+        self._flow.announce_ready()
+
+    # ---- input -----------------------------------------------------------------------------
+    def _on_info(self, msg: String) -> None:
+        if self._session is not None:
+            return
+        try:
+            info = yaml.safe_load(msg.data)
+            self._human, self._session = session_for(info, self._settings)
+        except Exception as exc:  # a bad info message: say so, keep holding frames
+            self.get_logger().error(f"/recording/info unusable: {exc}")
+            self._drops[(topics.INFO, "unusable info")] += 1
+            return
+        held, self._held = self._held, []
+        for data in held:
+            self._process(data)
+
+    def _on_markers(self, data: bytes) -> None:
+        self._flow.counts[topics.MARKERS] += 1
+        if self._session is None:
+            self._held.append(bytes(data))
+            return
+        self._process(data)
+
+    def _process(self, data: bytes) -> None:
+        try:
+            checked = validate_markers(topics.MARKERS, markers_from_cdr(bytes(data)))
+        except (CdrError, InvalidMessage) as exc:
+            self._drop(f"undecodable: {exc.__class__.__name__}")
+            return
+        for repair in checked.repairs:
+            self._drops[(topics.MARKERS, repair.rule)] += repair.count
+        if checked.stamp_ns is None:
+            self._drop("empty marker array")
+            return
+        stamp = self._guard.check(topics.MARKERS, checked.stamp_ns)
+        if not stamp.accepted:
+            self._drop(str(stamp.reason))
+            return
+        start = time.perf_counter()
+        fitted_before = self._session.counts.fitted
+        outputs = self._session.push(checked.stamp_ns, checked.value.labels, checked.value.positions)
+        if self._session.counts.fitted > fitted_before and outputs:
+            self._fit_ms.append((time.perf_counter() - start) * 1e3 / len(outputs))
+        for output in outputs:
+            self._publish(output)
+
+    def _drop(self, reason: str) -> None:
+        self._drops[(topics.MARKERS, reason)] += 1
+
+    # ---- output ----------------------------------------------------------------------------
+    def _publish(self, output) -> None:
+        human = self._human
+        q, v = output.q, output.v
+        joints = convert.joint_state_to_msg(
+            human.joint_names,
+            [q[human.idx_q[n]] for n in human.joint_names],
+            [v[human.idx_v[n]] for n in human.joint_names],
+            stamp_ns=output.stamp_ns,
+        )
+        self._send(topics.HUMAN_JOINTS, joints)
+        result = output.result
+        self._send(topics.MARKERS_FITTED, markers_to_cdr(list(result.labels), result.virtual, output.stamp_ns))
+        names, values = pack_pose_state(output_poses(output), v[:6])
+        self._send(EXO_POSE_TOPIC, convert.joint_state_to_msg(names, values, stamp_ns=output.stamp_ns))
+        self._iterations.append(result.iterations)
+
+    def _send(self, topic: str, msg) -> None:
+        self._pubs[topic].publish(msg)
+        self._out.record_sent(topic)
+
+    # ---- the end and diagnostics -------------------------------------------------------------
+    def _check_end(self) -> None:
+        if not self._ended and self._producers and self._flow.drained:
+            if self._session is not None:
+                for output in self._session.flush():
+                    self._publish(output)
+            self._ended = True
+            self._publish_diagnostics()
+            self._out.send_end(self._all_drops(), {})
+            self._flow.ack()
+            self._flow.announce_done()
+        if self._ended and (self._out.all_done() or not self._out.consumers):
+            self.finish()
+
+    def _all_drops(self) -> dict[tuple[str, str], int]:
+        drops = Counter(self._drops)
+        if self._session is not None:
+            for reason, n in self._session.counts.dropped.items():
+                drops[(topics.MARKERS, reason)] += n
+        return dict(drops)
+
+    def _status_values(self) -> dict[str, object]:
+        values: dict[str, object] = {"frames_in": self._flow.counts[topics.MARKERS]}
+        session = self._session
+        if session is not None:
+            c = session.counts
+            values.update(fitted=c.fitted, calibrated=session.calibrated,
+                          refined=session.refinement is not None, swaps_repaired=c.swapped_repaired)
+            if session.refinement is not None:
+                values["refined_offset_m"] = np.round(session.refinement.offset_m, 4).tolist()
+            for label, n in c.unknown_labels.items():
+                values[f"unknown_label:{label}"] = n
+        if self._fit_ms:
+            values["fit_ms_median"] = round(float(np.median(self._fit_ms[-500:])), 3)
+            values["iterations_mean"] = round(float(np.mean(self._iterations[-500:])), 2)
+        for (topic, reason), n in self._all_drops().items():
+            values[drop_key(topic, reason)] = n
+        return values
+
+    def _publish_diagnostics(self) -> None:
+        stamp = max(self._guard.last_ns.values(), default=0)
+        status = convert.node_status(self.get_name(), self._status_values(),
+                                     level=0 if self._session is None or self._session.calibrated else 1,
+                                     message="fitting" if self._session and self._session.calibrated else "calibrating")
+        self._diag.publish(convert.diagnostics_to_msg([status], stamp))
+
+    def request_stop(self) -> None:
+        if not self._ended:
+            self._out.send_end(self._all_drops(), {"interrupted": "true"})
+            self._ended = True
+        self.finish()
+
+
+def make_node(context: Context, name: str, parameter_overrides: list[Parameter]) -> KinematicFitter:
+    """The launcher's in-process constructor (see launcher.NodeSpec)."""
+    return KinematicFitter(context, parameter_overrides, name)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_main(lambda context: KinematicFitter(context), args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
