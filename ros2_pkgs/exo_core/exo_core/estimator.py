@@ -214,6 +214,13 @@ class InterfaceEstimator:
         self._pelvis = human.frame_id("pelvis")
         self._warm: RecruitmentResult | None = None
 
+    def with_seat(self, seat: SeatStrength) -> "InterfaceEstimator":
+        """The same model, configuration and warm start with other seat strengths (sweeps)."""
+        other = InterfaceEstimator(self.human, replace(self.settings, seat=seat), self.contact, self.muscles,
+                                   self.solver)
+        other._warm = self._warm
+        return other
+
     # -- the pipeline ----------------------------------------------------------------------
     def estimate(self, frame: FrameInput) -> FrameEstimate:
         self._check(frame)

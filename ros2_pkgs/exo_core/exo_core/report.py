@@ -132,3 +132,80 @@ Mean exoskeleton support {np.nanmean(series.support_pct):.1f} % of body weight.<
     path = out_dir / "report.html"
     path.write_text(page)
     return path
+
+
+# ------------------------------------------------------------------ the sweep's figures (seed 000)
+
+_GRADIENT_STYLE = {(1.0, 1.0): "tab:blue", (0.9, 1.1): "tab:orange", (0.8, 1.2): "tab:green"}
+_CONDITION_STYLE = {"low": "-", "comfort": "--", "high": ":"}
+
+
+def plot_sweep_pressure(measured: dict[str, np.ndarray], estimated: dict[str, dict[float, np.ndarray]],
+                        shown_s0: tuple[float, ...], path: Path) -> Path:
+    """Seed 000 Fig. 2: empirical and virtual left-leg maps, the rear edge in the top row."""
+    conditions = list(measured)
+    fig, axes = plt.subplots(len(conditions), 1 + len(shown_s0), figsize=(2 * (1 + len(shown_s0)), 3.6 * len(conditions)),
+                             squeeze=False, constrained_layout=True)
+    im = None
+    for r, cond in enumerate(conditions):
+        panels = [("empirical", measured[cond])] + [(f"S0 = {s:g} N", estimated[cond][s]) for s in shown_s0]
+        for c, (title, image) in enumerate(panels):
+            ax = axes[r, c]
+            im = ax.imshow(image / 1e4, origin="upper", vmin=0, vmax=2.5, cmap="jet", aspect="auto")
+            ax.set_title(f"{cond}: {title}", fontsize=8)
+            ax.set_xticks([])
+            ax.set_yticks([0, 39], ["rear", "front"], fontsize=7)
+    fig.colorbar(im, ax=axes, label="pressure (N/cm²); 2 N/cm² discomfort threshold", shrink=0.6)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def plot_support_cop(rows, measured: dict[str, tuple[float, float]], path: Path) -> Path:
+    """Seed 000 Fig. 3: exo support vs CoP from the front edge, S0 in the callouts."""
+    conditions = sorted({r.condition for r in rows}, key=lambda c: list(_CONDITION_STYLE).index(c)
+                        if c in _CONDITION_STYLE else 9)
+    fig, axes = plt.subplots(1, len(conditions), figsize=(5 * len(conditions), 4.2), squeeze=False,
+                             constrained_layout=True)
+    for ax, cond in zip(axes[0], conditions):
+        for gradient, color in _GRADIENT_STYLE.items():
+            curve = sorted((r for r in rows if r.condition == cond and (r.c1, r.c2) == gradient), key=lambda r: r.S0)
+            if not curve:
+                continue
+            x = [r.cop_from_front_m * 100 for r in curve]
+            y = [r.support_pct for r in curve]
+            ax.plot(x, y, "o-", color=color, ms=3, label=f"c1={gradient[0]:g}, c2={gradient[1]:g}")
+            for r in curve[:: max(1, len(curve) // 6)]:
+                ax.annotate(f"{r.S0:g}", (r.cop_from_front_m * 100, r.support_pct), fontsize=6,
+                            textcoords="offset points", xytext=(3, 3), color=color)
+        if cond in measured:
+            cop, support = measured[cond]
+            ax.plot([cop * 100], [support], "k*", ms=12, label="empirical")
+        ax.set_title(f"{cond} seat")
+        ax.set_xlabel("CoP from the front edge of the seat (cm)")
+        ax.set_ylabel("exoskeleton support (% body weight)")
+        ax.legend(fontsize=7)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def plot_moments_activations(rows, path: Path) -> Path:
+    """Seed 000 Fig. 4: knee and ankle moments, vastus lateralis and gastrocnemius activation vs S0."""
+    panels = (("knee_moment_nm", "knee extension moment (N·m)"), ("ankle_moment_nm", "ankle plantarflexion moment (N·m)"),
+              ("vastus_lateralis_act", "vastus lateralis activation"), ("gastrocnemius_act", "gastrocnemius activation"))
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), constrained_layout=True)
+    for ax, (column, label) in zip(axes.flat, panels):
+        for cond, style in _CONDITION_STYLE.items():
+            for gradient, color in _GRADIENT_STYLE.items():
+                curve = sorted((r for r in rows if r.condition == cond and (r.c1, r.c2) == gradient), key=lambda r: r.S0)
+                if curve:
+                    ax.plot([r.S0 for r in curve], [getattr(r, column) for r in curve], style, color=color,
+                            label=f"{cond}, c1={gradient[0]:g} c2={gradient[1]:g}")
+        ax.set_xscale("log")
+        ax.set_xlabel("contact-muscle strength S0 (N)")
+        ax.set_ylabel(label)
+    axes[0, 0].legend(fontsize=6, ncol=1)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

@@ -1,1 +1,165 @@
-"""Commands of this area register on exo_nodes.cli.app (filled in by its owner)."""
+"""`exo sweep`: seed 000 section 3's parametric study on the lab's recordings; `exo bench pipeline`.
+
+The sweep reads each recording (MCAP -> numpy here, exo_core.sweep does the rest), builds the
+averaged quiet-sitting frame per seat height, runs S0 x gradient on dask (local processes, or
+the cluster at --scheduler), and writes DIR/sweep.csv, DIR/optimal.json, DIR/quiet_frames.json
+and the seed-style figures DIR/fig2_pressure.png, fig3_support_cop.png, fig4_moments.png.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import List, Optional
+
+import numpy as np
+import typer
+
+from exo_nodes.cli.app import app, bench_app
+
+DEFAULT_BAGS = Path("bags")
+FIG2_S0 = (5.0, 20.0, 50.0, 150.0)  # seed 000 Fig. 2 shows a few strengths from weak to 150 N
+
+
+def _error(message: str, code: int = 2) -> typer.Exit:
+    typer.echo(f"error: {message}", err=True)
+    return typer.Exit(code=code)
+
+
+def read_recording(path: Path):
+    """A chairless-chair recording as exo_core.sweep.RecordingStreams (decoded here, in the
+    ROS-aware layer)."""
+    from exo_core.subject import Subject
+    from exo_core.sweep import RecordingStreams
+    from exo_msgs_py import convert, topics
+    from exo_msgs_py.mcap_io import BagReader
+
+    reader = BagReader(path)
+    info = reader.info or {}
+    s = info.get("subject") or {}
+    subject = Subject(str(s.get("id", "?")), float(s["mass"]), float(s["height"]), str(s.get("sex", "male")))
+    calibration = info.get("calibration") or {"start": 0.0, "end": 2.0}
+    plates = {n: np.asarray(p["origin"], float) for n, p in (info.get("force_plates") or {}).items()}
+    markers, mats, feet = [], {"right": [], "left": []}, []
+    wanted = [topics.MARKERS, topics.MAT_RIGHT, topics.MAT_LEFT, topics.force_plate_topic("feet")]
+    for message in reader.messages([t for t in wanted if t in reader.topics]):
+        msg = message.decode()
+        if message.topic == topics.MARKERS:
+            labels, xyz = convert.markers_from_msg(msg)
+            if labels:
+                markers.append((message.log_time_ns, tuple(labels), xyz))
+        elif message.topic in (topics.MAT_RIGHT, topics.MAT_LEFT):
+            side = "right" if message.topic == topics.MAT_RIGHT else "left"
+            mats[side].append((message.log_time_ns, convert.image_from_msg(msg)))
+        else:
+            feet.append((message.log_time_ns, convert.wrench_from_msg(msg)[0]))
+    return RecordingStreams(
+        condition=str(info.get("condition", path.stem)),
+        subject=subject,
+        calibration_s=(float(calibration["start"]), float(calibration["end"])),
+        plate_origins=plates,
+        marker_frames=markers,
+        mat_stamps={k: np.array([t for t, _ in v], dtype=np.int64) for k, v in mats.items() if v},
+        mats={k: np.array([m for _, m in v], dtype=float) for k, v in mats.items() if v},
+        feet_stamps=np.array([t for t, _ in feet], dtype=np.int64),
+        feet_force=np.array([f for _, f in feet], dtype=float).reshape(-1, 3),
+    )
+
+
+def find_recordings(folder: Path) -> dict[str, Path]:
+    """condition -> the chairless-chair recording of that seat height in `folder`."""
+    from exo_msgs_py.mcap_io import BagReader
+
+    found: dict[str, Path] = {}
+    for path in sorted(folder.glob("*.mcap")):
+        try:
+            info = BagReader(path).info or {}
+        except Exception:  # not a recording of ours: not a seat height
+            continue
+        if info.get("scenario") == "chairless_chair" and info.get("condition") in ("low", "comfort", "high"):
+            found.setdefault(str(info["condition"]), path)
+    return found
+
+
+def quiet_frames(recordings: dict[str, Path]) -> dict:
+    from exo_core.sweep import quiet_frame
+
+    return {cond: quiet_frame(read_recording(path)) for cond, path in recordings.items()}
+
+
+def write_figures(out: Path, curves: dict, frames: dict) -> list[Path]:
+    from exo_core.report import plot_moments_activations, plot_support_cop, plot_sweep_pressure
+    from exo_core.sweep import GRADIENTS, all_rows
+
+    rows = all_rows(curves)
+    measured = {c: q.frame.pressure["left"] for c, q in frames.items()}
+    flat = GRADIENTS[0]
+    estimated = {c: curves[(c, flat)].pressure_left for c in frames if (c, flat) in curves}
+    shown = tuple(s for s in FIG2_S0 if all(s in m for m in estimated.values()))
+    empirical = {c: (q.measured_cop_from_front_m, q.measured_support_pct) for c, q in frames.items()}
+    return [
+        plot_sweep_pressure(measured, estimated, shown, out / "fig2_pressure.png"),
+        plot_support_cop(rows, empirical, out / "fig3_support_cop.png"),
+        plot_moments_activations(rows, out / "fig4_moments.png"),
+    ]
+
+
+@app.command("sweep")
+def sweep_command(
+    out: Path = typer.Option(..., "--out", help="Folder for sweep.csv, optimal.json and the figures."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (default: local processes)."),
+    s0: Optional[List[float]] = typer.Option(None, "--s0", help="S0 values in N (repeatable; default 1-150 N)."),
+    bags: Path = typer.Option(DEFAULT_BAGS, "--bags", help="Folder with the lab's low/comfort/high recordings."),
+    recording: Optional[List[Path]] = typer.Option(None, "--recording", help="Recordings to use instead of --bags."),
+    criterion: Optional[str] = typer.Option(None, "--criterion", help="quadratic | cubic (default: cubic, seed 000's)."),
+    workers: int = typer.Option(2, "--workers", min=1, help="Local worker processes."),
+) -> None:
+    """Seed 000 section 3: S0 x gradient x seat height -> sweep.csv, optimal.json, Figs. 2-4."""
+    from exo_core.estimator import EstimatorSettings
+    from exo_core.sweep import DEFAULT_S0, SWEEP_CRITERION, all_rows, run_sweep, write_csv, write_optimal
+
+    if recording:
+        recordings = {}
+        for path in recording:
+            if not path.is_file():
+                raise _error(f"{path}: no such recording file")
+            recordings[read_recording(path).condition] = path
+    else:
+        recordings = find_recordings(bags)
+    if not recordings:
+        raise _error(f"no chairless-chair recordings (low/comfort/high) in {bags}; run `make bags` or pass --recording")
+    out.mkdir(parents=True, exist_ok=True)
+    typer.echo(f"fitting the quiet-sitting frame of {', '.join(recordings)} ...")
+    frames = quiet_frames(recordings)
+    settings = EstimatorSettings.from_config(criterion=criterion or SWEEP_CRITERION)
+    curves = run_sweep(frames, tuple(s0 or DEFAULT_S0), settings=settings, scheduler=scheduler, workers=workers)
+    rows = all_rows(curves)
+    write_csv(rows, out / "sweep.csv")
+    write_optimal(rows, out / "optimal.json")
+    (out / "quiet_frames.json").write_text(json.dumps(
+        {c: {"recording": str(recordings[c]), "measured_support_pct": q.measured_support_pct,
+             "measured_cop_from_front_m": q.measured_cop_from_front_m} for c, q in frames.items()}, indent=2))
+    figures = write_figures(out, curves, frames)
+    typer.echo(f"{len(rows)} runs -> {out / 'sweep.csv'}, {out / 'optimal.json'}, "
+               + ", ".join(str(f) for f in figures))
+
+
+@bench_app.command("pipeline")
+def bench_pipeline_command(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    recording: Optional[Path] = typer.Option(None, "--recording", help="Default: the bundled comfort recording."),
+) -> None:
+    """The demo recording through player -> fitter -> estimator -> recorder, as fast as it goes."""
+    from exo_nodes.bench_pipeline import run_bench
+
+    report = run_bench(recording)
+    if as_json:
+        typer.echo(json.dumps(report))
+        return
+    for key, value in report.items():
+        typer.echo(f"{key}: {value}")
+    if not report.get("bar_met", False):
+        raise typer.Exit(code=1)
+
+
+__all__ = ["read_recording", "find_recordings", "quiet_frames"]

@@ -1,0 +1,181 @@
+"""Seed 000 section 3 reproduced on the lab's three seat heights: one test per claim.
+
+Input: the lab's quiet-sitting frame of each condition (exo_core.lab.chair at t = 12 s, the
+middle of quiet sitting), i.e. its kinematics, pad poses and mat pressure, with the estimator
+swept over S0 and the three gradients of the paper, with the paper's cubic criterion.
+
+Where the suite disagrees with the paper the test states the paper's claim and is marked
+xfail(strict=True) with the reason: it documents the disagreement, and turns into a failure
+the day the suite starts to agree (so the mark must then go).
+"""
+
+import functools
+
+import numpy as np
+import pytest
+
+from exo_core.estimator import EstimatorSettings, FrameInput
+from exo_core.sweep import CONDITIONS, GRADIENTS, SWEEP_CRITERION, QuietFrame, curve, run_curve, vertex_index
+from exo_core.subject import BUILTIN_SUBJECTS
+
+S0 = (1.0, 2.0, 5.0, 10.0, 20.0, 35.0, 50.0, 75.0, 100.0, 150.0)
+FLAT, STEEP = (1.0, 1.0), (0.8, 1.2)
+
+
+@functools.lru_cache(maxsize=None)
+def _lab_quiet_frame(condition: str) -> QuietFrame:
+    from exo_core.lab.chair import ChairSimulation, ChairTrialSpec
+    from exo_core.lab.effects import Effects
+    from exo_core.lab.settings import lab_settings
+
+    subject = BUILTIN_SUBJECTS["C1"]
+    sim = ChairSimulation(ChairTrialSpec(condition, subject, Effects(), 7, 15.0), lab_settings(),
+                          np.random.default_rng(0))
+    frames = sim.evaluate(np.array([12.0]), keep_pressure=True)
+    zero = np.zeros(frames.traj.v.shape[1])
+    frame = FrameInput(0, frames.traj.q[0], zero, zero, {s: frames.pads.pose(s, 0) for s in ("right", "left")},
+                       {s: frames.fields[s].pressure[0] for s in ("right", "left")})
+    return QuietFrame(condition, subject, frame, float("nan"), float("nan"))
+
+
+@pytest.fixture(scope="module")
+def rows():
+    settings = EstimatorSettings.from_config(criterion=SWEEP_CRITERION)
+    out = []
+    for condition in CONDITIONS:
+        quiet = _lab_quiet_frame(condition)
+        for gradient in GRADIENTS:
+            result = run_curve(quiet, gradient, S0, settings)
+            assert all(r.status == "optimal" for r in result.rows), [r.status for r in result.rows]
+            out += result.rows
+    return out
+
+
+def _curves(rows):
+    return [(c, g, curve(rows, c, g)) for c in CONDITIONS for g in GRADIENTS]
+
+
+def _at(c, s0):
+    return next(r for r in c if r.S0 == s0)
+
+
+def test_support_rises_with_strength_up_to_the_vertex(rows):
+    for condition, gradient, c in _curves(rows):
+        k = vertex_index(c)
+        support = [r.support_pct for r in c[: k + 1]]
+        assert np.all(np.diff(support) > -0.5), (condition, gradient, support)
+        assert support[-1] - support[0] > 15.0, (condition, gradient, support)  # the weak seat carries too little
+
+
+@pytest.mark.xfail(strict=True, reason="suite: past the vertex the support keeps rising, by 12-18 % BW up to "
+                                       "150 N, as the CoP moves toward the whole-body COM")
+def test_support_stops_rising_past_the_vertex(rows):
+    for condition, gradient, c in _curves(rows):
+        k = vertex_index(c)
+        assert c[-1].support_pct - c[k].support_pct < 2.0, (condition, gradient)
+
+
+def test_the_curves_keep_their_shape_across_heights_and_gradients(rows):
+    """The shape of Fig. 3 for every seat height and gradient: a steep branch (the support rises
+    while the CoP stays within 2 cm) up to the vertex, then a flat branch along the seat (the CoP
+    moves by more than 3 cm, in the same direction everywhere, for at most a third of the
+    support gain per cm)."""
+    directions = set()
+    for condition, gradient, c in _curves(rows):
+        k = vertex_index(c)
+        assert 0 < k < len(c) - 1, (condition, gradient, k)
+        v, first, last = c[k], c[0], c[-1]
+        cop_before = np.ptp([r.cop_from_front_m for r in c[: k + 1]])
+        cop_after = last.cop_from_front_m - v.cop_from_front_m
+        assert cop_before < 0.02 and abs(cop_after) > 0.03, (condition, gradient, cop_before, cop_after)
+        slope_before = (v.support_pct - first.support_pct) / max(cop_before, 1e-3)
+        slope_after = (last.support_pct - v.support_pct) / abs(cop_after)
+        assert slope_after < slope_before / 3.0, (condition, gradient, slope_before, slope_after)
+        directions.add(np.sign(cop_after))
+    assert len(directions) == 1
+
+
+def test_the_vertex_sits_at_a_similar_strength_across_heights_and_gradients(rows):
+    vertices = [c[vertex_index(c)].S0 for _, _, c in _curves(rows)]
+    assert max(vertices) / min(vertices) <= 5.0, vertices
+
+
+@pytest.mark.xfail(strict=True, reason="suite: past the vertex the optimizer moves the CoP forward (toward the "
+                                       "whole-body COM, which raises the support); the paper's rearward shift "
+                                       "is not reproduced")
+def test_past_the_vertex_the_cop_moves_rearward(rows):
+    for condition, gradient, c in _curves(rows):
+        k = vertex_index(c)
+        assert c[-1].cop_from_front_m > c[k].cop_from_front_m + 0.005, (condition, gradient)
+
+
+def test_gradient_moves_the_cop_forward(rows):
+    for condition in CONDITIONS:
+        flat, steep = curve(rows, condition, FLAT), curve(rows, condition, STEEP)
+        for a, b in zip(flat, steep):
+            assert b.cop_from_front_m < a.cop_from_front_m, (condition, a.S0)  # nearer the front edge
+
+
+def test_gradient_offset_is_less_than_one_centimetre_in_the_optimal_zone(rows):
+    for condition in CONDITIONS:
+        flat, steep = curve(rows, condition, FLAT), curve(rows, condition, STEEP)
+        k = vertex_index(flat)
+        offset = flat[k].cop_from_front_m - steep[k].cop_from_front_m
+        assert 0.003 < offset < 0.010, (condition, offset)
+
+
+def test_strong_contact_muscles_concentrate_pressure_above_the_discomfort_threshold(rows):
+    for condition, gradient, c in _curves(rows):
+        assert _at(c, 150.0).peak_pressure_pa > 20_000.0, (condition, gradient)
+        assert _at(c, 5.0).peak_pressure_pa < 20_000.0, (condition, gradient)
+
+
+@pytest.fixture(scope="module")
+def comfort_150():
+    """The comfort seat's left pad at S0 = 150 N, flat gradient: (estimated, measured) maps."""
+    quiet = _lab_quiet_frame("comfort")
+    result = run_curve(quiet, FLAT, (150.0,), EstimatorSettings.from_config(criterion=SWEEP_CRITERION))
+    return result.pressure_left[150.0], quiet.frame.pressure["left"]
+
+
+def test_at_150_N_the_high_pressure_covers_a_small_area(comfort_150):
+    estimated, measured = comfort_150
+    above = np.count_nonzero(estimated > 20_000.0)
+    assert 0 < above < 0.5 * np.count_nonzero(measured)
+
+
+@pytest.mark.xfail(strict=True, reason="suite: the over-strong contact muscles load the front of the seat "
+                                       "(rows toward the knee), not the rear")
+def test_at_150_N_the_high_pressure_is_at_the_rear(comfort_150):
+    estimated, _ = comfort_150
+    rows_above = np.nonzero((estimated > 20_000.0).any(axis=1))[0]
+    assert np.all(rows_above < 20), rows_above  # row 0 is the rear edge
+
+
+def test_knee_extension_moment_and_vastus_lateralis_fall_as_strength_grows(rows):
+    for condition, gradient, c in _curves(rows):
+        k = vertex_index(c)
+        knee = [r.knee_moment_nm for r in c[: k + 1]]
+        vl = [r.vastus_lateralis_act for r in c]
+        assert np.all(np.diff(knee) < 0), (condition, gradient, knee)
+        assert np.all(np.diff(vl[: k + 1]) < 0), (condition, gradient, vl)
+        assert vl[-1] < 0.5 * vl[0] and knee[-1] < knee[0] - 20.0, (condition, gradient)
+
+
+def test_ankle_plantarflexion_moment_and_gastrocnemius_rise_as_strength_grows(rows):
+    """From the weakest seat up to the optimal zone. Past it the suite's rise stops (they fall
+    back slightly as the CoP drifts forward): reported, not asserted."""
+    for condition, gradient, c in _curves(rows):
+        k = vertex_index(c)
+        assert c[k].ankle_moment_nm > c[0].ankle_moment_nm + 5.0, (condition, gradient)
+        strongest = max(r.gastrocnemius_act for r in c)
+        assert c[0].gastrocnemius_act < 1e-4 < strongest, (condition, gradient)
+
+
+def test_contact_muscle_peak_activation_falls_as_strength_grows(rows):
+    for condition, gradient, c in _curves(rows):
+        act = [r.contact_act_max for r in c]
+        assert act[-1] < act[0] / 3.0, (condition, gradient, act)
+        assert np.all(np.diff(act) < 1e-3), (condition, gradient, act)
+        # Paper: 1.5 % at S0 = 5 N. Same order here.
+        assert 0.003 < _at(c, 5.0).contact_act_max < 0.05
