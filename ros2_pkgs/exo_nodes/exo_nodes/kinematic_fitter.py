@@ -100,7 +100,7 @@ class KinematicFitter(SuiteNode):
         self._diag = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.DIAGNOSTICS,
                                            topics.qos_for(topics.DIAGNOSTICS))
         self._out = FlowWindow(self, window, lambda: None)
-        self._flow = FlowReporter(self, [topics.MARKERS], self._producers)
+        self._flow = FlowReporter(self, [topics.MARKERS], self._producers, window)
         self.create_subscription(String, topics.INFO, self._on_info, data_qos(1, latched=True))
         drain_subscription(self, message_class(topics.MARKER_ARRAY), topics.MARKERS, self._on_markers,
                            data_qos(depth), raw=True)
@@ -124,11 +124,11 @@ class KinematicFitter(SuiteNode):
             self._process(data)
 
     def _on_markers(self, data: bytes) -> None:
-        self._flow.counts[topics.MARKERS] += 1
         if self._session is None:
             self._held.append(bytes(data))
-            return
-        self._process(data)
+        else:
+            self._process(data)
+        self._flow.count(topics.MARKERS)  # taken (and processed): the player may send more
 
     def _process(self, data: bytes) -> None:
         try:
