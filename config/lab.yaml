@@ -125,20 +125,23 @@ sensors:
     occlusion_mean_s: 0.3
     occlusion_nan_fraction: 0.3
     occlusion_free_s: 0.5
+    resolution_m: 7.62939453125e-06   # 2^-17 m (~8 um): the system's fixed-point output (our assumption)
     cluster_half_size_m: 0.04 # random marker positions within +-this of the cluster centre
     cluster_standoff_m: 0.06  # cluster centre this far outside the segment axis (lateral / posterior)
   mats:
     # XSensor PX100-class mats (seed 000 used a PX200:20.40.05): our assumption of a calibrated
     # range up to 200 mmHg = 26.7 kPa (saturation), a 0.5 kPa display threshold (the brief),
-    # noise ~0.1 kPa, 0.1 mmHg = 13.3 Pa reading resolution, 2 % fixed cell-to-cell gain spread.
+    # noise ~0.1 kPa, a 16 Pa (0.12 mmHg) reading resolution, 2 % fixed cell-to-cell gain spread.
     noise_pa: 100.0
     threshold_pa: 500.0
     saturation_pa: 26664.0
-    resolution_pa: 13.33
+    resolution_pa: 16.0
     cell_gain_spread: 0.02
     creep_reference_s: 1.0    # creep grows with log10(1 + loading time / this)
   plates:
     force_noise_n: 0.5        # Kistler-class plate noise (our assumption)
     moment_noise_nm: 0.05
+    force_resolution_n: 0.015625     # 2^-6 N: amplifier/ADC step (our assumption, below the noise)
+    moment_resolution_nm: 0.001953125  # 2^-9 N m
   encoders:
     counts_per_turn: 16384    # 14-bit absolute encoder at the exo knee (our assumption)

@@ -295,6 +295,11 @@ class ChairSimulation:
             legs = self._legs(t, pads)
         self.slip = CubicSpline(t, slip)
         self.sinks = {s: CubicSpline(t, sinks[s]) for s in SIDES}
+        # The resultant of each pad's contact (pad axes: force, moment about the pad origin,
+        # friction use, unheld shear) is smooth in time: splined, it is what the plates and the
+        # inverse dynamics apply at any instant; the mats get the exact field at theirs.
+        self.seat = {s: CubicSpline(t, np.column_stack([fields[s].force, fields[s].moment, fields[s].friction_use,
+                                                        fields[s].unheld_shear])) for s in SIDES}
         self.legs = legs
 
     # ------------------------------------------------------------------ evaluation
@@ -309,14 +314,17 @@ class ChairSimulation:
         pads, axes = self._pads(t, self.slip(t), sinks)
         fields, seat_f, seat_m = {}, {}, {}
         for side in SIDES:
-            target = self.seat_target(t, side, self.friction)
-            shear = np.einsum("tc,tc->t", target, pads.rotation[side][:, :, 0])
-            field = contact_field(self.grids[side], axes[side], sinks[side], self.surface, self.law, shear, self.effects.friction)
+            resultant = self.seat[side](t)
+            pressure = np.empty((t.size, 0, 0))
+            if keep_pressure:
+                target = self.seat_target(t, side, self.friction)
+                shear = np.einsum("tc,tc->t", target, pads.rotation[side][:, :, 0])
+                pressure = contact_field(self.grids[side], axes[side], sinks[side], self.surface, self.law, shear,
+                                         self.effects.friction).pressure
+            fields[side] = ContactField(pressure, resultant[:, 6], resultant[:, :3], resultant[:, 3:6], resultant[:, 7])
             rot = pads.rotation[side]
-            seat_f[side] = np.einsum("tij,tj->ti", rot, field.force)
-            seat_m[side] = np.einsum("tij,tj->ti", rot, field.moment) + np.cross(pads.origin[side], seat_f[side])
-            fields[side] = field if keep_pressure else ContactField(np.empty((t.size, 0, 0)), field.friction_use,
-                                                                   field.force, field.moment, field.unheld_shear)
+            seat_f[side] = np.einsum("tij,tj->ti", rot, resultant[:, :3])
+            seat_m[side] = np.einsum("tij,tj->ti", rot, resultant[:, 3:6]) + np.cross(pads.origin[side], seat_f[side])
         human_rate = human_momentum_rate(self.model, traj)
         legs_rate = self.legs.momentum_rate(t)
         plates = self._plates(human_rate, legs_rate, seat_f, seat_m)

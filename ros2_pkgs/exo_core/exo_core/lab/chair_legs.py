@@ -37,6 +37,12 @@ class LegMotion:
     pitch: dict[tuple[str, str], CubicSpline]
     knee: dict[str, CubicSpline]
     pad_joint: dict[str, CubicSpline]
+    marker_labels: tuple[str, ...]
+    markers: CubicSpline  # (T, N * 3) marker-plate positions, CONTRACT.md labels
+
+    def marker_positions(self, t: np.ndarray) -> np.ndarray:
+        """(T, N, 3) world positions of the chair's plate markers."""
+        return self.markers(t).reshape(t.size, len(self.marker_labels), 3)
 
     @staticmethod
     def fit(times: np.ndarray, states: list[ChairState], lengths: LegLengths) -> "LegMotion":
@@ -52,8 +58,11 @@ class LegMotion:
             knee[side] = CubicSpline(times, [leg.knee_angle for leg in legs])
             joint[side] = CubicSpline(times, np.array([leg.upper_pose[:3, 3] + leg.lengths.upper * leg.upper_pose[:3, 0]
                                                        for leg in legs]))
+        marker_maps = [s.markers() for s in states]
+        labels = tuple(marker_maps[0])
+        markers = CubicSpline(times, np.array([[m[label] for label in labels] for m in marker_maps]).reshape(len(states), -1))
         return LegMotion(lengths, {p: parts[p][0] for p in _PARTS}, {p: float(parts[p][2][1, 1]) for p in _PARTS},
-                         com, pitch, knee, joint)
+                         com, pitch, knee, joint, labels, markers)
 
     @property
     def mass(self) -> float:

@@ -63,3 +63,22 @@ def residual(rate: MomentumRate, wrenches: list[tuple[np.ndarray, np.ndarray]]) 
     force = sum(f for f, _ in wrenches) - need_force
     moment = sum(m for _, m in wrenches) - need_moment
     return np.column_stack([force, moment])
+
+
+def net_joint_moments(model: pin.Model, traj: KinematicTrajectory,
+                      wrenches: list[tuple[int, np.ndarray, np.ndarray]]) -> np.ndarray:
+    """Inverse dynamics with external wrenches: (T, nv) generalized forces the joints supply.
+
+    `wrenches` are (joint id of the body they act on, force (T, 3), moment about the world
+    origin (T, 3)), world axes. The first six entries (the free-flyer root) are what no real
+    force supplied: zero when the wrenches close the body's Newton-Euler equations.
+    """
+    data = model.createData()
+    out = np.empty((traj.q.shape[0], model.nv))
+    for k in range(traj.q.shape[0]):
+        pin.forwardKinematics(model, data, traj.q[k])
+        fext = [pin.Force.Zero() for _ in range(model.njoints)]
+        for joint, force, moment in wrenches:
+            fext[joint] = fext[joint] + data.oMi[joint].actInv(pin.Force(force[k], moment[k]))
+        out[k] = pin.rnea(model, data, traj.q[k], traj.v[k], traj.a[k], fext)
+    return out

@@ -37,6 +37,11 @@ def to_ns(times_s: np.ndarray, start_ns: int) -> np.ndarray:
     return start_ns + np.round(np.asarray(times_s) * 1e9).astype(np.int64)
 
 
+def quantise(values: np.ndarray, step: float) -> np.ndarray:
+    """What a digital instrument reports: the nearest multiple of its resolution."""
+    return step * np.round(np.asarray(values) / step)
+
+
 # ----------------------------------------------------------------------------- markers
 
 @dataclass(frozen=True)
@@ -47,6 +52,7 @@ class MarkerSettings:
     occlusion_mean_s: float
     occlusion_nan_fraction: float  # share of occluded frames sent as NaN rather than left out
     occlusion_free_s: float  # no occlusion before this time (the start of the static trial)
+    resolution_m: float  # reported coordinates are multiples of this
 
 
 def soft_tissue_artefact(joint_angles: np.ndarray, gains: np.ndarray) -> np.ndarray:
@@ -77,7 +83,7 @@ def measure_markers(skin_positions: np.ndarray, settings: MarkerSettings, period
     """Reported positions (F, N, 3) with NaN where sent as NaN, and the mask of markers that
     are in the message at all (F, N). `skin_positions` already include the soft-tissue
     artefact (where the marker really is); the system adds noise and loses markers."""
-    measured = skin_positions + rng.normal(0.0, settings.noise_m, skin_positions.shape)
+    measured = quantise(skin_positions + rng.normal(0.0, settings.noise_m, skin_positions.shape), settings.resolution_m)
     hidden = occlusion_mask(skin_positions.shape[0], skin_positions.shape[1], period_s, settings, rng)
     as_nan = hidden & (rng.uniform(size=hidden.shape) < settings.occlusion_nan_fraction)
     measured[as_nan] = np.nan
@@ -117,7 +123,7 @@ def measure_mat(pressure: np.ndarray, times: np.ndarray, settings: MatSettings, 
     creep_factor = 1.0 + creep * np.log10(1.0 + loading_time(pressure, times, settings.threshold_pa) / settings.creep_reference_s)
     response = pressure * cell_gain[None] * gain * creep_factor
     noisy = response + rng.normal(0.0, settings.noise_pa, pressure.shape)
-    quantised = settings.resolution_pa * np.round(noisy / settings.resolution_pa)
+    quantised = quantise(noisy, settings.resolution_pa)
     reading = np.where(quantised < settings.threshold_pa, 0.0, quantised)
     return np.minimum(reading, settings.saturation_pa).astype(np.float32)
 
@@ -128,15 +134,17 @@ def measure_mat(pressure: np.ndarray, times: np.ndarray, settings: MatSettings, 
 class PlateSettings:
     force_noise_n: float
     moment_noise_nm: float
+    force_resolution_n: float
+    moment_resolution_nm: float
 
 
 def measure_plate(force: np.ndarray, moment: np.ndarray, settings: PlateSettings,
                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    return (force + rng.normal(0.0, settings.force_noise_n, force.shape),
-            moment + rng.normal(0.0, settings.moment_noise_nm, moment.shape))
+    noisy_force = force + rng.normal(0.0, settings.force_noise_n, force.shape)
+    noisy_moment = moment + rng.normal(0.0, settings.moment_noise_nm, moment.shape)
+    return quantise(noisy_force, settings.force_resolution_n), quantise(noisy_moment, settings.moment_resolution_nm)
 
 
 def measure_encoder(angle: np.ndarray, counts_per_turn: int) -> np.ndarray:
     """An absolute encoder's reading: the angle quantised to its resolution."""
-    step = 2.0 * np.pi / counts_per_turn
-    return step * np.round(angle / step)
+    return quantise(angle, 2.0 * np.pi / counts_per_turn)

@@ -1,0 +1,178 @@
+"""A chairless-chair session in the lab: run the trial, sample every instrument, keep the truth.
+
+Each instrument has its own clock (acquisition instants with jitter) and its own random
+stream, derived from the seed and the instrument's name, so an effect that changes one
+instrument's physics or readings leaves the random draws of every other instrument as they
+were. The physics is evaluated exactly at each instrument's instants (chair.py).
+"""
+
+from __future__ import annotations
+
+
+import numpy as np
+
+from exo_core.lab import sensors
+from exo_core.lab.chair import SIDES, ChairFrames, ChairSimulation, ChairTrialSpec
+from exo_core.lab.equilibrium import net_joint_moments
+from exo_core.lab.marker_layout import MarkerLayout, human_layout, sta_gains
+from exo_core.lab.recording import ImageStream, JointStream, MarkerStream, RecordingStreams, WrenchStream
+from exo_core.lab.effects import Effects
+from exo_core.lab.scenarios import LabRecording, ScenarioRequest, register, register_demo
+from exo_core.lab.settings import LabSettings, lab_settings
+from exo_core.lab.truth import Truth
+from exo_core.models.chair import PREFIX
+from exo_core.subject import BUILTIN_SUBJECTS
+
+# Random streams, one per purpose; their order fixes the seeds, so only append.
+STREAMS: tuple[str, ...] = ("sway", "layout", "sta", "markers", "mat_right", "mat_left", "plates",
+                            "clock_markers", "clock_mats", "clock_plates", "clock_encoders")
+MAT_TOPIC = {"right": "/pressure_mat/right", "left": "/pressure_mat/left"}
+EXO_JOINTS = ("exo_knee_r", "exo_knee_l")
+
+
+def rng_for(seed: int, name: str) -> np.random.Generator:
+    return np.random.default_rng([seed, STREAMS.index(name)])
+
+
+def _seat_wrenches(sim: ChairSimulation, frames: ChairFrames) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """External wrenches on the human (joint id, force, moment about the origin): each seat
+    pad on its thigh, and the feet plate's wrench shared equally by the feet, each half acting
+    at its own ankle plus half the free moment (the split of a double support is not
+    observable; it leaves the root residual unchanged, and equal halves suit the symmetric
+    posture)."""
+    model = sim.model
+    out = []
+    for side in SIDES:
+        thigh = model.frames[model.getFrameId(f"{PREFIX[side]}_thigh")].parentJoint
+        out.append((thigh, frames.seat_force[side], frames.seat_moment_origin[side]))
+    force, moment_plate = frames.plates["feet"]
+    ankles = sim.human.frame_positions(sim.human.q_neutral(), ["r_foot", "l_foot"])  # the feet never move
+    free = moment_plate + np.cross(sim.plate_origins["feet"], force) - sum(np.cross(a, 0.5 * force) for a in ankles)
+    for s, ankle in zip(("r", "l"), ankles):
+        foot = model.frames[model.getFrameId(f"{s}_foot")].parentJoint
+        out.append((foot, 0.5 * force, np.cross(ankle, 0.5 * force) + 0.5 * free))
+    return out
+
+
+def _human_markers(sim: ChairSimulation, frames: ChairFrames, layout: MarkerLayout, gains: np.ndarray) -> np.ndarray:
+    """Skin marker positions (T, N, 3): the cluster moved by the soft-tissue artefact."""
+    human = sim.human
+    angles = frames.traj.q[:, [human.idx_q[j] for j in human.joint_names]]
+    local = layout.local[None] + sensors.soft_tissue_artefact(angles, gains)
+    return layout.world(sim.model, frames.traj.q, local)
+
+
+def _encoders(sim: ChairSimulation, t: np.ndarray, settings: LabSettings) -> tuple[np.ndarray, np.ndarray]:
+    """True knee angles (T, 2) and the readings: the encoder sits behind the drive compliance,
+    which the knee friction torque winds up."""
+    true = np.column_stack([sim.legs.knee[s](t) for s in SIDES])
+    torque = np.column_stack([sim.friction_torque[s](t) if sim.friction_torque else np.zeros(t.size) for s in SIDES])
+    wound = true - torque / settings.chair.exo_drive_stiffness
+    return true, sensors.measure_encoder(wound, settings.sensors.encoder_counts)
+
+
+def _info(sim: ChairSimulation, spec: ChairTrialSpec, settings: LabSettings) -> dict:
+    subject = spec.subject
+    cal = sim.timeline.phase("calibration")
+    return {
+        "format": "exo-recording/1",
+        "scenario": "chairless_chair",
+        "condition": spec.condition,
+        "subject": {"id": subject.id, "mass": subject.mass, "height": subject.height, "sex": subject.sex},
+        "calibration": {"start": cal.start, "end": cal.end},
+        "exo": {"lower": settings.chair.lengths.lower, "upper": settings.chair.lengths.upper},
+        "force_plates": {name: {"origin": [float(v) for v in origin]} for name, origin in sim.plate_origins.items()},
+    }
+
+
+def record_chair(spec: ChairTrialSpec, settings: LabSettings | None = None) -> tuple[LabRecording, ChairSimulation]:
+    settings = settings or lab_settings()
+    sim = ChairSimulation(spec, settings, rng_for(spec.seed, "sway"))
+    clocks = settings.sensors.clocks
+    times = {name: sensors.acquisition_times(clocks[name], spec.duration, rng_for(spec.seed, f"clock_{name}"))
+             for name in ("markers", "mats", "plates", "encoders")}
+    at_plates = sim.evaluate(times["plates"])
+    at_markers = sim.evaluate(times["markers"])
+    at_mats = sim.evaluate(times["mats"], keep_pressure=True)
+
+    layout = human_layout(sim.human, rng_for(spec.seed, "layout"), settings.sensors.cluster_half_size,
+                          settings.sensors.cluster_standoff)
+    sides = {s: (f"hip_flexion_{s}", f"knee_flexion_{s}") for s in ("r", "l")}
+    gains = sta_gains(layout, sides, sim.human.joint_names, settings.sensors.markers.sta_m_per_rad, rng_for(spec.seed, "sta"))
+    skin = _human_markers(sim, at_markers, layout, gains)
+    exo_labels, exo_true = sim.legs.marker_labels, sim.legs.marker_positions(times["markers"])
+    labels = layout.labels + exo_labels
+    true_markers = np.concatenate([skin, exo_true], axis=1)
+    measured, present = sensors.measure_markers(true_markers, settings.sensors.markers, 1.0 / clocks["markers"].rate_hz,
+                                                rng_for(spec.seed, "markers"))
+    knee_true, knee_read = _encoders(sim, times["encoders"], settings)
+
+    start = settings.start_ns
+    streams: dict = {}
+    for side in SIDES:
+        reading = sensors.measure_mat(at_mats.fields[side].pressure, times["mats"], settings.sensors.mats,
+                                      spec.effects.mat_gain, spec.effects.mat_creep, rng_for(spec.seed, f"mat_{side}"))
+        streams[MAT_TOPIC[side]] = ImageStream(sensors.to_ns(times["mats"], start), f"pressure_mat_{side}", reading)
+    streams["/mocap/markers"] = MarkerStream(sensors.to_ns(times["markers"], start), labels, measured, present)
+    plate_rng = rng_for(spec.seed, "plates")
+    for name in ("feet", "exo"):
+        force, moment = sensors.measure_plate(*at_plates.plates[name], settings.sensors.plates, plate_rng)
+        streams[f"/force_plate/{name}"] = WrenchStream(sensors.to_ns(times["plates"], start), f"force_plate_{name}", force, moment)
+    streams["/exo/joint_states"] = JointStream(sensors.to_ns(times["encoders"], start), EXO_JOINTS, knee_read)
+    recording = RecordingStreams(_info(sim, spec, settings), start, streams)
+
+    tau = net_joint_moments(sim.model, at_markers.traj, _seat_wrenches(sim, at_markers))
+    truth = _truth(sim, spec, times, at_markers, at_plates, at_mats, tau, labels, true_markers, knee_true, layout)
+    return LabRecording(recording, truth), sim
+
+
+def _truth(sim, spec, times, at_markers, at_plates, at_mats, tau, labels, true_markers, knee_true, layout) -> Truth:
+    human = sim.human
+    iq = [human.idx_q[j] for j in human.joint_names]
+    iv = [human.idx_v[j] for j in human.joint_names]
+    arrays = {
+        "time": times["markers"],
+        "phase": sim.timeline.names_at(times["markers"]),
+        "joint_names": np.array(human.joint_names),
+        "q": at_markers.traj.q[:, iq], "qd": at_markers.traj.v[:, iv], "qdd": at_markers.traj.a[:, iv],
+        "tau": tau[:, iv], "root_q": at_markers.traj.q[:, :7], "root_residual": tau[:, :6],
+        "marker_labels": np.array(labels), "marker_positions": true_markers.astype(np.float32),
+        "human_marker_local": layout.local,
+        "exo_joint_names": np.array(EXO_JOINTS), "exo_knee": np.column_stack([sim.legs.knee[s](times["markers"]) for s in SIDES]),
+        "encoder_time": times["encoders"], "encoder_knee_true": knee_true,
+        "plate_time": times["plates"], "mat_time": times["mats"],
+        "effects": np.array(spec.effects.to_json()),
+        "seed": np.array(spec.seed), "body_mass": np.array(sim.body_weight / 9.81),
+        "exo_mass": np.array(sim.legs.mass), "seat_share": np.array(sim.condition.seat_share),
+        "trunk_lean": np.array(sim.trunk_lean),
+    }
+    for name in ("feet", "exo"):
+        arrays[f"{name}_force"], arrays[f"{name}_moment"] = at_plates.plates[name]
+    for side in SIDES:
+        f = at_markers.seat_force[side]
+        arrays[f"seat_force_{side}"] = f
+        arrays[f"seat_moment_{side}"] = at_markers.seat_moment_origin[side] - np.cross(at_markers.pads.origin[side], f)
+        # 1/4 Pa steps (2.5e-5 of a typical 10 kPa): exact in binary, so the file compresses.
+        arrays[f"pressure_{side}"] = (np.round(4.0 * at_mats.fields[side].pressure) / 4.0).astype(np.float32)
+        arrays[f"pad_origin_{side}"] = at_markers.pads.origin[side]
+        arrays[f"pad_rotation_{side}"] = at_markers.pads.rotation[side]
+    return Truth(arrays)
+
+
+def simulate_chair(request: ScenarioRequest) -> LabRecording:
+    chair = lab_settings().chair
+    subject_id = request.subject_id or chair.default_subject
+    if subject_id not in BUILTIN_SUBJECTS:
+        raise KeyError(f"unknown subject {subject_id!r}; built in: {', '.join(BUILTIN_SUBJECTS)}")
+    spec = ChairTrialSpec(condition=request.condition or "comfort", subject=BUILTIN_SUBJECTS[subject_id],
+                          effects=request.effects, seed=request.seed,
+                          duration=request.duration or chair.default_duration)
+    return record_chair(spec)[0]
+
+
+register("chairless_chair", simulate_chair)
+
+# The demo recordings of seed 000's three seat heights (bags/chair_<condition>.mcap).
+for _condition in ("low", "comfort", "high"):
+    register_demo(f"chair_{_condition}", ScenarioRequest("chairless_chair", _condition, None, Effects(),
+                                                         lab_settings().seed, 15.0))
