@@ -12,7 +12,6 @@ import pytest
 
 from exo_core.devices.seat_pad import CELL_AREA_M2, CELL_PITCH_M
 from exo_core.estimator import EstimationError, EstimatorSettings, FrameInput, InterfaceEstimator
-from exo_core.lab.posture import SagittalPosture, configuration
 from exo_core.models.chair import pad_offset_on_thigh, pad_pose_from_thigh
 from exo_core.models.human import build_human
 from exo_core.subject import BUILTIN_SUBJECTS
@@ -25,19 +24,44 @@ def human():
     return build_human(BUILTIN_SUBJECTS["C1"])
 
 
-def _seated_frame(human, pressure: np.ndarray) -> FrameInput:
-    one = lambda x: np.array([x])  # noqa: E731
-    posture = SagittalPosture(hip_x=one(-0.30), hip_z=one(0.62), pelvis_pitch=one(0.0),
-                              lumbar=one(0.0), thoracic=one(0.0), arm=one(0.0))
-    q = configuration(human, posture)[0]
+def seated_q(human, thigh: float, shank: float, pelvis_pitch: float = 0.0, lumbar: float = 0.0) -> np.ndarray:
+    """A symmetric seated posture, feet flat on the floor: thigh and shank angles from the
+    downward vertical (positive forward; a negative shank puts the knee ahead of the ankle)."""
+    q = human.q_neutral()
+    half = 0.5 * pelvis_pitch
+    q[3:7] = [0.0, np.sin(half), 0.0, np.cos(half)]
+    for s in ("r", "l"):
+        q[human.idx_q[f"hip_flexion_{s}"]] = thigh + pelvis_pitch
+        q[human.idx_q[f"knee_flexion_{s}"]] = thigh - shank
+        q[human.idx_q[f"ankle_dorsiflexion_{s}"]] = -shank
+    q[human.idx_q["lumbar_flexion"]] = lumbar
+    soles = [n for n in human.contact_points if "_sole_" in n]
+    low = human.frame_positions(q, soles)
+    q[0] -= 0.5 * (low[:, 0].min() + low[:, 0].max()) - 0.07  # feet over the plate
+    q[2] -= low[:, 2].min()
+    return q
+
+
+def seated_frame(human, pressure: np.ndarray, thigh=1.45, shank=-0.14, pelvis_pitch=-0.1, lumbar=0.15,
+                 pad_pitch=0.0, joint_motion: bool = False) -> FrameInput:
+    q = seated_q(human, thigh, shank, pelvis_pitch, lumbar)
     data = human.model.createData()
     pin.framesForwardKinematics(human.model, data, q)
     offset = pad_offset_on_thigh(human.geometry.thigh_posterior_depth)
-    poses = {s: pad_pose_from_thigh(data.oMf[human.frame_id(f"{s[0]}_thigh")].homogeneous, offset)
+    poses = {s: pad_pose_from_thigh(data.oMf[human.frame_id(f"{s[0]}_thigh")].homogeneous, offset, pad_pitch)
              for s in ("right", "left")}
-    zero = np.zeros(human.model.nv)
-    return FrameInput(123, q, zero, zero, poses, {"right": pressure, "left": pressure},
-                      plate_origins={"feet": np.array([0.1, 0.0, 0.0]), "exo": np.array([0.0, 0.0, 0.0])})
+    v = np.zeros(human.model.nv)
+    a = np.zeros(human.model.nv)
+    if joint_motion:  # the joints move (the root stays still)
+        rng = np.random.default_rng(7)
+        v[6:] = rng.normal(scale=0.3, size=human.model.nv - 6)
+        a[6:] = rng.normal(scale=1.0, size=human.model.nv - 6)
+    return FrameInput(123, q, v, a, poses, {"right": pressure, "left": pressure},
+                      plate_origins={"feet": np.array([0.07, 0.0, 0.0]), "exo": np.array([-0.14, 0.0, 0.0])})
+
+
+def _seated_frame(human, pressure: np.ndarray) -> FrameInput:
+    return seated_frame(human, pressure)
 
 
 @pytest.fixture(scope="module")

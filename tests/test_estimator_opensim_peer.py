@@ -1,13 +1,14 @@
 """Peer: the estimator's net joint moments equal OpenSim 4.6 inverse dynamics
 (InverseDynamicsSolver) on the same model, kinematics and external forces, within 1e-3 N m."""
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from exo_core.estimator import EstimatorSettings, FrameInput, InterfaceEstimator
-from exo_core.lab.posture import SagittalPosture, configuration
-from exo_core.models.chair import pad_offset_on_thigh, pad_pose_from_thigh
+from test_estimator_frame import seated_frame
 from exo_core.models.human import build_human
 from exo_core.subject import BUILTIN_SUBJECTS
 
@@ -26,24 +27,11 @@ def peer(human):
 
 
 def _frame(human, joint_motion: bool) -> FrameInput:
-    one = lambda x: np.array([x])  # noqa: E731
-    posture = SagittalPosture(hip_x=one(-0.28), hip_z=one(0.60), pelvis_pitch=one(0.15),
-                              lumbar=one(0.1), thoracic=one(0.05), arm=one(0.2))
-    q = configuration(human, posture)[0]
-    data = human.model.createData()
-    pin.framesForwardKinematics(human.model, data, q)
-    offset = pad_offset_on_thigh(human.geometry.thigh_posterior_depth)
-    poses = {s: pad_pose_from_thigh(data.oMf[human.frame_id(f"{s[0]}_thigh")].homogeneous, offset, pitch=0.05)
-             for s in ("right", "left")}
     pressure = np.zeros((40, 20))
     pressure[3:38, 1:19] = np.linspace(1.0, 2.0, 35)[:, None] * 1e3
-    v = np.zeros(human.model.nv)
-    a = np.zeros(human.model.nv)
-    if joint_motion:  # the joints move (the root stays still, see opensim_id_peer)
-        rng = np.random.default_rng(7)
-        v[6:] = rng.normal(scale=0.3, size=human.model.nv - 6)
-        a[6:] = rng.normal(scale=1.0, size=human.model.nv - 6)
-    return FrameInput(0, q, v, a, poses, {"right": pressure, "left": pressure[:, ::-1]})
+    frame = seated_frame(human, pressure, thigh=1.35, shank=-0.2, pelvis_pitch=0.15, lumbar=0.1, pad_pitch=0.05,
+                         joint_motion=joint_motion)
+    return dataclasses.replace(frame, pressure={"right": pressure, "left": pressure[:, ::-1]})
 
 
 def _loads(human, frame, estimate):

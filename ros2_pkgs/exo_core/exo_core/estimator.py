@@ -31,11 +31,13 @@ import pinocchio as pin
 
 from exo_core import config
 from exo_core.contact import (
+    ACTUATORS_PER_POINT,
+    EDGE_NAMES,
     ContactConfig,
     ContactPoints,
+    actuator_wrenches,
     load_contact_config,
     resultant_wrench,
-    rigid_contact_block,
     seat_contacts,
     seat_pressure_image,
     sole_contacts,
@@ -213,6 +215,7 @@ class InterfaceEstimator:
         self._foot = {s: human.frame_id(f"{s[0]}_foot") for s in SIDES}
         self._pelvis = human.frame_id("pelvis")
         self._warm: RecruitmentResult | None = None
+        self._labels: dict[tuple[str, bytes], tuple[str, ...]] = {}
 
     def with_seat(self, seat: SeatStrength) -> "InterfaceEstimator":
         """The same model, configuration and warm start with other seat strengths (sweeps)."""
@@ -255,14 +258,33 @@ class InterfaceEstimator:
             seat = seat_contacts(side, frame.pressure[side], pose[:3, :3], pose[:3, 3], self.contact)
             if len(seat):
                 contacts[seat.kind] = seat
-                columns.append(rigid_contact_block(seat, *self._frame_jacobian(self._thigh[side])))
+                columns.append(self._rigid_block(seat, *self._frame_jacobian(self._thigh[side])))
         for side in SIDES:
             soles = self._soles(side)
             if soles is not None:
                 contacts[soles.kind] = soles
-                columns.append(rigid_contact_block(soles, *self._frame_jacobian(self._foot[side])))
+                columns.append(self._rigid_block(soles, *self._frame_jacobian(self._foot[side])))
         columns.append(residual_block(self._frame_jacobian(self._pelvis)[0], self.solver.residuals))
         return _Blocks(columns, contacts)
+
+    def _rigid_block(self, contacts: ContactPoints, frame_jacobian: np.ndarray, origin: np.ndarray) -> ColumnBlock:
+        """contact.rigid_contact_block with the actuator labels cached per active set.
+
+        Why not call it: it formats ~8,000 label strings per frame, 2/3 of a frame's time,
+        while the active set changes only when a mat cell loads or unloads. Same columns
+        (C = J6^T W, W from contact.actuator_wrenches), strengths and bounds as contact.py's.
+        """
+        key = (contacts.kind, contacts.index.tobytes())
+        labels = self._labels.get(key)
+        if labels is None:
+            labels = tuple(f"{contacts.kind}_{i}_{e}" for i in contacts.index for e in EDGE_NAMES)
+            if len(self._labels) > 64:  # a slowly drifting contact area: keep the recent sets
+                self._labels.clear()
+            self._labels[key] = labels
+        W = actuator_wrenches(contacts, origin)
+        C = FactoredMatrix(frame_jacobian.shape[1], (MatrixBlock(frame_jacobian.T, W),))
+        strength = np.repeat(contacts.strength, ACTUATORS_PER_POINT)
+        return ColumnBlock(contacts.kind, C, strength, np.zeros_like(strength), strength.copy(), labels)
 
     def _muscles(self, q: np.ndarray) -> ColumnBlock:
         angles = {n: float(q[self.human.idx_q[n]]) for n in self.human.joint_names}
