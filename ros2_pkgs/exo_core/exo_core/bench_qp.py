@@ -1,10 +1,12 @@
 """`exo bench qp`: the recruitment solver's speed and accuracy on a sequence of frames.
 
 The hot path runs every frame in order, warm-started from the previous frame as the live
-estimator does (plus a cold pass for comparison); the references run on a subset of frames in
+estimator does (the first frame starts cold, as a live run does; a separate cold pass over
+all frames is reported too); the references run on a subset of frames in
 the same process: Clarabel (accuracy reference: objective and forces), OSQP, and ProxSuite on
-the full problem (its most favourable dense formulation: diagonal Hessian, native box
-constraints; and the sparse back-end). Frames come from `bench_frames`, the one function to
+the full problem in two formulations: naive (the QP as given to its dense back-end with
+diagonal Hessian and native box constraints, default settings) and scaled (variables
+x sqrt(h), identity Hessian, tight tolerances), its best formulation found (see qp/reference). Frames come from `bench_frames`, the one function to
 switch to the demo recording once it exists.
 """
 
@@ -14,8 +16,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from exo_core.qp.blas import limit_blas_threads
 from exo_core.qp.diagonal_qp import DiagonalQP, QPSolution
-from exo_core.qp.reference import solve_proxsuite_dense, solve_proxsuite_sparse, solve_qpsolvers
+from exo_core.qp.reference import solve_proxsuite_dense, solve_qpsolvers
 from exo_core.qp.synthetic_chair import synthetic_chair_frames
 from exo_core.recruitment import RecruitmentProblem, quadratic_qp, solve
 
@@ -52,7 +55,8 @@ class QPBenchReport:
     cubic_median_ms: float  # polynomial criterion p = 3 by SQP, warm-started
     clarabel_ms: float
     osqp_ms: float
-    naive_proxsuite_ms: float | None  # the faster ProxSuite formulation; None if not run
+    naive_proxsuite_ms: float | None  # ProxSuite, QP as given, defaults; None if not run
+    proxsuite_scaled_ms: float | None  # ProxSuite, scaled variables, tight tolerances
     references: tuple[ReferenceRun, ...]
 
     def to_dict(self) -> dict:
@@ -96,7 +100,9 @@ def bench_qp(frames: Sequence[RecruitmentProblem], reference_frames: int = 5, pr
              osqp_settings: dict | None = None) -> QPBenchReport:
     """Time the fast path on every frame; check it against Clarabel on `reference_frames`
     frames spread over the sequence; time OSQP there and ProxSuite on the first
-    `proxsuite_frames` of them (seconds each on a full frame)."""
+    `proxsuite_frames` of them (about a minute per full frame for the naive formulation).
+    BLAS runs single-threaded, as in the estimator process (see qp/blas)."""
+    limit_blas_threads(1)
     warm, prev = [], None
     for problem in frames:
         prev = solve(problem, "quadratic", "fast", warm_start=prev)
@@ -121,9 +127,10 @@ def bench_qp(frames: Sequence[RecruitmentProblem], reference_frames: int = 5, pr
         _reference("osqp", osqp_solver, qps, ref_obj),
     )
     if proxsuite_frames > 0:
+        naive = lambda qp: solve_proxsuite_dense(qp, scale=False, tolerances=False)
         references += (
-            _reference("proxsuite_dense_box", solve_proxsuite_dense, qps[:proxsuite_frames], ref_obj),
-            _reference("proxsuite_sparse", solve_proxsuite_sparse, qps[:proxsuite_frames], ref_obj),
+            _reference("proxsuite_naive", naive, qps[:proxsuite_frames], ref_obj),
+            _reference("proxsuite_scaled", solve_proxsuite_dense, qps[:proxsuite_frames], ref_obj),
         )
     warm_ms = np.array([1e3 * r.solve_time_s for r in warm])
     return QPBenchReport(
@@ -140,6 +147,7 @@ def bench_qp(frames: Sequence[RecruitmentProblem], reference_frames: int = 5, pr
         cubic_median_ms=float(np.median([1e3 * r.solve_time_s for r in cubic])),
         clarabel_ms=references[0].median_ms,
         osqp_ms=references[1].median_ms,
-        naive_proxsuite_ms=min((r.median_ms for r in references[2:]), default=None),
+        naive_proxsuite_ms=references[2].median_ms if proxsuite_frames > 0 else None,
+        proxsuite_scaled_ms=references[3].median_ms if proxsuite_frames > 0 else None,
         references=references,
     )

@@ -28,7 +28,7 @@ class DualNewtonOptions:
     max_iterations: int = 100
     max_backtracks: int = 60  # regula-falsi steps of the line search
     ridge_rel: float = 1e-10  # Levenberg term relative to each row's curvature
-    rebuild_fraction: float = 0.25  # rebuild the grams when more columns than this change
+    rebuild_fraction: float = 0.1  # rebuild the grams when more columns than this change
 
 
 def _primal(qp: DiagonalQP, inv_h: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -61,7 +61,7 @@ class _Curvature:
 def _newton_direction(M: np.ndarray, r: np.ndarray, ridge_rel: float) -> np.ndarray:
     diag = np.diag(M).copy()
     level = max(float(diag.mean()), 1e-300)
-    M[np.diag_indices_from(M)] += ridge_rel * diag + 1e-14 * level
+    M.flat[:: M.shape[0] + 1] += ridge_rel * diag + 1e-14 * level
     try:
         return np.linalg.solve(M, r)
     except np.linalg.LinAlgError:

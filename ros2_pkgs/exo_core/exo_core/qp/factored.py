@@ -49,11 +49,14 @@ class FactoredMatrix:
     blocks: tuple[MatrixBlock, ...]
     # (block, start, stop) per block, computed once: the products run inside the solver's loop.
     _spans: tuple = field(init=False, repr=False, compare=False)
+    _left_stack: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         offsets = np.concatenate([[0], np.cumsum([b.n_cols for b in self.blocks])]).astype(int)
         spans = tuple((b, int(lo), int(hi)) for b, lo, hi in zip(self.blocks, offsets[:-1], offsets[1:]))
         object.__setattr__(self, "_spans", spans)
+        lefts = [b.left for b in self.blocks if b.left is not None]
+        object.__setattr__(self, "_left_stack", np.hstack(lefts) if lefts else np.zeros((self.n_rows, 0)))
         for b, block in enumerate(self.blocks):
             r = block.right.shape[0]
             if block.right.ndim != 2:
@@ -110,8 +113,15 @@ class FactoredMatrix:
     def assemble_gram(self, grams: list[np.ndarray]) -> np.ndarray:
         """sum_b L_b G_b L_b^T: C diag(w) C^T from the block grams."""
         out = np.zeros((self.n_rows, self.n_rows))
+        left_parts = []
         for (block, _, _), inner in zip(self._spans, grams):
-            out += inner if block.left is None else block.left @ inner @ block.left.T
+            if block.left is None:
+                out += inner
+            else:
+                left_parts.append(block.left @ inner)
+        # One product for all factored blocks: [L_1 G_1, L_2 G_2, ...] [L_1, L_2, ...]^T.
+        if left_parts:
+            out += np.hstack(left_parts) @ self._left_stack.T
         return out
 
     def dense(self) -> np.ndarray:

@@ -16,10 +16,11 @@ CERTIFICATE_RTOL: float = 1e-9
 def farkas_gap(qp: DiagonalQP, delta: np.ndarray, t: np.ndarray | None = None) -> float:
     """Relative gap d . delta - sigma(C^T delta); > 0 proves infeasibility. t = C^T delta if known."""
     t = qp.C.rmatvec(delta) if t is None else t
-    support = np.maximum(qp.lower * t, qp.upper * t)
+    up, down = np.maximum(t, 0.0), np.minimum(t, 0.0)
+    support = float(qp.upper @ up + qp.lower @ down)
+    magnitude = float(np.abs(qp.upper) @ up - np.abs(qp.lower) @ down)  # >= sum |max(l t, u t)|
     lhs = float(qp.d @ delta)
-    scale = abs(lhs) + float(np.sum(np.abs(support))) + 1e-300
-    return (lhs - float(np.sum(support))) / scale
+    return (lhs - support) / (abs(lhs) + magnitude + 1e-300)
 
 
 def proves_infeasible(qp: DiagonalQP, delta: np.ndarray, t: np.ndarray | None = None) -> bool:

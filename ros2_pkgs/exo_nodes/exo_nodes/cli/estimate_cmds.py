@@ -18,7 +18,8 @@ def bench_qp_command(
     reference_frames: int = typer.Option(5, "--reference-frames", min=1,
                                          help="Frames also solved by Clarabel and OSQP."),
     proxsuite_frames: int = typer.Option(1, "--proxsuite-frames", min=0,
-                                         help="Frames also solved by ProxSuite (tens of seconds each)."),
+                                         help="Frames also solved by ProxSuite, naive and scaled (~1 min per "
+                                              "frame); 0 skips ProxSuite."),
     as_json: bool = typer.Option(False, "--json", help="One line of JSON instead of indented JSON."),
 ) -> None:
     """Recruitment QP on full 40x20 pads: fast path median / p99 and error vs Clarabel, with
