@@ -39,7 +39,7 @@ def test_sqp_reaches_the_kkt_point_scipy_finds(seed):
     ref = minimize(lambda f: np.sum((f / N) ** 3), x0=0.5 * N, jac=lambda f: 3 * f**2 / N**3,
                    bounds=list(zip(np.zeros_like(N), N)), method="SLSQP",
                    constraints=[{"type": "eq", "fun": lambda f: C @ f - d, "jac": lambda f: C}],
-                   options={"ftol": 1e-15, "maxiter": 1000})
+                   options={"ftol": 1e-12, "maxiter": 1000})
     assert ref.success
     assert abs(result.objective - ref.fun) <= 1e-6 * ref.fun
     np.testing.assert_allclose(result.forces / N, ref.x / N, atol=1e-4)

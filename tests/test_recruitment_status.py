@@ -64,6 +64,15 @@ def test_warm_start_gives_the_same_answer_in_fewer_steps():
     assert warm.iterations < cold.iterations
 
 
+def test_cubic_warm_start_lands_on_the_same_optimum():
+    frames = synthetic_chair_frames(3)
+    previous = solve(frames[1], "cubic")
+    cold, warm = solve(frames[2], "cubic"), solve(frames[2], "cubic", warm_start=previous)
+    assert cold.status == warm.status == "optimal"
+    assert warm.objective == pytest.approx(cold.objective, rel=1e-8)
+    assert warm.qp_iterations < cold.qp_iterations
+
+
 def test_warm_start_of_another_model_is_ignored():
     frame = sparse_chair_frame(20)
     result = solve(frame, warm_start=np.ones(frame.shape[0] + 3))

@@ -11,8 +11,7 @@ from typing import Mapping
 import numpy as np
 
 from exo_core import config
-from exo_core.qp.factored import FactoredMatrix, MatrixBlock
-from exo_core.recruitment import ColumnBlock
+from exo_core.recruitment import ColumnBlock, dense_columns
 
 
 
@@ -98,14 +97,7 @@ def muscle_block(
     """Columns of the physiological muscles, 0 <= f <= F_max."""
     strength = np.array([m.max_isometric_force for m in muscles])
     R = moment_arm_matrix(muscles, joint_angles, coordinate_index, nv)
-    return ColumnBlock(
-        kind="muscle",
-        C=FactoredMatrix(nv, (MatrixBlock(None, R),)),
-        strength=strength,
-        lower=np.zeros(len(muscles)),
-        upper=strength.copy(),
-        labels=tuple(m.name for m in muscles),
-    )
+    return dense_columns("muscle", R, strength, [m.name for m in muscles])
 
 
 def torque_generator_block(
@@ -124,5 +116,4 @@ def torque_generator_block(
             raise UnknownCoordinateError(f"{coord}_tg", coord)
         R[coordinate_index[coord], 2 * j : 2 * j + 2] = (1.0, -1.0)
         labels += [f"{coord}_pos_tg", f"{coord}_neg_tg"]
-    s = np.full(k, float(strength))
-    return ColumnBlock("torque", FactoredMatrix(nv, (MatrixBlock(None, R),)), s, np.zeros(k), s.copy(), tuple(labels))
+    return dense_columns("torque", R, np.full(k, float(strength)), labels)

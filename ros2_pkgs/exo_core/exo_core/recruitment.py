@@ -51,6 +51,21 @@ class ColumnBlock:
     labels: tuple[str, ...]
 
 
+def dense_columns(kind: str, C: np.ndarray, strength: np.ndarray, labels: Sequence[str],
+                  lower: np.ndarray | None = None, upper: np.ndarray | None = None) -> ColumnBlock:
+    """A block from a plain (nv, k) matrix; bounds default to 0 <= f <= strength."""
+    C = np.asarray(C, dtype=float)
+    strength = np.asarray(strength, dtype=float)
+    return ColumnBlock(
+        kind=kind,
+        C=FactoredMatrix(C.shape[0], (MatrixBlock(None, C),)),
+        strength=strength,
+        lower=np.zeros_like(strength) if lower is None else np.asarray(lower, dtype=float),
+        upper=strength.copy() if upper is None else np.asarray(upper, dtype=float),
+        labels=tuple(labels),
+    )
+
+
 @dataclass(frozen=True)
 class RecruitmentProblem:
     C: FactoredMatrix  # (m, n)

@@ -1,0 +1,30 @@
+"""`exo bench qp` plumbing: the report's accuracy figures and the command's JSON (no timing)."""
+
+import json
+
+from typer.testing import CliRunner
+
+from exo_core.bench_qp import bench_qp
+from exo_core.qp.synthetic_chair import synthetic_chair_frames
+
+
+def test_bench_report_checks_the_fast_path_against_clarabel():
+    frames = synthetic_chair_frames(3)
+    report = bench_qp(frames, reference_frames=2, proxsuite_frames=0)
+    assert report.frames == 3 and report.n_rows == frames[0].shape[0]
+    assert report.max_rel_objective_error <= 1e-6
+    assert report.max_force_error_per_strength <= 1e-4
+    assert [r.name for r in report.references] == ["clarabel", "osqp"]
+    assert report.naive_proxsuite_ms is None  # not run, and said so
+
+
+def test_cli_prints_one_json_object():
+    from exo_nodes.cli import estimate_cmds  # noqa: F401  (registers `bench qp`)
+    from exo_nodes.cli.app import app
+
+    out = CliRunner().invoke(app, ["bench", "qp", "--frames", "2", "--reference-frames", "1",
+                                   "--proxsuite-frames", "0", "--json"])
+    assert out.exit_code == 0, out.output
+    report = json.loads(out.stdout.strip().splitlines()[-1])
+    assert report["frames"] == 2 and report["max_rel_objective_error"] <= 1e-6
+    assert {"median_ms", "p99_ms", "clarabel_ms", "osqp_ms", "naive_proxsuite_ms"} <= set(report)
