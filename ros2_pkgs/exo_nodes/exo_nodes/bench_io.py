@@ -6,6 +6,10 @@ is written to a temp dir and replayed as fast as the graph takes it. The figure 
 messages written / wall time from the recorder's first to its last write (the summary's
 wall_time_s), so start-up and discovery are not counted; `run_wall_s` gives the whole run.
 
+The player runs with `check:=stamps` (stream rules only, raw bytes untouched): this measures
+the transport. `checked_messages_per_s` is the same graph with `check:=full` (every message
+decoded and validated in the player, see exo_nodes.player), on the baseline's slice.
+
 Baseline, measured in the same invocation: the same graph with the recorder's subscriptions
 in plain rclpy dispatch (one message per executor wake-up, `max_batch=1`), on a shorter
 slice of the same streams. `ratio` = suite / baseline.
@@ -21,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from exo_msgs_py import convert, topics
+from exo_msgs_py.marker_cdr import markers_to_cdr
 from exo_msgs_py.mcap_io import BagWriter
 from exo_msgs_py.protocol import PROTOCOL_LABELS, force_plate_frame, mat_frame
 
@@ -37,6 +42,7 @@ exo: {lower: 0.45, upper: 0.42}
 force_plates: {feet: {origin: [0.0, 0.0, 0.0]}, exo: {origin: [0.0, 0.6, 0.0]}}
 """
 N_MARKERS = 40
+MARKER_LABELS = list(PROTOCOL_LABELS[:N_MARKERS])
 RATES_HZ = {
     topics.MAT_RIGHT: 60,
     topics.MAT_LEFT: 60,
@@ -82,22 +88,22 @@ def _sample(topic: str, k: int, rng: np.random.Generator) -> object:
         pressure = rng.uniform(0.0, 20_000.0, size=(40, 20)).astype(np.float32)
         return convert.image_to_msg(pressure, 0, mat_frame(side))
     if topic == topics.MARKERS:
-        positions = rng.normal(0.0, 0.5, size=(N_MARKERS, 3))
-        return convert.markers_to_msg(list(PROTOCOL_LABELS[:N_MARKERS]), positions, 0)
+        return rng.normal(0.0, 0.5, size=(N_MARKERS, 3))  # encoded per stamp by markers_to_cdr
     if topic == topics.EXO_JOINTS:
         return convert.joint_state_to_msg(["exo_knee_r", "exo_knee_l"], [0.1 + 0.01 * k, 0.2], stamp_ns=0)
     name = topics.force_plate_name(topic)
     return convert.wrench_to_msg((1.0, 2.0, 700.0 + k), (0.1, 0.2, 0.3), 0, force_plate_frame(name))
 
 
-def _stamped(msg: object, stamp_ns: int) -> object:
-    """Building 40 Markers per frame costs ~6 ms; re-stamping a prepared one costs ~50 us."""
-    stamp = convert.ns_to_stamp(stamp_ns)
-    for marker in getattr(msg, "markers", ()):
-        marker.header.stamp = stamp
-    if hasattr(msg, "header"):
-        msg.header.stamp = stamp
-    return msg
+def _write(writer: BagWriter, topic: str, sample: object, stamp_ns: int) -> None:
+    """Re-stamp a prepared sample and write it (building a 40-Marker frame through rclpy
+    objects costs ~6 ms; exo_msgs_py.marker_cdr encodes one directly)."""
+    if topic == topics.MARKERS:
+        cdr = markers_to_cdr(MARKER_LABELS, sample, stamp_ns)
+        writer.write_raw(topic, topics.MARKER_ARRAY, cdr, stamp_ns)
+        return
+    sample.header.stamp = convert.ns_to_stamp(stamp_ns)
+    writer.write(topic, sample, stamp_ns)
 
 
 def write_recording(path: Path, duration_s: float, seed: int = 0) -> RecordingPlan:
@@ -108,7 +114,7 @@ def write_recording(path: Path, duration_s: float, seed: int = 0) -> RecordingPl
     with BagWriter(path) as writer:
         writer.write(topics.INFO, convert.string_to_msg(INFO_YAML), START_NS)
         for k, (stamp, topic) in enumerate(_schedule(duration_s)):
-            writer.write(topic, _stamped(samples[topic][k % VARIANTS], stamp), stamp)
+            _write(writer, topic, samples[topic][k % VARIANTS], stamp)
             counts[topic] = counts.get(topic, 0) + 1
     return RecordingPlan(path, counts, duration_s)
 
@@ -134,7 +140,7 @@ class ThroughputRun:
 def replay(plan: RecordingPlan, workdir: Path, tag: str, max_batch: int | None = None,
            check: str = "stamps") -> ThroughputRun:
     """player -> recorder, one process each, --fast."""
-    out = workdir / f"{tag}.mcap"
+    out = workdir / f"out-{tag}.mcap"
     extra = {} if max_batch is None else {"max_batch": max_batch}
     specs = default_graph(plan.path, out, fast=True, check=check, recorder_parameters=extra)
     result = Launcher(specs, out, env=isolated_env(allocate_domain_id()), timeout_s=600).run()
@@ -156,6 +162,8 @@ class BenchReport:
     baseline_messages_per_s: float
     baseline_lost: int
     ratio: float
+    checked_messages_per_s: float  # check:=full, on the baseline's slice
+    checked_lost: int
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -165,8 +173,9 @@ def run_bench(duration_s: float = 60.0, repeat: int = 1, baseline_duration_s: fl
     with tempfile.TemporaryDirectory(prefix="exo-bench-io-") as tmp:
         workdir = Path(tmp)
         plan = write_recording(workdir / "bench.mcap", duration_s)
-        base_plan = write_recording(workdir / "baseline.mcap", min(baseline_duration_s, duration_s))
+        base_plan = write_recording(workdir / "slice.mcap", min(baseline_duration_s, duration_s))
         base = replay(base_plan, workdir, "baseline", max_batch=1)
+        checked = replay(base_plan, workdir, "checked", check="full")
         runs = [replay(plan, workdir, f"run{i}") for i in range(repeat)]
     rate = statistics.median(r.messages_per_s for r in runs)
     worst = max(runs, key=lambda r: r.lost)
@@ -183,4 +192,6 @@ def run_bench(duration_s: float = 60.0, repeat: int = 1, baseline_duration_s: fl
         baseline_messages_per_s=round(base.messages_per_s, 1),
         baseline_lost=base.lost,
         ratio=round(rate / base.messages_per_s, 2) if base.messages_per_s else 0.0,
+        checked_messages_per_s=round(checked.messages_per_s, 1),
+        checked_lost=checked.lost,
     )

@@ -15,7 +15,9 @@ when the stream is over so it can drain. Each message is a diagnostic_msgs/Diagn
     DONE:  the node drained and is closing (same values as its last ACK).
 
 A producer keeps at most `window` messages unacknowledged per consumer (`FlowWindow`); a
-consumer acknowledges in batches from a timer (`FlowReporter`), so acks cost ~nothing.
+consumer acknowledges every window/4 messages and from a slow timer (`FlowReporter`), so
+acks cost ~nothing. Timers are kept slow on purpose: every executor wake-up rebuilds
+rclpy's wait set, ~0.1-0.5 ms of Python per wake-up for a node with a few dozen entities.
 Drop counters use the same `drop:<topic>:<reason>` keys on `/diagnostics`, which is how the
 recorder merges every node's drops into the run summary.
 """
@@ -31,8 +33,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 FLOW_TOPIC = "/exo/flow"
+DEFAULT_WINDOW = 500  # messages in flight per consumer; reliable queues are at least this deep
 READY, ACK, END, DONE = "READY", "ACK", "END", "DONE"
-ACK_PERIOD_S = 0.002  # acks are cumulative, so a late or merged one loses nothing
+ACK_PERIOD_S = 0.01  # acks are cumulative, so a late or merged one loses nothing
 
 # Transient-local so a node that joins late still hears READY/END; depth covers the burst of
 # acks a node can send between two reads of a busy peer.
@@ -105,25 +108,36 @@ class FlowReporter:
     once each has sent END and every expected message of the topics in `counts` arrived.
     """
 
-    def __init__(self, node: Node, topics: list[str], producers: list[str]) -> None:
+    def __init__(self, node: Node, topics: list[str], producers: list[str], window: int) -> None:
         self._node = node
         self.counts: dict[str, int] = {t: 0 for t in topics}
         self.ends: dict[str, FlowStatus] = {}
         self._producers = list(producers)
-        self._acked: dict[str, int] = {}
+        # A quarter of the producer's window: it never waits for an ack while ~3/4 of its
+        # window is still open, and acks cost one small message per `ack_every` messages.
+        self._ack_every = max(1, window // 4)
+        self._unacked = 0
         self._last_end_s: float | None = None
         self._pub = node.create_publisher(DiagnosticStatus, FLOW_TOPIC, FLOW_QOS)
         node.create_subscription(DiagnosticStatus, FLOW_TOPIC, self._on_flow, FLOW_QOS)
+        # The tail of a burst (fewer than ack_every messages) is acked from a slow timer.
         self._timer = node.create_timer(ACK_PERIOD_S, self.ack)
 
     def announce_ready(self) -> None:
         self._send(READY, {t: 0 for t in self.counts})
 
+    def count(self, topic: str) -> None:
+        """One more message of `topic` taken; acks every `ack_every` messages."""
+        self.counts[topic] += 1
+        self._unacked += 1
+        if self._unacked >= self._ack_every:
+            self.ack()
+
     def ack(self) -> None:
-        """Publish counts if they moved since the last ack (called by a timer)."""
-        if self.counts != self._acked:
-            self._acked = dict(self.counts)
-            self._send(ACK, self._acked)
+        """Publish the counts if they moved since the last ack."""
+        if self._unacked:
+            self._unacked = 0
+            self._send(ACK, self.counts)
 
     def announce_done(self) -> None:
         self._send(DONE, dict(self.counts))
@@ -198,7 +212,12 @@ class FlowWindow:
         return worst
 
     def open(self) -> bool:
+        """True while one more message may be sent."""
         return self.in_flight() < self.window
+
+    def room(self) -> int:
+        """How many more messages may be sent before some consumer's window is full."""
+        return max(0, self.window - self.in_flight())
 
     def all_acked(self) -> bool:
         return self.in_flight() == 0

@@ -22,8 +22,9 @@ Where checking happens (CONTRACT.md "Bad input"; the rules are exo_msgs_py.valid
   recorder), `check:=full` runs `validate()` here: a message that needed no repair is still
   forwarded as the bytes read from the file; a repaired one is re-encoded from the repaired
   arrays; a dropped one is not sent. Measured cost: rclpy decodes a 40-marker MarkerArray
-  in ~4 ms and a WrenchStamped in ~50 us, so `full` caps the player near 3,000 msgs/s,
-  while `stamps` keeps it above the 10,000 msgs/s bar (see `exo bench io`).
+  in ~4 ms (exo_msgs_py.marker_cdr: ~0.4 ms, used here) and a WrenchStamped in ~50 us, so
+  `full` costs the player ~100 us per plate sample, while `stamps` costs ~2 us
+  (`exo bench io` prints both throughputs).
 
 Every drop and repair is counted per topic and rule, published on /diagnostics and carried by
 END into the run summary.
@@ -45,11 +46,12 @@ from rosgraph_msgs.msg import Clock
 
 from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
+from exo_msgs_py.marker_cdr import CdrError, markers_from_cdr, markers_to_cdr
 from exo_msgs_py.mcap_io import BagMessage, BagReader
 from exo_msgs_py.protocol import mat_frame
 from exo_msgs_py.validate import InvalidMessage, MarkersValue, StampGuard, Validated, validate
 
-from exo_nodes.flow import FlowWindow, report_values
+from exo_nodes.flow import DEFAULT_WINDOW, FlowWindow, report_values
 from exo_nodes.graph import GraphError, StampReader, SuiteNode, data_qos, run_main
 
 NODE_NAME = "player"
@@ -77,7 +79,7 @@ class PlayerSettings:
             bag=p("bag", "").value,
             rate=float(p("rate", 1.0).value),
             fast=bool(p("fast", False).value),
-            window=int(p("window", 500).value),
+            window=int(p("window", DEFAULT_WINDOW).value),
             consumers=tuple(p("consumers", Parameter.Type.STRING_ARRAY).value or ()),
             topics=tuple(p("topics", Parameter.Type.STRING_ARRAY).value or ()),
             clock_period_s=float(p("clock_period_s", 0.01).value),
@@ -108,11 +110,13 @@ class InputCheck:
         if not self.full:
             stamp = self.stamps.stamp_ns(message.type_name, message.data)
             return message.data if self._in_order(message.topic, stamp) else None
-        msg = message.decode()
         try:
-            checked = validate(message.topic, msg)
+            checked = validate(message.topic, _decode(message))
         except InvalidMessage as bad:
             self.dropped[(message.topic, f"invalid {bad.field}")] += 1
+            return None
+        except (CdrError, RuntimeError, TypeError) as bad:  # bytes that are not the channel's type
+            self.dropped[(message.topic, f"undecodable ({bad.__class__.__name__})")] += 1
             return None
         if not self._in_order(message.topic, checked.stamp_ns):
             return None
@@ -120,7 +124,7 @@ class InputCheck:
             return message.data
         for repair in checked.repairs:
             self.repaired[(message.topic, repair.rule)] += 1
-        return serialize_message(_rebuild(checked))
+        return _rebuild(checked)
 
     def _in_order(self, topic: str, stamp_ns: int | None) -> bool:
         return stamp_ns is None or self.guard.check(topic, stamp_ns).accepted
@@ -129,13 +133,20 @@ class InputCheck:
         return {**self.dropped, **self.guard.dropped}
 
 
-def _rebuild(checked: Validated) -> object:
-    """The repaired message, from the arrays validate() returned (only mats and markers have
-    repair rules; see exo_msgs_py.validate)."""
+def _decode(message: BagMessage) -> object:
+    """MarkerArrays through exo_msgs_py's direct CDR reader (~10x cheaper than rclpy's)."""
+    if message.type_name == topics.MARKER_ARRAY:
+        return markers_from_cdr(message.data)
+    return message.decode()
+
+
+def _rebuild(checked: Validated) -> bytes:
+    """The repaired message's bytes, from the arrays validate() returned (only mats and
+    markers have repair rules; see exo_msgs_py.validate)."""
     if isinstance(checked.value, MarkersValue):
-        return convert.markers_to_msg(checked.value.labels, checked.value.positions, checked.stamp_ns)
+        return markers_to_cdr(checked.value.labels, checked.value.positions, checked.stamp_ns)
     side = "right" if checked.topic == topics.MAT_RIGHT else "left"
-    return convert.image_to_msg(checked.value, checked.stamp_ns, mat_frame(side))
+    return serialize_message(convert.image_to_msg(checked.value, checked.stamp_ns, mat_frame(side)))
 
 
 class Phase(Enum):
@@ -164,7 +175,9 @@ class Player(SuiteNode):
         self._start_wall_ns = 0
         self._t0_ns: int | None = None
         self._last_clock_ns: int | None = None
-        self.create_timer(0.001, self._tick)
+        # Real time needs a fine tick to publish on schedule; --fast is driven by the acks
+        # (FlowWindow calls _pump), so its tick only watches for stalls and readiness.
+        self.create_timer(0.02 if self.s.fast else 0.001, self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
 
     # --- set-up -----------------------------------------------------------------------------
@@ -217,12 +230,12 @@ class Player(SuiteNode):
         self.get_logger().info(f"playing {self.s.bag} to {sorted(self._flow.consumers)}")
 
     def _pump(self) -> None:
-        """Publish what is due while the window is open; bounded so acks get read."""
+        """Publish what is due while the window has room. The room is computed once per
+        call (each message adds at most one to any consumer's in-flight count), and the
+        call ends there, so acks get read between bursts."""
         if self._phase is not Phase.PLAYING:
             return
-        for _ in range(self.s.window):
-            if not self._flow.open():
-                return
+        for _ in range(self._flow.room()):
             message = self._peek()
             if message is None:
                 self._end()
@@ -231,6 +244,8 @@ class Player(SuiteNode):
                 return
             self._pending = None
             self._send(message)
+        if self._peek() is None:
+            self._end()
 
     def _peek(self) -> BagMessage | None:
         if self._pending is None:
@@ -261,7 +276,7 @@ class Player(SuiteNode):
             self._clock_pub.publish(Clock(clock=convert.ns_to_stamp(stamp_ns)))
 
     def _watch_stall(self) -> None:
-        if self._flow.open():
+        if self._flow.room() > 0:
             self._last_progress = time.monotonic()
         elif time.monotonic() - self._last_progress > self.s.stall_timeout_s:
             self._fail(f"no acknowledgement for {self.s.stall_timeout_s:.0f} s "

@@ -10,8 +10,8 @@ straight from the CDR bytes (`StampReader`); a message without a stamp (`/record
 gets the latest `/clock` (the player publishes `/clock` before its first message) and waits
 for one if none came yet.
 
-Acknowledgements on /exo/flow count messages *written*, so the player's window also bounds the
-writer queue. The recorder finishes when every producer sent END and every message they said
+Acknowledgements on /exo/flow count messages taken off the subscriptions; the writer queue is
+bounded, so a slow disk stalls the acks and with them the player. The recorder finishes when every producer sent END and every message they said
 they sent is written (or `drain_timeout_s` after the last END: the rest is counted as lost),
 then writes `<out>.summary.json` (see RunSummary) merging every node's drop counters from END
 markers and /diagnostics.
@@ -36,7 +36,7 @@ from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
 from exo_msgs_py.mcap_io import BagWriter
 
-from exo_nodes.flow import FlowReporter, FlowStatus, drop_key, parse_drop_key
+from exo_nodes.flow import DEFAULT_WINDOW, FlowReporter, FlowStatus, drop_key, parse_drop_key
 from exo_nodes.graph import StampReader, SuiteNode, data_qos, drain_subscription, run_main
 
 NODE_NAME = "recorder"
@@ -59,7 +59,7 @@ class RecorderSettings:
     producers: tuple[str, ...]  # nodes whose END marks the end of the stream
     drain_timeout_s: float  # after the last END, how long to wait for missing messages
     max_batch: int  # messages taken per executor wake-up (1 = plain rclpy dispatch)
-    window: int  # subscription depth: at least the producers' flow window
+    window: int  # the producers' flow window (subscription depth is at least this)
 
     @classmethod
     def declare(cls, node: SuiteNode) -> "RecorderSettings":
@@ -70,17 +70,20 @@ class RecorderSettings:
             producers=tuple(p("producers", ["player"]).value or ()),
             drain_timeout_s=float(p("drain_timeout_s", 5.0).value),
             max_batch=int(p("max_batch", 512).value),
-            window=int(p("window", topics.STREAM_DEPTH).value),
+            window=int(p("window", DEFAULT_WINDOW).value),
         )
 
 
 class BagSink:
-    """A writer thread in front of BagWriter; counts what it wrote and what failed, per topic."""
+    """A writer thread in front of BagWriter; counts what it wrote and what failed, per topic.
 
-    def __init__(self, path: str, written: dict[str, int]) -> None:
+    The queue is bounded: if the disk falls behind, `put` blocks the executor thread, acks
+    stop, and the producers' windows close: back-pressure reaches the player."""
+
+    def __init__(self, path: str, max_queued: int) -> None:
         self._writer = BagWriter(path)
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self.written = written  # shared with the FlowReporter: acks count written messages
+        self._queue: queue.Queue = queue.Queue(maxsize=max_queued)
+        self.written: dict[str, int] = {}
         self.failed: Counter[tuple[str, str]] = Counter()
         self.first_write_s: float | None = None
         self.last_write_s: float | None = None
@@ -177,8 +180,8 @@ class Recorder(SuiteNode):
         self._ledger = DropLedger()
         self._closed = False
         counted = [t for t in self.s.topics if t not in UNCOUNTED_TOPICS]
-        self._flow = FlowReporter(self, counted, list(self.s.producers))
-        self._sink = BagSink(self.s.out, self._flow.counts)
+        self._flow = FlowReporter(self, counted, list(self.s.producers), self.s.window)
+        self._sink = BagSink(self.s.out, max_queued=8 * self.s.window)
         self._subscribe()
         self.create_timer(0.02, self._check_drained)
         self._flow.announce_ready()
@@ -210,6 +213,9 @@ class Recorder(SuiteNode):
                 self._stampless(topic, type_name, data)
             else:
                 self._sink.put(topic, type_name, data, stamp)
+            if counted:
+                self._flow.count(topic)
+        counted = topic in self._flow.counts
         return on_message
 
     def _stampless(self, topic: str, type_name: str, data: bytes) -> None:
