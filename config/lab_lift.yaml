@@ -70,10 +70,13 @@ encoders:
   names: [exo_hip_r, exo_hip_l, exo_beam_deflection, exo_beam_slider]
   slider_resolution_m: 1.0e-5   # linear encoder of the beam slider (our choice)
 
-# The beam load acts on the connector normal to the unloaded beam axis (alpha = 90 deg, the
-# setting of seed 001 Table 2), fixed in lab/lift_exo.py; the beams are solved with the
-# polynomial of order spinal_exo.yaml beam.polynomial_order on the lab's dynamics grid
-# (lab.yaml dynamics_rate_hz) and interpolated by cubic splines.
+# The beam load acts on the connector normal to the beams at their end (the connector rolls
+# along them, seed 001 3.2.2), fixed in lab/lift_exo.py; the beams are solved with the
+# polynomial of order spinal_exo.yaml beam.polynomial_order on a grid of beam_grid_hz (times
+# the inertia effect's speed factor) and interpolated by cubic splines: the postures follow
+# minimum-jerk profiles of >= 1.6 s, on which a 25 Hz cubic spline is exact to ~1e-5 of the
+# peak torque (measured: 1.3e-4 of 22 N m for S1; the plates do not depend on it).
+beam_grid_hz: 25.0
 
 # Beam end deflection: `kinematic` = the direction of the clamp-connector line under the rigid
 # coupling of seed 001 3.3 (the default: with it the lumbar reductions come out at the order of

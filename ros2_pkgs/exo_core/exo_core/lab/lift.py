@@ -99,11 +99,13 @@ class LiftSettings:
     slider_resolution: float
     payload_location: np.ndarray
     beam_deflection: str  # lift_exo.BEAM_DEFLECTIONS
+    beam_grid_hz: float
 
 
 @lru_cache(maxsize=1)
 def lift_settings() -> LiftSettings:
-    raw = config.load("lab_lift", required=("box", "phases", "conditions", "carry", "feet_plate", "encoders", "beam_deflection"))
+    raw = config.load("lab_lift", required=("box", "phases", "conditions", "carry", "feet_plate", "encoders", "beam_deflection",
+                                                "beam_grid_hz"))
     rad = np.radians
     return LiftSettings(
         default_subject=str(raw["default_subject"]), default_condition=str(raw["default_condition"]),
@@ -117,7 +119,7 @@ def lift_settings() -> LiftSettings:
         feet_plate=np.asarray(raw["feet_plate"], float),
         encoder_names=tuple(raw["encoders"]["names"]), slider_resolution=float(raw["encoders"]["slider_resolution_m"]),
         payload_location=np.asarray(raw["payload_on_trunk_upper"], float),
-        beam_deflection=str(raw["beam_deflection"]),
+        beam_deflection=str(raw["beam_deflection"]), beam_grid_hz=float(raw["beam_grid_hz"]),
     )
 
 
@@ -185,7 +187,8 @@ class LiftSimulation:
         if spec.exo:
             self.worn = wear(self.human, build_spinal(spec.subject, self.human))
             self.devices = ExoDevices.prototype(self.settings.beam_deflection)
-            grid = np.arange(-5, int(np.ceil(self.timeline.duration * self.lab.dynamics_rate_hz)) + 6) / self.lab.dynamics_rate_hz
+            rate = self.settings.beam_grid_hz * spec.effects.inertia  # faster moves, finer grid
+            grid = np.arange(-5, int(np.ceil(self.timeline.duration * rate)) + 6) / rate
             self.beam = BeamLoad.fit(self.human, self.worn, self.devices, grid, self.motion.q(grid))
 
     # ------------------------------------------------------------------ set-up

@@ -15,8 +15,8 @@ Joints between the parts (seed 001 section 3.2) and what each transmits, in the 
   hip revolute (pelvis module - bar): a force, and the passive hip torque (resists flexion);
   thigh slider (bar - carriage): a force normal to the bar and a couple, nothing along the bar;
   cuff revolute (carriage - cuff): a force;
-  beams (pelvis module - connector): the beam load, normal to the unloaded beam (alpha = 90 deg,
-    config/lab_lift.yaml), and a couple (the two beam-end prismatics of the model);
+  beams (pelvis module - connector): the beam load, normal to the beam at its end (the
+    connector rolls along the beams), and a couple (the two beam-end prismatics of the model);
   torso revolute (connector - plate): a force.
 Each part's momentum rate is known from the human's motion, so the joint loads and then the four
 interface wrenches follow part by part from Newton-Euler (bar, carriage, cuff; connector,
@@ -33,7 +33,7 @@ import pinocchio as pin
 from scipy.interpolate import CubicSpline
 
 from exo_core.config import load
-from exo_core.devices.beam import BeamParameters, end_position, solve_elastica, solve_polynomial
+from exo_core.devices.beam import BeamParameters, BeamSolution, end_position, solve_elastica, solve_polynomial
 from exo_core.devices.misalignment import MisalignmentModel, exo_state
 from exo_core.devices.passive_hip import PassiveHipParameters, torque as hip_torque
 from exo_core.lab.equilibrium import MomentumRate, about_point
@@ -44,9 +44,8 @@ from exo_core.models.spinal import INTERFACES, SpinalModel
 
 Wrench = tuple[np.ndarray, np.ndarray]
 _Y = np.array([0.0, 1.0, 0.0])
-# The beam load on the connector acts normal to the unloaded beam: the setting of seed 001
-# Table 2; eq. (9)'s cos(alpha) term then vanishes, whose sign convention the paper leaves open.
-LOAD_ANGLE = 0.5 * np.pi
+_TIP_ITERATIONS = 12  # fixed-point steps for the beam load direction (3-5 suffice here)
+_TIP_TOLERANCE = 1e-10  # rad
 BEAM_DEFLECTIONS: tuple[str, ...] = ("regression", "kinematic")
 _SIGN = {"r": -1.0, "l": 1.0}
 # exo part -> human segment it rides with ("<s>" = each side's thigh)
@@ -196,7 +195,7 @@ class ExoDevices:
             raise ValueError(f"beam_deflection {self.beam_deflection!r}: expected one of {BEAM_DEFLECTIONS}")
 
     @staticmethod
-    def prototype(beam_deflection: str = "regression") -> "ExoDevices":
+    def prototype(beam_deflection: str) -> "ExoDevices":
         order = int(load("spinal_exo", ("beam",))["beam"]["polynomial_order"])
         return ExoDevices(PassiveHipParameters.prototype(), BeamParameters.prototype(), MisalignmentModel.table3(), order,
                           beam_deflection)
@@ -204,23 +203,20 @@ class ExoDevices:
 
 @dataclass(frozen=True)
 class ExoState:
-    """Per frame (T,): exo hip angle (eq. 23, both sides), connector deflection (eq. 22), the
-    clamp-connector distance, the passive hip torque of one side (>= 0 resists flexion), the
-    total beam load on the connector (N, along the unloaded-beam normal, positive forward on
-    the beams) and the beams' length to the connector."""
+    """Per frame (T,): exo hip angle (eq. 23, both sides), connector deflection, clamp-connector
+    distance, passive hip torque of one side (>= 0 resists flexion); for all beams together the
+    connector's load on the beam ends in pelvis-module axes (N; x forward, z along the unloaded
+    beams), their torque at the clamp (N m, positive = the trunk is pushed into extension,
+    seed 001 Fig. 5) and their length to the connector (m)."""
 
     exo_hip: np.ndarray
     deflection: np.ndarray
     distance: np.ndarray
     hip_torque: np.ndarray
-    beam_force: np.ndarray
+    beam_load_x: np.ndarray
+    beam_load_z: np.ndarray
+    beam_torque: np.ndarray
     beam_length: np.ndarray
-
-    @property
-    def beam_torque(self) -> np.ndarray:
-        """Torque of the three beams at their clamp (lumbar level, seed 001 Fig. 5), N m,
-        for the alpha = 90 deg load: F L_x."""
-        return self.beam_force * self.distance * np.cos(self.deflection)
 
 
 def regression_angles(human: HumanModel, devices: ExoDevices, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -252,37 +248,62 @@ def beam_end(human: HumanModel, worn: WornExo, devices: ExoDevices, q: np.ndarra
     return distance, (regression_angles(human, devices, q)[1] if devices.beam_deflection == "regression" else kinematic)
 
 
+def tip_normal_solution(l_x: float, l_y: float, devices: ExoDevices, time_s: float) -> tuple[BeamSolution, float, bool]:
+    """The beams with their end at (l_x, l_y) loaded normal to the beam at its end.
+
+    The connector rides on rollers along the beams (seed 001 3.2.2), which carry no force along
+    the beam: the load is normal to the end tangent phi_tip. devices/beam.py's eq. (9),
+    M = F [sin a (L_x - x) + cos a (L_y - y)], is the moment of a force F (-cos a, sin a), so the
+    normal (-sin phi_tip, cos phi_tip) is a = pi/2 - phi_tip: a fixed point in a, found by
+    iteration from a = pi/2 (phi_tip barely depends on a for a fixed end, so it converges in a
+    few steps). Returns the solution, a, and whether the polynomial needed the elastica.
+    """
+    alpha, fallback = 0.5 * np.pi, False
+    for _ in range(_TIP_ITERATIONS):
+        sol = solve_polynomial(l_x, l_y, alpha, devices.beam, devices.beam_order)
+        if not sol.converged:
+            # The Newton stop test of devices/beam.py is relative per coefficient and can stall
+            # on near-zero coefficients; the exact elastica agrees to ~1e-12 there.
+            sol, fallback = solve_elastica(l_x, l_y, alpha, devices.beam), True
+        if not sol.converged:
+            raise ExoSolveError(time_s, f"beam end ({l_x:.4f}, {l_y:.4f}) m not solved: {sol.message}")
+        new = 0.5 * np.pi - sol.tip_angle
+        if abs(new - alpha) < _TIP_TOLERANCE:
+            return sol, alpha, fallback
+        alpha = new
+    raise ExoSolveError(time_s, f"beam load direction did not settle (last change {abs(new - alpha):.2e} rad)")
+
+
 @dataclass(frozen=True)
 class BeamLoad:
-    """Beam load and length vs time: solved on a grid, C2 cubic splines in between (they are
-    internal forces of the exo: the plates do not depend on them)."""
+    """Beam load, torque and length vs time: solved on a grid, C2 cubic splines in between
+    (internal forces of the exo: the plates do not depend on them)."""
 
-    force: CubicSpline
+    load: CubicSpline  # (2,) per instant: x, z of the connector's load on the beams, pelvis axes
+    torque: CubicSpline
     length: CubicSpline
     fallbacks: int  # grid points where the polynomial's Newton stalled and the elastica was used
 
     @staticmethod
     def fit(human: HumanModel, worn: WornExo, devices: ExoDevices, times: np.ndarray, q: np.ndarray) -> "BeamLoad":
         distance, deflection = beam_end(human, worn, devices, q)
-        force, length, fallbacks = np.empty(times.size), np.empty(times.size), 0
+        load, torque, length, fallbacks = np.empty((times.size, 2)), np.empty(times.size), np.empty(times.size), 0
+        n = devices.beam.count
         for k, (d, th) in enumerate(zip(distance, deflection)):
-            l_x, l_y = end_position(float(d), float(th))
-            sol = solve_polynomial(l_x, l_y, LOAD_ANGLE, devices.beam, devices.beam_order)
-            if not sol.converged:
-                # The Newton stop test of devices/beam.py is relative per coefficient and can
-                # stall on near-zero coefficients; the exact elastica agrees to ~1e-12 there.
-                sol, fallbacks = solve_elastica(l_x, l_y, LOAD_ANGLE, devices.beam), fallbacks + 1
-            if not sol.converged:
-                raise ExoSolveError(float(times[k]), f"beam not solved at deflection {th:.4f} rad: {sol.message}")
-            force[k], length[k] = devices.beam.count * sol.force, sol.length
-        return BeamLoad(CubicSpline(times, force), CubicSpline(times, length), fallbacks)
+            sol, alpha, fell_back = tip_normal_solution(*end_position(float(d), float(th)), devices, float(times[k]))
+            # beam axes (x along the unloaded beam = pelvis z, y across = pelvis x)
+            load[k] = n * sol.force * np.array([np.sin(alpha), -np.cos(alpha)])
+            torque[k], length[k], fallbacks = n * sol.base_torque, sol.length, fallbacks + fell_back
+        return BeamLoad(CubicSpline(times, load), CubicSpline(times, torque), CubicSpline(times, length), fallbacks)
 
 
 def exo_state_at(human: HumanModel, worn: WornExo, devices: ExoDevices, beam: BeamLoad, t: np.ndarray,
                  q: np.ndarray) -> ExoState:
     exo_hip, _ = regression_angles(human, devices, q)
     distance, deflection = beam_end(human, worn, devices, q)
-    return ExoState(exo_hip, deflection, distance, hip_torque(exo_hip, devices.hip), beam.force(t), beam.length(t))
+    load = beam.load(t)
+    return ExoState(exo_hip, deflection, distance, hip_torque(exo_hip, devices.hip), load[:, 0], load[:, 1],
+                    beam.torque(t), beam.length(t))
 
 
 # ----------------------------------------------------------------------------- load path
@@ -333,8 +354,8 @@ def interface_loads(kin: ExoKinematics, state: ExoState) -> ExoLoads:
         from_human[f"{s}_thigh"] = _minus(need[f"cuff_{s}"], _at(-revolute_force, car))
         on_pelvis += [_at(-hip_reaction, hip), _couple(-state.hip_torque)]
     conn = pts["connector"]
-    beam_dir = kin.pelvis_rotation[:, :, 0]  # unloaded-beam normal = pelvis module x (forward)
-    beam_force = -state.beam_force[:, None] * beam_dir  # beams -> connector, at the connector
+    rot = kin.pelvis_rotation  # pelvis module axes: x forward, z along the unloaded beams
+    beam_force = -(state.beam_load_x[:, None] * rot[:, :, 0] + state.beam_load_z[:, None] * rot[:, :, 2])  # on the connector
     conn_couple = _moment_y(need["connector"], conn)  # the beam-end prismatics' couple
     plate_force = need["connector"][0] - beam_force  # plate -> connector (torso revolute)
     from_human["torso"] = _minus(need["plate"], _at(-plate_force, conn))

@@ -184,7 +184,8 @@ def _exo_truth(sim: LiftSimulation, times: dict, at_markers: LiftFrames, tau: np
         "tau_without_exo": tau_human[:, iv],
         "exo_joint_names": np.array(sim.settings.encoder_names), "encoder_time": times["encoders"],
         "encoder_true": encoder_true, "exo_hip_angle": state.exo_hip, "exo_hip_torque": state.hip_torque,
-        "beam_deflection": state.deflection, "beam_force": state.beam_force, "beam_torque": state.beam_torque,
+        "beam_deflection": state.deflection, "beam_load": np.column_stack([state.beam_load_x, state.beam_load_z]),
+        "beam_torque": state.beam_torque,
         "beam_fallbacks": np.array(sim.beam.fallbacks),
     }
     for name, (force, torque) in at_markers.exo_loads.local.items():
