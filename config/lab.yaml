@@ -45,7 +45,7 @@ chairless_chair:
   conditions:
     low:
       thigh_pitch_deg: 2.0
-      shank_lean_deg: 12.0
+      shank_lean_deg: 14.0
       pelvis_pitch_deg: -8.0
       lumbar_deg: 12.0
       thoracic_deg: 4.0
@@ -54,7 +54,7 @@ chairless_chair:
       seat_share: 0.60
     comfort:
       thigh_pitch_deg: 12.0
-      shank_lean_deg: 8.0
+      shank_lean_deg: 13.0
       pelvis_pitch_deg: -6.0
       lumbar_deg: 10.0
       thoracic_deg: 3.0
@@ -63,7 +63,7 @@ chairless_chair:
       seat_share: 0.60
     high:
       thigh_pitch_deg: 25.0
-      shank_lean_deg: 5.0
+      shank_lean_deg: 16.0
       pelvis_pitch_deg: -3.0
       lumbar_deg: 6.0
       thoracic_deg: 2.0

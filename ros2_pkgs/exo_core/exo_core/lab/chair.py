@@ -111,11 +111,9 @@ class ChairSimulation:
         chair = settings.chair
         if spec.condition not in chair.conditions:
             raise ChairConditionError(spec.condition, list(chair.conditions))
-        self.spec, self.settings, self.effects = spec, settings, spec.effects
+        self.spec, self.settings = spec, settings
         self.condition: ChairCondition = chair.conditions[spec.condition]
         self.human: HumanModel = build_human(spec.subject)
-        self.model = _with_payload(self.human.model, spec.effects.payload, chair.payload_location)
-        self.body_weight = float(sum(i.mass for i in self.model.inertias)) * -GRAVITY[2]
         quiet = spec.duration - sum(chair.phases.values())
         self.timeline = sequential({**chair.phases, "quiet": quiet})
         sit = self.timeline.phase("sit_down")
@@ -124,15 +122,25 @@ class ChairSimulation:
         self.grids = {side: pad_grid(side) for side in SIDES}
         lt = self.human.segments["r_thigh"].length
         self.surface = ThighSurface(settings.thigh.radius_at_hip, settings.thigh.radius_at_knee, lt)
-        self.law = settings.tissue.softened(spec.effects.compliance)
+        # The subject's habitual posture and the chair's set-up come from the effect-free trial:
+        # hidden effects act on that posture, they do not make the subject adopt another one.
+        self._use_effects(Effects())
         self.trunk_lean = 0.0
         self.trunk_lean, seat_cop_x = self._balance()
+        self._use_effects(spec.effects)
         # The legs stand under the seat's centre of pressure: with a hinged pad and a small foot
         # the strut can only carry the seat load without tipping if its foot is under the load.
         self.base_x = seat_cop_x
         self.floor_points = {s: np.array([self.base_x, Y_SIGN[s] * self.human.geometry.hip_half_width, 0.0]) for s in SIDES}
         self.plate_origins = {"feet": chair.plates["feet"], "exo": np.array([self.base_x, 0.0, 0.0])}
         self._solve_coarse()
+
+    def _use_effects(self, effects: Effects) -> None:
+        """Set the effects the physics uses (model with payload, tissue compliance, ...)."""
+        self.effects = effects
+        self.model = _with_payload(self.human.model, effects.payload, self.settings.chair.payload_location)
+        self.body_weight = float(sum(i.mass for i in self.model.inertias)) * -GRAVITY[2]
+        self.law = self.settings.tissue.softened(effects.compliance)
 
     # ------------------------------------------------------------------ prescribed motion
     def _sitting(self) -> np.ndarray:

@@ -1,0 +1,177 @@
+"""The chairless-chair scenario: equilibrium in every plate frame, loads, pressure, effects."""
+
+import numpy as np
+import pytest
+
+from exo_core.devices.seat_pad import CELL_AREA_M2
+from exo_core.lab.chair import ChairTrialSpec
+from exo_core.lab.chair_session import _seat_wrenches, record_chair
+from exo_core.lab.effects import Effects, parse_effects
+from exo_core.lab.equilibrium import GRAVITY, human_momentum_rate, net_joint_moments
+from exo_core.lab.scenarios import ScenarioError, ScenarioRequest, simulate
+from exo_core.subject import BUILTIN_SUBJECTS
+
+C1 = BUILTIN_SUBJECTS["C1"]
+QUIET_FROM = 6.5  # s: sway has ramped in (sit-down ends at 5 s, onset 1 s)
+
+
+def _session(condition: str, effects: Effects = Effects(), duration: float = 15.0, seed: int = 7):
+    return record_chair(ChairTrialSpec(condition, C1, effects, seed, duration))
+
+
+@pytest.fixture(scope="module")
+def comfort():
+    return _session("comfort")
+
+
+def test_plates_close_newton_euler_for_body_and_chair_in_every_plate_frame(comfort):
+    recording, sim = comfort
+    truth = recording.truth.arrays
+    t = truth["plate_time"]
+    frames = sim.evaluate(t)
+    np.testing.assert_array_equal(frames.plates["feet"][0], truth["feet_force"])
+    # Independent of how the lab built the plates: Pinocchio's centroidal rate of the human
+    # (recomputed here) plus the chair legs' momentum rate must equal gravity + both plates.
+    human = human_momentum_rate(sim.model, frames.traj)
+    legs = sim.legs.momentum_rate(t)
+    weight = (human.mass + legs.mass) * GRAVITY
+    com = (human.mass * human.com + legs.mass * legs.com) / (human.mass + legs.mass)
+    force = truth["feet_force"] + truth["exo_force"] + weight
+    moment = sum(truth[f"{n}_moment"] + np.cross(sim.plate_origins[n], truth[f"{n}_force"]) for n in ("feet", "exo"))
+    moment = moment + np.cross(com, weight)
+    residual = np.column_stack([force - human.linear - legs.linear, moment - human.angular - legs.angular])
+    scale = -weight[2]
+    assert t.size == 14999 and np.abs(residual).max() / scale <= 1e-6
+    # The sway is real motion: the momentum rate is not zero, so the check is not trivially met.
+    assert np.abs(human.linear[t > QUIET_FROM, 0]).max() > 1e-3
+
+
+def test_inverse_dynamics_of_the_body_leaves_no_root_residual(comfort):
+    recording, sim = comfort
+    truth = recording.truth.arrays
+    frames = sim.evaluate(truth["time"])
+    tau = net_joint_moments(sim.model, frames.traj, _seat_wrenches(sim, frames))
+    assert np.abs(tau[:, :6]).max() / (sim.body_weight) <= 1e-6
+    np.testing.assert_allclose(truth["tau"], tau[:, [sim.human.idx_v[j] for j in sim.human.joint_names]])
+    # Without the seat the same motion needs a very different knee moment: the seat matters.
+    no_seat = net_joint_moments(sim.model, frames.traj, _seat_wrenches(sim, frames)[2:])
+    assert np.abs(no_seat[:, :6]).max() > 100.0
+
+
+def test_quiet_sitting_weight_on_the_plates_and_the_seat_share(comfort):
+    recording, sim = comfort
+    truth, streams = recording.truth.arrays, recording.streams.streams
+    weight = (C1.mass + truth["exo_mass"]) * 9.81
+    quiet = truth["plate_time"] > QUIET_FROM
+    vertical = truth["feet_force"][:, 2] + truth["exo_force"][:, 2]
+    assert abs(vertical[quiet].mean() / weight - 1.0) < 0.005
+    recorded = streams["/force_plate/feet"].force[:, 2] + streams["/force_plate/exo"].force[:, 2]
+    assert abs(recorded[quiet].mean() / weight - 1.0) < 0.005
+    # About 60 % of body weight on the chair at the comfort seat (seed 000).
+    seat = truth["seat_force_right"][:, 2] + truth["seat_force_left"][:, 2]
+    marker_quiet = truth["time"] > QUIET_FROM
+    assert seat[marker_quiet].mean() / (C1.mass * 9.81) == pytest.approx(0.60, abs=0.01)
+    mats = streams["/pressure_mat/right"].images.sum(axis=(1, 2)) + streams["/pressure_mat/left"].images.sum(axis=(1, 2))
+    mat_quiet = truth["mat_time"] > QUIET_FROM
+    assert abs(CELL_AREA_M2 * mats[mat_quiet].mean() / seat[marker_quiet].mean() - 1.0) < 0.05
+
+
+def test_calibration_trial_is_static_standing_with_zero_angles(comfort):
+    recording, _ = comfort
+    truth = recording.truth.arrays
+    cal = recording.streams.info["calibration"]
+    standing = truth["time"] < cal["end"]
+    assert np.abs(truth["q"][standing]).max() < 1e-12
+    quiet = truth["time"] > QUIET_FROM
+    knee = truth["q"][:, list(truth["joint_names"]).index("knee_flexion_r")]
+    assert np.degrees(knee[quiet].mean()) > 60.0
+    # Sway: small, smooth, present.
+    assert 1e-3 < np.degrees(np.ptp(knee[quiet])) < 5.0
+
+
+def test_the_high_seat_carries_shear_and_less_weight():
+    recording, sim = _session("high", duration=8.0)
+    truth = recording.truth.arrays
+    quiet = truth["time"] > QUIET_FROM
+    seat = truth["seat_force_right"][quiet] + truth["seat_force_left"][quiet]
+    rotation = truth["pad_rotation_right"][quiet]
+    shear = np.einsum("tc,tc->t", seat / 2.0, rotation[:, :, 0])
+    normal = np.einsum("tc,tc->t", seat / 2.0, rotation[:, :, 2])
+    assert np.abs(shear / normal).mean() > 0.35  # close to the estimator's mu = 0.5: slip-prone
+    assert seat[:, 2].mean() / (C1.mass * 9.81) < 0.5
+
+
+def test_same_seed_same_streams_other_seed_other_noise():
+    a, _ = _session("low", duration=6.0, seed=3)
+    b, _ = _session("low", duration=6.0, seed=3)
+    c, _ = _session("low", duration=6.0, seed=4)
+    for topic, stream in a.streams.streams.items():
+        np.testing.assert_array_equal(stream.stamps, b.streams.streams[topic].stamps)
+    np.testing.assert_array_equal(a.streams.streams["/force_plate/feet"].force, b.streams.streams["/force_plate/feet"].force)
+    assert not np.array_equal(a.streams.streams["/force_plate/feet"].force, c.streams.streams["/force_plate/feet"].force)
+
+
+# ----------------------------------------------------------------------------- hidden effects
+
+def _channels(recording) -> dict[str, np.ndarray]:
+    s = recording.streams.streams
+    markers = s["/mocap/markers"]
+    human = np.array([not label.startswith("exo_") for label in markers.labels])
+    return {
+        "mats": np.stack([s["/pressure_mat/right"].images, s["/pressure_mat/left"].images]),
+        "plates": np.concatenate([s[f"/force_plate/{n}"].force for n in ("feet", "exo")], axis=1),
+        "plate_moments": np.concatenate([s[f"/force_plate/{n}"].torque for n in ("feet", "exo")], axis=1),
+        "human_markers": np.nan_to_num(markers.positions[:, human]),
+        "exo_markers": np.nan_to_num(markers.positions[:, ~human]),
+        "encoders": s["/exo/joint_states"].position,
+    }
+
+
+@pytest.fixture(scope="module")
+def baselines():
+    return {c: _channels(_session(c, duration=7.0)[0]) for c in ("comfort", "high")}
+
+
+# effect, condition, channels that must change, channels that must stay identical
+EFFECTS = [
+    ("mat_gain=1.2", "comfort", {"mats"}, {"plates", "plate_moments", "human_markers", "exo_markers", "encoders"}),
+    ("mat_creep=0.1", "comfort", {"mats"}, {"plates", "plate_moments", "human_markers", "exo_markers", "encoders"}),
+    ("payload=5", "comfort", {"mats", "plates", "exo_markers"}, {"human_markers"}),
+    ("friction=0.3", "high", {"mats", "plates", "exo_markers", "encoders"}, {"human_markers"}),
+    ("misalignment=0.03", "comfort", {"mats", "plate_moments", "exo_markers", "encoders"}, {"human_markers"}),
+    ("compliance=2", "comfort", {"mats", "plate_moments", "exo_markers", "encoders"}, {"human_markers"}),
+    ("exo_friction=3", "comfort", {"plates", "encoders", "mats"}, {"human_markers"}),
+    ("inertia=3", "comfort", {"human_markers", "plates", "mats"}, set()),
+]
+
+
+@pytest.mark.parametrize("effect, condition, changed, same", EFFECTS, ids=[e[0] for e in EFFECTS])
+def test_hidden_effect_changes_what_it_should(baselines, effect, condition, changed, same):
+    recording, _ = _session(condition, parse_effects([effect]), duration=7.0)
+    now, before = _channels(recording), baselines[condition]
+    for name in changed:
+        assert not np.array_equal(now[name], before[name]), f"{effect} left {name} unchanged"
+    for name in same:
+        np.testing.assert_array_equal(now[name], before[name], err_msg=f"{effect} changed {name}")
+
+
+def test_payload_adds_its_weight_to_the_plates(baselines):
+    recording, _ = _session("comfort", parse_effects(["payload=5"]), duration=7.0)
+    quiet = recording.truth.arrays["plate_time"] > QUIET_FROM
+    added = _channels(recording)["plates"][:, [2, 5]].sum(axis=1) - baselines["comfort"]["plates"][:, [2, 5]].sum(axis=1)
+    assert added[quiet].mean() == pytest.approx(5.0 * 9.81, rel=0.01)
+
+
+def test_lower_friction_makes_the_high_seat_slip_and_the_feet_push(baselines):
+    recording, sim = _session("high", parse_effects(["friction=0.3"]), duration=7.0)
+    truth = recording.truth.arrays
+    quiet = truth["plate_time"] > QUIET_FROM
+    feet_x = truth["feet_force"][quiet, 0].mean()
+    base_feet_x = baselines["high"]["plates"][quiet, 0].mean()
+    assert abs(feet_x) > abs(base_feet_x) + 20.0  # the shear the seat cannot hold goes to the feet
+    assert sim.slip(truth["time"][-1]) > 0.0
+
+
+def test_unknown_scenario_is_a_clear_error():
+    with pytest.raises(ScenarioError, match="unknown"):
+        simulate(ScenarioRequest("treadmill", None, None, Effects(), 1, 6.0))
