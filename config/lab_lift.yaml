@@ -45,10 +45,11 @@ reach: 0.97               # shoulder-grip distance / (upper arm + grip length) a
 balance_x: 0.05           # m ahead of the ankle joints (mid-foot; the soles span about -0.06..0.20 m)
 neck_share: 0.35
 # Per-subject style (seed 001 section 5: S4 "was the only one to perform the stoop lift with his
-# back strongly flexed and without knee flexion"): factors on the condition's knee flexion and
-# lumbar share. Others at 1 (our choice).
+# back strongly flexed and without knee flexion"): factors on a condition's knee flexion and
+# lumbar share, per subject and condition. Others at 1 (our choice).
 subject_style:
-  S4: {knee_factor: 0.0, lumbar_factor: 1.25}
+  S4:
+    stoop: {knee_factor: 0.0, lumbar_factor: 1.25}
 # Standing with the box after the lift (end of phase 3): upper arms and elbows (our choice: box
 # held in front of the thighs with the forearms pointing forward-down).
 carry: {shoulder_deg: 10.0, elbow_deg: 50.0}

@@ -91,7 +91,7 @@ class LiftSettings:
     reach: float
     balance_x: float
     neck_share: float
-    styles: dict[str, SubjectStyle]
+    styles: dict[tuple[str, str], SubjectStyle]  # (subject id, condition)
     carry_shoulder: float
     carry_elbow: float
     feet_plate: np.ndarray
@@ -114,7 +114,8 @@ def lift_settings() -> LiftSettings:
         conditions={n: LiftCondition(n, rad(float(c["knee_deg"])), float(c["lumbar_share"]), float(c["thoracic_share"]))
                     for n, c in raw["conditions"].items()},
         reach=float(raw["reach"]), balance_x=float(raw["balance_x"]), neck_share=float(raw["neck_share"]),
-        styles={s: SubjectStyle(**{k: float(v) for k, v in st.items()}) for s, st in raw.get("subject_style", {}).items()},
+        styles={(sid, cond): SubjectStyle(**{k: float(v) for k, v in st.items()})
+                for sid, per_condition in raw.get("subject_style", {}).items() for cond, st in per_condition.items()},
         carry_shoulder=rad(float(raw["carry"]["shoulder_deg"])), carry_elbow=rad(float(raw["carry"]["elbow_deg"])),
         feet_plate=np.asarray(raw["feet_plate"], float),
         encoder_names=tuple(raw["encoders"]["names"]), slider_resolution=float(raw["encoders"]["slider_resolution_m"]),
@@ -195,7 +196,7 @@ class LiftSimulation:
     def _motion(self) -> LiftMotion:
         s, box, geo = self.settings, self.settings.box, self.human.geometry
         cond = s.conditions[self.spec.condition]
-        style = s.styles.get(self.spec.subject.id, SubjectStyle())
+        style = s.styles.get((self.spec.subject.id, self.spec.condition), SubjectStyle())
         handle = np.array([geo.toe_x + box.gap_ahead_of_toes + 0.5 * box.depth, 0.0, box.pedestal_height + 0.5 * box.height])
         grasp_style = GraspStyle(knee=cond.knee * style.knee_factor, lumbar_share=cond.lumbar_share * style.lumbar_factor,
                                  thoracic_share=cond.thoracic_share, neck_share=s.neck_share, reach=s.reach,
