@@ -11,10 +11,10 @@ seat:
 feet:
   # Ground-reaction contact muscles under each sole (seed 000 ref. [8], AnyBody GRF prediction).
   # Node grid and strength are a project choice (no literature value used): a 5 x 3 grid over a
-  # 0.24 m x 0.09 m sole, normal strength per node 0.3 x body weight (the feet then take ~20 % of the weight
-  # in the synthetic seated frames, the pads the rest).
+  # 0.24 m x 0.09 m sole, normal strength per node 0.1 x body weight (the feet then take ~10-15 %
+  # of the weight in the synthetic seated frames; the sweep tests are calibrated on this value).
   rows: 5
   cols: 3
   length: 0.24
   width: 0.09
-  node_strength_body_weight: 0.3
+  node_strength_body_weight: 0.1

@@ -87,3 +87,14 @@ def test_build_problem_rejects_mismatched_pieces():
     with pytest.raises(ProblemBuildError, match="adjacent"):
         b = _block("muscle", np.ones((2, 1)), [1.0])
         build_problem(np.zeros(2), [b, _block("torque", np.ones((2, 1)), [1.0]), b])
+
+
+def test_unknown_criterion_or_backend_is_a_typed_error():
+    from exo_core.recruitment import UnknownOptionError
+
+    problem = build_problem(np.array([1.0]), [_block("muscle", np.ones((1, 2)), [2.0, 2.0])])
+    with pytest.raises(UnknownOptionError) as err:
+        solve(problem, criterion="quartic")
+    assert err.value.option == "criterion"
+    with pytest.raises(UnknownOptionError):
+        solve(problem, backend="gurobi")

@@ -53,7 +53,7 @@ class FeetConfig:
     cols: int = 3
     length: float = 0.24
     width: float = 0.09
-    node_strength_body_weight: float = 0.3
+    node_strength_body_weight: float = 0.1
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,15 @@ class ProblemBuildError(ValueError):
         self.problem = problem
 
 
+class UnknownOptionError(ValueError):
+    """A criterion or back-end name `solve` does not know."""
+
+    def __init__(self, option: str, value: str, known: Sequence[str]) -> None:
+        super().__init__(f"unknown recruitment {option} {value!r}; use one of {', '.join(known)}")
+        self.option = option
+        self.value = value
+
+
 @dataclass(frozen=True)
 class ColumnBlock:
     """Actuators of one kind: their columns of C, strengths and bounds."""
@@ -181,7 +190,7 @@ def _qp_solver(backend: str, settings: SolverSettings):
     if backend == "fast":
         return lambda qp, lam0: solve_dual_newton(qp, lam0, settings.dual_newton)
     if backend not in REFERENCE_BACKENDS:
-        raise ValueError(f"unknown recruitment backend {backend!r}; use fast, {', '.join(REFERENCE_BACKENDS)}")
+        raise UnknownOptionError("backend", backend, ["fast", *REFERENCE_BACKENDS])
     reference = REFERENCE_BACKENDS[backend]
     return lambda qp, lam0: reference(qp)
 
@@ -196,7 +205,7 @@ def solve(
     """Recruit the actuators of one frame. warm_start: the previous frame's result (or its
     multipliers); only the multipliers carry over, so the actuator set may change."""
     if criterion not in CRITERION_POWER:
-        raise ValueError(f"unknown criterion {criterion!r}; use {', '.join(CRITERION_POWER)}")
+        raise UnknownOptionError("criterion", criterion, list(CRITERION_POWER))
     qp_solver = _qp_solver(backend, settings)
     lam0 = warm_start.multipliers if isinstance(warm_start, RecruitmentResult) else warm_start
     if lam0 is not None and np.shape(lam0) != (problem.C.n_rows,):
