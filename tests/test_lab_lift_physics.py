@@ -12,7 +12,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from exo_core.devices.misalignment import MisalignmentModel, exo_state
 from exo_core.lab.equilibrium import GRAVITY
 from exo_core.lab.lift import LiftTrialSpec, subject_by_id
 from exo_core.lab.lift_session import record_lift

@@ -32,9 +32,8 @@ from exo_core import config
 from exo_core.lab.effects import Effects, EffectError
 from exo_core.lab.equilibrium import MomentumRate, about_point, human_momentum_rate, net_joint_moments
 from exo_core.lab.lift_exo import (Attachment, BeamLoad, ExoDevices, ExoKinematics, ExoLoads, ExoState, WornExo, exo_kinematics,
-                                   exo_state_at, interface_loads, wear)
+                                   exo_state_at, interface_loads, rider_kinematics, wear)
 from exo_core.lab.lift_motion import BoxLoads, GraspStyle, LiftMotion, LiftPosture, box_loads, grasp_posture
-from exo_core.lab.marker_layout import MarkerLayout
 from exo_core.lab.posture import KinematicTrajectory
 from exo_core.lab.settings import LabSettings, lab_settings
 from exo_core.lab.timeline import sequential
@@ -46,6 +45,7 @@ SCENARIO = "spinal_lift"
 LIFT_EFFECTS: tuple[str, ...] = ("payload", "inertia")
 MOVING_PHASES: tuple[str, ...] = ("bend", "build_up", "lift")  # seed 001's three phases
 Wrench = tuple[np.ndarray, np.ndarray]
+_Y_SIGN = {"r": -1.0, "l": 1.0}  # world y of the subject's right / left side
 
 
 class LiftSpecError(ValueError):
@@ -205,14 +205,14 @@ class LiftSimulation:
         carry = LiftPosture(shoulder=s.carry_shoulder, elbow=s.carry_elbow)
         return LiftMotion(self.human, self.timeline, LiftPosture(), grasp, carry, handle)
 
-    def _payload(self):
-        """The payload effect as a body fixed to the upper trunk (an Attachment + inertia)."""
+    def _payload(self) -> dict[str, tuple[Attachment, pin.Inertia]] | None:
+        """The payload effect: a small sphere (5 cm radius) fixed to the upper trunk."""
         mass = self.spec.effects.payload
         if mass <= 0.0:
             return None
         frame = self.human.model.frames[self.human.frame_id("trunk_upper")]
         at = Attachment(frame.parentJoint, frame.placement * pin.SE3(np.eye(3), self.settings.payload_location))
-        return WornExo({"payload": (at, pin.Inertia.FromSphere(mass, 0.05))}, {}, {}, MarkerLayout((), (), np.zeros((0, 3))), 0.0)
+        return {"payload": (at, pin.Inertia.FromSphere(mass, 0.05))}
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, t: np.ndarray, chunk: int = 2000) -> LiftFrames:
@@ -232,7 +232,7 @@ class LiftSimulation:
             need = need + exo_kin.total
         payload_load = (np.zeros((t.size, 3)), np.zeros((t.size, 3)))
         if self.payload is not None:
-            rate = exo_kinematics(self.human, self.payload, traj).rates["payload"]
+            rate = rider_kinematics(self.human, traj, self.payload).rates["payload"]
             need = need + rate
             f, m = rate.external_wrench()
             payload_load = (-f, -m)
@@ -253,10 +253,12 @@ class LiftSimulation:
                                                                            "r_foot", "l_foot", "r_forearm", "l_forearm")}
         feet_f, feet_m = frames.plates["feet"]
         loads = []
-        for s, y in zip(SIDES, (-h.geometry.hip_half_width, h.geometry.hip_half_width)):
-            foot = self.plate_origins["feet"] + np.array([0.0, y, 0.0])
+        for s in SIDES:
+            # Each foot: half the plate's wrench, about its own point beside the plate origin.
+            foot = self.plate_origins["feet"] + np.array([0.0, _Y_SIGN[s] * h.geometry.hip_half_width, 0.0])
             loads.append((joint[f"{s}_foot"], 0.5 * feet_f, 0.5 * feet_m + np.cross(foot, 0.5 * feet_f)))
-            grip = frames.box.position + np.array([0.0, (1.0 if s == "l" else -1.0) * h.geometry.shoulder_half_width, 0.0])
+            # Each hand: half the reaction of the handle force, at its grip in its arm's plane.
+            grip = frames.box.position + np.array([0.0, _Y_SIGN[s] * h.geometry.shoulder_half_width, 0.0])
             hand_f = -0.5 * frames.box.handle_force
             loads.append((joint[f"{s}_forearm"], hand_f, np.cross(grip, hand_f)))
         if frames.exo_loads is not None:

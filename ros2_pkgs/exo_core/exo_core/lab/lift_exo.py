@@ -148,21 +148,29 @@ class ExoKinematics:
 
 
 def exo_kinematics(human: HumanModel, worn: WornExo, traj: KinematicTrajectory) -> ExoKinematics:
-    """Momentum rates f = I a + v x* (I v) of each part in its joint's frame, moved to world."""
+    return rider_kinematics(human, traj, worn.inertias, worn.points, worn.interfaces)
+
+
+def rider_kinematics(human: HumanModel, traj: KinematicTrajectory, inertias: dict[str, tuple[Attachment, pin.Inertia]],
+                     points: dict[str, Attachment] | None = None,
+                     interfaces: dict[str, Attachment] | None = None) -> ExoKinematics:
+    """Bodies riding on the human: momentum rates f = I a + v x* (I v) of each in its joint's
+    frame, moved to world, and where the named points and frames are (one forward pass per
+    frame). Serves the exo parts and the payload effect alike."""
     model, data = human.model, human.model.createData()
     n = traj.q.shape[0]
-    lin = {p: np.empty((n, 3)) for p in worn.inertias}
-    ang = {p: np.empty((n, 3)) for p in worn.inertias}
-    com = {p: np.empty((n, 3)) for p in worn.inertias}
-    frames = {**{f"point:{k}": a for k, a in worn.points.items()}, **{f"if:{k}": a for k, a in worn.interfaces.items()}}
+    lin = {p: np.empty((n, 3)) for p in inertias}
+    ang = {p: np.empty((n, 3)) for p in inertias}
+    com = {p: np.empty((n, 3)) for p in inertias}
+    frames = {**{f"point:{k}": a for k, a in (points or {}).items()}, **{f"if:{k}": a for k, a in (interfaces or {}).items()}}
     origin = {k: np.empty((n, 3)) for k in frames}
     rotation = {k: np.empty((n, 3, 3)) for k in frames if k.startswith("if:")}
     pelvis_rot = np.empty((n, 3, 3))
-    spatial = {p: at.placement.act(inertia) for p, (at, inertia) in worn.inertias.items()}
+    spatial = {p: at.placement.act(inertia) for p, (at, inertia) in inertias.items()}
     for k in range(n):  # one forward pass per frame, then cheap spatial algebra per part
         pin.forwardKinematics(model, data, traj.q[k], traj.v[k], traj.a[k])
         pelvis_rot[k] = data.oMi[1].rotation
-        for p, (at, _) in worn.inertias.items():
+        for p, (at, _) in inertias.items():
             vj, aj, Y = data.v[at.joint], data.a[at.joint], spatial[p]
             f = data.oMi[at.joint].act(Y * aj + vj.cross(Y * vj))
             lin[p][k], ang[p][k] = f.linear, f.angular
@@ -172,7 +180,7 @@ def exo_kinematics(human: HumanModel, worn: WornExo, traj: KinematicTrajectory) 
             origin[name][k] = pose.translation
             if name in rotation:
                 rotation[name][k] = pose.rotation
-    rates = {p: MomentumRate(worn.inertias[p][1].mass, com[p], lin[p], ang[p]) for p in worn.inertias}
+    rates = {p: MomentumRate(inertias[p][1].mass, com[p], lin[p], ang[p]) for p in inertias}
     return ExoKinematics(rates, {k[6:]: v for k, v in origin.items() if k.startswith("point:")},
                          {k[3:]: v for k, v in origin.items() if k.startswith("if:")},
                          {k[3:]: v for k, v in rotation.items()}, pelvis_rot)
