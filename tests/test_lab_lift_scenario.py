@@ -121,3 +121,26 @@ def test_exo_supports_hip_and_back_within_table4_limits(worn):
     lumbar = list(a["joint_names"]).index("lumbar_flexion")
     peak = np.argmax(np.abs(a["tau_without_exo"][:, lumbar]))
     assert abs(a["tau"][peak, lumbar]) < abs(a["tau_without_exo"][peak, lumbar])
+
+
+def test_beam_load_is_consistent_with_its_clamp_torque(worn):
+    """The load applied to the exo (pelvis axes) must have, about the clamp, the moment
+    devices/beam.py reports: M(0) = L_x F_x - L_y F_z with the end at (L_y, L_x) in (x, z)."""
+    a = worn[0].truth.arrays
+    frames = worn[1].evaluate(a["time"][::5])
+    state = frames.exo_state
+    l_x, l_y = state.distance * np.cos(state.deflection), state.distance * np.sin(state.deflection)
+    moment = l_x * state.beam_load_x - l_y * state.beam_load_z
+    assert np.max(np.abs(moment - state.beam_torque)) < 1e-3 * np.max(np.abs(state.beam_torque))
+    assert np.max(state.beam_torque) > 5.0  # the flexed back bends the beams: support
+
+
+def test_beam_end_choice_changes_exo_loads_not_plates():
+    spec = LiftTrialSpec("stoop", subject_by_id("S2"), exo=True)
+    t = np.arange(2.5, 6.5, 0.1)
+    kin = LiftSimulation(spec).evaluate(t)
+    reg = LiftSimulation(spec, replace(lift_settings(), beam_deflection="regression")).evaluate(t)
+    for name in ("feet", "box"):
+        assert np.array_equal(kin.plates[name][0], reg.plates[name][0])
+    assert np.max(np.abs(kin.exo_loads.local["torso"][0] - reg.exo_loads.local["torso"][0])) > 5.0
+    assert np.max(kin.exo_state.beam_torque) > np.max(reg.exo_state.beam_torque) + 5.0

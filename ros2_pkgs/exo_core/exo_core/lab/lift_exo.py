@@ -7,9 +7,9 @@ with that side's thigh (the model's lumped thigh parts split in half, each in it
 sagittal plane), torso connector and plate with `trunk_upper`. Their placements are those of
 the neutral exo on the neutral human. The misalignment that rigid coupling leaves out enters,
 as in the paper, only through the state of the passive elements: the exo hip angle of eq. (23)
-drives the passive hip element (devices/passive_hip.py), the torso-connector deflection of
-eq. (22) with the clamp-connector distance sets the beam end (devices/beam.py); config may
-choose instead the deflection that rigid coupling gives (`beam_deflection: kinematic`).
+drives the passive hip element (devices/passive_hip.py). The beam end (devices/beam.py) sits at
+the clamp-connector distance, in the direction config/lab_lift.yaml `beam_deflection` names:
+the rigid coupling's own (`kinematic`, the default) or eq. (22)'s (`regression`).
 
 Joints between the parts (seed 001 section 3.2) and what each transmits, in the sagittal plane:
   hip revolute (pelvis module - bar): a force, and the passive hip torque (resists flexion);
