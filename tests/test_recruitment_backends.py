@@ -80,3 +80,13 @@ def test_interior_optimum_has_the_closed_form(backend):
     assert np.all((expected > 0) & (expected < N))  # the case is interior, as claimed
     result = solve(build_problem(d, [_dense_block("muscle", C, N)]), "quadratic", backend)
     np.testing.assert_allclose(result.forces, expected, rtol=1e-7)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_random_postures_and_footprints_match_clarabel(seed):
+    rng = np.random.default_rng(seed)
+    frame = sparse_chair_frame(int(rng.integers(30, 200)), seed=seed, sway=float(rng.uniform(-0.15, 0.15)))
+    fast, ref = solve(frame, "quadratic", "fast"), solve(frame, "quadratic", "clarabel")
+    assert fast.status == ref.status == "optimal"
+    assert abs(fast.objective - ref.objective) <= 1e-6 * ref.objective
+    assert np.max(np.abs(fast.forces - ref.forces) / frame.strength) <= 1e-4

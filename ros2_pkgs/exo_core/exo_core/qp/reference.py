@@ -9,7 +9,7 @@ Multipliers are returned in the sign of `diagonal_qp` (qpsolvers' y is -lam).
 The first-order / proximal back-ends (OSQP, ProxSuite) get the problem in scaled variables
 y = x sqrt(h) (for the recruitment: the activations up to a constant), so their Hessian is the
 identity: strengths from 2 N m to 6 kN otherwise spread h over eight decades, OSQP stalls at a
-visibly worse objective and ProxSuite needs ten times longer. Clarabel (interior point) gets
+visibly worse objective and ProxSuite takes 12x longer (900-actuator test frame). Clarabel gets
 the problem as it is: scaled, it ends "AlmostSolved" on the SQP steps of the cubic criterion.
 """
 
