@@ -7,7 +7,9 @@ when the stream is over so it can drain. Each message is a diagnostic_msgs/Diagn
 - `name`    = the sending node,
 - `message` = one of READY, ACK, END, DONE,
 - `values`  = KeyValue pairs:
-    READY: `sub:<topic>` = "0" for every topic the node consumes under flow control,
+    READY: `sub:<topic>` = "0" for every topic the node consumes under flow control, and
+           `match:<topic>` = "0" for topics it subscribes to outside flow control but must
+           be matched on before the stream starts (the recorder's `/clock`),
     ACK:   `sub:<topic>` = messages of that topic taken so far (cumulative),
     END:   `sent:<topic>` = messages the node published on that topic in total, plus its
            drop counters `drop:<topic>:<reason>` = n (see `drop_key`) and free-form notes
@@ -83,7 +85,7 @@ class FlowStatus:
         if self.kind == END:
             values = report_values(self.counts, self.drops, self.notes)
         else:
-            values = {f"sub:{t}": str(n) for t, n in self.counts.items()}
+            values = {f"sub:{t}": str(n) for t, n in self.counts.items()} | self.notes
         return DiagnosticStatus(name=self.node, message=self.kind, hardware_id="exo_flow",
                                 values=[KeyValue(key=k, value=v) for k, v in values.items()])
 
@@ -108,9 +110,11 @@ class FlowReporter:
     once each has sent END and every expected message of the topics in `counts` arrived.
     """
 
-    def __init__(self, node: Node, topics: list[str], producers: list[str], window: int) -> None:
+    def __init__(self, node: Node, topics: list[str], producers: list[str], window: int,
+                 also_matched: tuple[str, ...] = ()) -> None:
         self._node = node
         self.counts: dict[str, int] = {t: 0 for t in topics}
+        self._also_matched = tuple(also_matched)
         self.ends: dict[str, FlowStatus] = {}
         self._producers = list(producers)
         # A quarter of the producer's window: it never waits for an ack while ~3/4 of its
@@ -124,7 +128,9 @@ class FlowReporter:
         self._timer = node.create_timer(ACK_PERIOD_S, self.ack)
 
     def announce_ready(self) -> None:
-        self._send(READY, {t: 0 for t in self.counts})
+        status = FlowStatus(node=self._node.get_name(), kind=READY, counts=dict.fromkeys(self.counts, 0),
+                            notes={f"match:{t}": "0" for t in self._also_matched})
+        self._pub.publish(status.to_msg())
 
     def count(self, topic: str) -> None:
         """One more message of `topic` taken; acks every `ack_every` messages."""
@@ -176,6 +182,7 @@ class FlowReporter:
 class _Consumer:
     topics: frozenset[str]
     acked: dict[str, int]
+    matched: frozenset[str] = frozenset()  # subscribed outside flow control (READY match:)
     done: bool = False
 
 
@@ -195,7 +202,8 @@ class FlowWindow:
         return all(n in self.consumers for n in names)
 
     def subscribers_expected(self, topic: str) -> int:
-        return sum(topic in c.topics for c in self.consumers.values())
+        """Ready consumers that subscribe to `topic`, under flow control or not."""
+        return sum(topic in c.topics or topic in c.matched for c in self.consumers.values())
 
     def record_sent(self, topic: str) -> None:
         self.sent[topic] = self.sent.get(topic, 0) + 1
@@ -238,6 +246,7 @@ class FlowWindow:
             status.node, _Consumer(topics=frozenset(status.counts), acked={}))
         if status.kind == READY:
             consumer.topics = frozenset(status.counts)
+            consumer.matched = frozenset(k[len("match:"):] for k in status.notes if k.startswith("match:"))
         else:
             consumer.acked.update(status.counts)
         consumer.done = consumer.done or status.kind == DONE

@@ -169,6 +169,7 @@ class Player(SuiteNode):
             message_class(topics.DIAGNOSTIC_ARRAY), topics.DIAGNOSTICS, topics.qos_for(topics.DIAGNOSTICS))
         self._stream: Iterator[BagMessage] = iter(())
         self._pending: BagMessage | None = None
+        self._barrier = False  # hold the stream until everything sent so far is acknowledged
         self._phase = Phase.WAITING
         self._phase_since = time.monotonic()
         self._last_progress = time.monotonic()
@@ -219,8 +220,9 @@ class Player(SuiteNode):
     def _consumers_ready(self) -> bool:
         if not self._flow.ready(list(self.s.consumers)):
             return False
+        pubs = {**self._pubs, topics.CLOCK: self._clock_pub}
         return all(pub.get_subscription_count() >= self._flow.subscribers_expected(topic)
-                   for topic, pub in self._pubs.items())
+                   for topic, pub in pubs.items())
 
     def _start(self) -> None:
         info = [m for m in self._reader.messages([topics.INFO])] if topics.INFO in self._pubs else []
@@ -235,6 +237,10 @@ class Player(SuiteNode):
         call ends there, so acks get read between bursts."""
         if self._phase is not Phase.PLAYING:
             return
+        if self._barrier:
+            if not self._flow.all_acked():
+                return
+            self._barrier = False
         for _ in range(self._flow.room()):
             message = self._peek()
             if message is None:
@@ -244,6 +250,8 @@ class Player(SuiteNode):
                 return
             self._pending = None
             self._send(message)
+            if self._barrier:
+                return
         if self._peek() is None:
             self._end()
 
@@ -266,6 +274,9 @@ class Player(SuiteNode):
         if data is not None:
             self._pubs[message.topic].publish(data)
             self._flow.record_sent(message.topic)
+            # /recording/info has no stamp: the recorder stamps it with the /clock sent just
+            # before it, so nothing else is sent until every consumer has it.
+            self._barrier = message.topic == topics.INFO
         self._last_progress = time.monotonic()
 
     def _advance_clock(self, stamp_ns: int) -> None:
@@ -285,8 +296,8 @@ class Player(SuiteNode):
     # --- the end ----------------------------------------------------------------------------
     def _end(self) -> None:
         self._set_phase(Phase.ENDING)
-        self._flow.send_end(self._drops(), self._notes())
         self._publish_diagnostics()
+        self._flow.send_end(self._drops(), self._notes())
         sent = sum(self._flow.sent.values())
         self.get_logger().info(f"end of stream: {sent} messages sent, {sum(self._drops().values())} dropped")
 

@@ -58,6 +58,7 @@ class RecorderSettings:
     topics: tuple[str, ...]
     producers: tuple[str, ...]  # nodes whose END marks the end of the stream
     drain_timeout_s: float  # after the last END, how long to wait for missing messages
+    settle_s: float  # after the last END, time left for uncounted topics (/diagnostics)
     max_batch: int  # messages taken per executor wake-up (1 = plain rclpy dispatch)
     window: int  # the producers' flow window (subscription depth is at least this)
 
@@ -69,6 +70,7 @@ class RecorderSettings:
             topics=tuple(p("topics", Parameter.Type.STRING_ARRAY).value or ()),
             producers=tuple(p("producers", ["player"]).value or ()),
             drain_timeout_s=float(p("drain_timeout_s", 5.0).value),
+            settle_s=float(p("settle_s", 0.2).value),
             max_batch=int(p("max_batch", 512).value),
             window=int(p("window", DEFAULT_WINDOW).value),
         )
@@ -180,7 +182,9 @@ class Recorder(SuiteNode):
         self._ledger = DropLedger()
         self._closed = False
         counted = [t for t in self.s.topics if t not in UNCOUNTED_TOPICS]
-        self._flow = FlowReporter(self, counted, list(self.s.producers), self.s.window)
+        # Matched on /clock before the stream starts, so /recording/info gets its stamp.
+        self._flow = FlowReporter(self, counted, list(self.s.producers), self.s.window,
+                                  also_matched=(topics.CLOCK,))
         self._sink = BagSink(self.s.out, max_queued=8 * self.s.window)
         self._subscribe()
         self.create_timer(0.02, self._check_drained)
@@ -236,10 +240,12 @@ class Recorder(SuiteNode):
 
     # --- the end ----------------------------------------------------------------------------
     def _check_drained(self) -> None:
-        if self._closed or not self.s.producers:
+        if self._closed or not self.s.producers or not self._flow.all_ended:
             return
-        timed_out = self._flow.all_ended and self._flow.seconds_since_last_end() > self.s.drain_timeout_s
-        if self._flow.drained or timed_out:
+        since_end = self._flow.seconds_since_last_end()
+        # Uncounted topics (/diagnostics) have no END count: they get `settle_s` after the
+        # last END to arrive.
+        if (self._flow.drained and since_end >= self.s.settle_s) or since_end > self.s.drain_timeout_s:
             self._close_recording(interrupted=False)
 
     def _close_recording(self, interrupted: bool) -> None:

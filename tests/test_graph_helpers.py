@@ -1,0 +1,113 @@
+"""Shared helpers of the graph tests (tests/test_graph_*.py), plus checks of the helpers the
+graph itself relies on that need no running graph: CDR stamp reading, the flow messages,
+the launcher's wiring.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
+
+from exo_msgs_py import convert, topics
+from exo_msgs_py.marker_cdr import markers_from_cdr, markers_to_cdr
+from exo_msgs_py.mcap_io import BagReader
+from exo_msgs_py.samples import sample_messages
+from exo_nodes.flow import END, READY, FlowStatus, parse_drop_key
+from exo_nodes.graph import StampReader, allocate_domain_id, isolated_env
+from exo_nodes.launcher import NodeSpec, wire
+
+EXO = str(Path(sys.executable).with_name("exo"))
+
+
+def graph_env() -> dict[str, str]:
+    """An environment of its own for one test graph: unique domain, localhost discovery."""
+    return isolated_env(allocate_domain_id())
+
+
+def use_graph_env(monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
+    """The same, applied to this process (for in-process graphs and test subscribers)."""
+    env = graph_env()
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, env[key])
+    return env
+
+
+def stamps_by_topic(path: Path) -> dict[str, list[tuple[int, int | None]]]:
+    """topic -> [(log_time_ns, header stamp ns or None)] in file order."""
+    out: dict[str, list[tuple[int, int | None]]] = {}
+    for message in BagReader(path).messages():
+        if message.type_name == topics.MARKER_ARRAY:
+            stamp = markers_from_cdr(message.data).stamp_ns
+        else:
+            stamp = convert.header_stamp_ns(message.decode())
+        out.setdefault(message.topic, []).append((message.log_time_ns, stamp))
+    return out
+
+
+def assert_same_stream(src: Path, dst: Path) -> None:
+    """Counts in = out per topic, log_time and header stamps unchanged, order kept."""
+    expected, got = stamps_by_topic(src), stamps_by_topic(dst)
+    assert sorted(got) == sorted(expected)
+    for topic, stamps in expected.items():
+        assert len(got[topic]) == len(stamps), topic
+        assert got[topic] == stamps, topic
+
+
+# --- checks that need no graph ----------------------------------------------------------------
+@pytest.mark.parametrize("sample", sample_messages(), ids=lambda s: s.topic)
+def test_stamp_reader_reads_the_header_stamp_from_cdr(sample) -> None:
+    type_name = f"{type(sample.msg).__module__.split('.')[0]}/msg/{type(sample.msg).__name__}"
+    got = StampReader().stamp_ns(type_name, serialize_message(sample.msg))
+    expected = convert.header_stamp_ns(sample.msg)
+    if type_name == topics.CLOCK_TYPE:
+        expected = sample.stamp_ns
+    assert got == expected
+
+
+def test_stamp_reader_reads_marker_cdr_and_knows_an_empty_array_has_none() -> None:
+    labels = ["pelvis_1", "pelvis_2"]
+    cdr = markers_to_cdr(labels, np.zeros((2, 3)), 1_234_567_890_123)
+    reader = StampReader()
+    assert reader.stamp_ns(topics.MARKER_ARRAY, cdr) == 1_234_567_890_123
+    assert reader.stamp_ns(topics.MARKER_ARRAY, markers_to_cdr([], np.zeros((0, 3)), 5)) is None
+
+
+def test_flow_status_round_trip_keeps_counts_drops_and_notes() -> None:
+    status = FlowStatus(node="player", kind=END, counts={"/force_plate/feet": 7},
+                        drops={("/pressure_mat/right", "invalid height x width"): 2},
+                        notes={"input_truncated": "true"})
+    back = FlowStatus.from_msg(status.to_msg())
+    assert back == status
+    ready = FlowStatus(node="recorder", kind=READY, counts={"/a": 0}, notes={"match:/clock": "0"})
+    assert FlowStatus.from_msg(ready.to_msg()) == ready
+
+
+def test_parse_drop_key_splits_at_the_end_of_the_topic() -> None:
+    assert parse_drop_key("drop:/force_plate/feet:stamp went backwards") == ("/force_plate/feet", "stamp went backwards")
+    assert parse_drop_key("drop:/a/b:reason: with colon") == ("/a/b", "reason: with colon")
+    assert parse_drop_key("sent:/a") is None
+
+
+def test_wire_sets_consumers_and_producers_from_topics() -> None:
+    player = NodeSpec("m.player", "player", publishes=("/in",))
+    fitter = NodeSpec("m.fitter", "fitter", subscribes=("/in",), publishes=("/mid",))
+    recorder = NodeSpec("m.recorder", "recorder", subscribes=("/in", "/mid"))
+    wired = {s.name: s.parameters for s in wire([player, fitter, recorder])}
+    assert wired["player"]["consumers"] == ["fitter", "recorder"]
+    assert wired["fitter"] == {"consumers": ["recorder"], "producers": ["player"]}
+    assert wired["recorder"]["producers"] == ["player", "fitter"]
+
+
+def test_allocated_domains_are_valid_and_distinct() -> None:
+    ids = {allocate_domain_id() for _ in range(20)}
+    assert len(ids) == 20
+    assert all(0 <= d <= 101 or 215 <= d <= 232 for d in ids)
+    before = dict(os.environ)
+    env = isolated_env(7)
+    assert env["ROS_DOMAIN_ID"] == "7" and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert dict(os.environ) == before  # a copy: the process environment is left alone

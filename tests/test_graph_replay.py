@@ -1,0 +1,90 @@
+"""The real graph, headless: player -> recorder replays a recording without losing or altering
+a message, in separate processes (through `exo run`) and in one process; a plain rclpy
+subscriber outside the suite hears the graph live."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import threading
+from pathlib import Path
+
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+
+from exo_msgs_py import convert, topics
+from exo_msgs_py.mcap_io import BagReader
+from exo_nodes.bench_io import write_recording
+from exo_nodes.launcher import Launcher, default_graph
+from test_graph_helpers import EXO, assert_same_stream, graph_env, use_graph_env
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("rec") / "two_seconds.mcap"
+    write_recording(path, duration_s=2.0)
+    return path
+
+
+def _summary(out: Path) -> dict:
+    return json.loads(out.with_name(out.stem + ".summary.json").read_text())
+
+
+def test_exo_run_in_separate_processes_keeps_every_message_and_stamp(recording: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out.mcap"
+    done = subprocess.run([EXO, "run", str(recording), "--out", str(out), "--fast"],
+                          env=graph_env(), capture_output=True, text=True, timeout=100)
+    assert done.returncode == 0, done.stderr + done.stdout
+    assert_same_stream(recording, out)
+    summary = _summary(out)
+    n_in = sum(1 for _ in BagReader(recording).messages())
+    assert summary["messages_in"] == summary["messages_out"] == n_in
+    assert summary["lost"] == 0 and summary["dropped"] == {}
+    assert all(c["expected"] == c["received"] == c["written"] for c in summary["topics"].values())
+    assert summary["notes"]["player"]["input_truncated"] == "false"
+
+
+def test_in_process_graph_keeps_every_message_and_stamp(recording: Path, tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    env = use_graph_env(monkeypatch)
+    out = tmp_path / "out.mcap"
+    result = Launcher(default_graph(recording, out, fast=True), out, env=env).run(in_process=True)
+    assert result.ok, result.exit_codes
+    assert_same_stream(recording, out)
+    assert result.summary()["lost"] == 0
+
+
+def test_a_plain_rclpy_subscriber_hears_the_graph_live(recording: Path, tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """Not part of the suite, no flow control: it subscribes /pressure_mat/right while
+    `exo run` replays in real time, and gets the recording's frames, in order."""
+    env = use_graph_env(monkeypatch)
+    expected = [m.log_time_ns for m in BagReader(recording).messages([topics.MAT_RIGHT])]
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("outsider", context=context)
+    heard: list[int] = []
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(Image, topics.MAT_RIGHT,
+                             lambda msg: heard.append(convert.stamp_to_ns(msg.header.stamp)), qos)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    out = tmp_path / "out.mcap"
+    run = subprocess.Popen([EXO, "run", str(recording), "--out", str(out), "--rate", "1"], env=env,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        while run.poll() is None:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        context.try_shutdown()
+    assert run.returncode == 0, run.stdout.read()
+    # It may join a little after the first frames (it is not waited for), never miss later ones.
+    assert len(heard) >= len(expected) // 2
+    assert heard == expected[len(expected) - len(heard):]
