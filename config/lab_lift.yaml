@@ -54,6 +54,10 @@ subject_style:
 # held in front of the thighs with the forearms pointing forward-down).
 carry: {shoulder_deg: 10.0, elbow_deg: 50.0}
 
+# /box/handle_force: the hands' total force on the box (WrenchStamped, frame world); its torque
+# is the moment about the world origin (the frame's origin), which fixes the line of action:
+# the force acts at the grip midpoint (= box COM), so each handle carries half of it.
+#
 # Force plates: origin = centre of the top surface, world (CONTRACT.md). `feet` flush with the
 # floor under both feet; `box` on top of the pedestal under the box, its x set from the box
 # position, so only `feet` is listed here.

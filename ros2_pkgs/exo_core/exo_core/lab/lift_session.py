@@ -201,6 +201,13 @@ def _exo_truth(sim: LiftSimulation, times: dict, at_markers: LiftFrames, tau: np
     return out
 
 
+def lift_summary(truth: Truth) -> dict[str, float]:
+    """The scalar results of a worn trial (reductions vs no exo, contact peaks and limits), for
+    a run summary; empty without the exoskeleton."""
+    return {k: float(v) for k, v in sorted(truth.arrays.items())
+            if k.startswith(("reduction_", "contact_")) and np.ndim(v) == 0}
+
+
 def spec_from_request(request: ScenarioRequest) -> LiftTrialSpec:
     settings = lift_settings()
     condition = request.condition or settings.default_condition
