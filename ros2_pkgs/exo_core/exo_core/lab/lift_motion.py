@@ -139,34 +139,43 @@ def _shoulder(human: HumanModel, q: np.ndarray) -> np.ndarray:
     return human.frame_positions(q, ["r_upper_arm"])[0]
 
 
+def _bent(style: GraspStyle, hip_x: float, flexion: float) -> LiftPosture:
+    """Legs and trunk of a grasp candidate: `flexion` = upper-trunk pitch, split by the style."""
+    return LiftPosture(hip_x=hip_x, knee=style.knee, lumbar=style.lumbar_share * flexion,
+                       thoracic=style.thoracic_share * flexion,
+                       pelvis_pitch=(1.0 - style.lumbar_share - style.thoracic_share) * flexion,
+                       neck=-style.neck_share * flexion)
+
+
+def _arms_toward(human: HumanModel, body: LiftPosture, target: np.ndarray) -> LiftPosture:
+    """Arms reaching for `target`; beyond reach (while a solver iterates) straight toward it,
+    which joins the inverse kinematics continuously at full reach."""
+    shoulder = _shoulder(human, configuration(human, body)[0])
+    dx, dz = target[0] - shoulder[0], target[2] - shoulder[2]
+    if np.hypot(dx, dz) < sum(arm_reach(human)):
+        s, e = arm_ik(human, shoulder, target, float(body.trunk))
+    else:
+        s, e = float(np.arctan2(dx, -dz) + body.trunk), 0.0
+    return replace(body, shoulder=s, elbow=e)
+
+
 def grasp_posture(human: HumanModel, style: GraspStyle, handle: np.ndarray, box_mass: float) -> LiftPosture:
     """Solve hip x and trunk flexion for reach and balance (module docstring)."""
-    upper, lower = arm_reach(human)
+    reach = style.reach * sum(arm_reach(human))
     data = human.model.createData()
 
-    def posture(hip_x: float, flexion: float) -> LiftPosture:
-        body = LiftPosture(hip_x=hip_x, knee=style.knee, lumbar=style.lumbar_share * flexion,
-                           thoracic=style.thoracic_share * flexion,
-                           pelvis_pitch=(1.0 - style.lumbar_share - style.thoracic_share) * flexion,
-                           neck=-style.neck_share * flexion)
-        shoulder = _shoulder(human, configuration(human, body)[0])
-        s, e = arm_ik(human, shoulder, handle, flexion) if np.hypot(*(handle - shoulder)[[0, 2]]) < upper + lower \
-            else (flexion, 0.0)  # out of reach while iterating: arms straight, the residual says how far
-        return replace(body, shoulder=s, elbow=e)
-
     def residual(x: np.ndarray) -> np.ndarray:
-        body = posture(*x)
+        body = _arms_toward(human, _bent(style, *x), handle)
         q = configuration(human, body)[0]
         shoulder = _shoulder(human, q)
-        com = pin.centerOfMass(human.model, data, q)
-        mass = data.mass[0]
-        cop = (mass * com[0] + box_mass * handle[0]) / (mass + box_mass)
-        return np.array([np.hypot(*(handle - shoulder)[[0, 2]]) - style.reach * (upper + lower), cop - style.balance_x])
+        com, mass = pin.centerOfMass(human.model, data, q), data.mass[0]
+        cop = (mass * com[0] + box_mass * handle[0]) / (mass + box_mass)  # the box held, at rest
+        return np.array([np.hypot(*(handle - shoulder)[[0, 2]]) - reach, cop - style.balance_x])
 
-    solution, info, ok, message = fsolve(residual, np.array([-0.1, 1.2]), full_output=True)
+    solution, _, ok, message = fsolve(residual, np.array([-0.1, 1.2]), full_output=True)
     if ok != 1 or np.max(np.abs(residual(solution))) > 1e-9:
         raise LiftGeometryError(f"grasp of {human.subject.id}", f"no posture reaches the handle at {handle}: {message}")
-    return posture(*solution)
+    return _arms_toward(human, _bent(style, *solution), handle)
 
 
 @dataclass(frozen=True)
