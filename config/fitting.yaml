@@ -6,11 +6,13 @@ fitting:
   weights:
     # a_i in 1/m^2, per segment, `default` for the rest.
     position: {default: 1.0}
-    # b_i in 1/rad^2. 0.01 makes 1 deg of cluster rotation cost as much as 1.7 mm of one
-    # marker: the orientation term steadies the fit against the translation part of the
-    # soft-tissue artefact without letting the cluster's own orientation noise (1 mm over a
-    # ~7 cm brace ~ 0.8 deg) dominate.
-    orientation: {default: 0.01}
+    # b_i in 1/rad^2. 0.001: 1 deg of cluster rotation costs as much as 0.55 mm at one
+    # marker. Chosen on simulated lab recordings (exo fit-report, chairless chair comfort,
+    # 12 s): clusters there are small (2-9 cm sides) and the soft-tissue artefact moves each
+    # marker its own way, so a cluster's measured orientation is noisy (1 mm over 2 cm is
+    # ~3 deg) and deforms with hip/knee angle; max joint RMSE was 0.88 deg at b = 0,
+    # 0.82 at 0.001, 1.06 at 0.003, 2.46 at 0.01. Larger b pays off for large rigid braces.
+    orientation: {default: 0.001}
   solver:
     max_iterations: 2          # per frame, warm-started (constant-velocity prediction): the
                                # second step is already ~1e-5 rad (quadratic convergence)
@@ -26,7 +28,7 @@ fitting:
     improvement: 0.2           # relabelling must cut the cluster's cost below this fraction
 
 calibration:
-  min_fraction_seen: 0.5       # of the calibration window's frames
+  min_fraction_seen: 0.1       # of the calibration window's frames (a static average needs few)
   outlier_m: 0.01              # samples this far from a marker's median are ignored
   scale_segments: false        # report OpenSim-scale-like segment factors (not applied)
 
@@ -36,6 +38,7 @@ refine:                        # the common marker offset the static trial canno
   max_samples: 30
   min_samples: 10
   min_excursion_rad: 0.8
+  max_refinements: 4           # again at 2x, 4x, 8x the samples of the first
 
 filters:
   sample_rate_hz: 100.0        # CONTRACT.md: /mocap/markers at 100 Hz

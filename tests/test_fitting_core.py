@@ -105,25 +105,35 @@ def test_refinement_finds_the_offset_and_the_fit_is_exact_on_clean_data(clean):
     assert max(joint_errors_deg(h, q, clean.q).values()) < 0.01
 
 
+def _with_weights(settings: SessionSettings, weights: Weights) -> SessionSettings:
+    fit = FitSettings(weights, settings.fit.solver, settings.fit.swap)
+    return SessionSettings(fit, settings.calibration, settings.refine, settings.filters, settings.min_markers)
+
+
+# The synthetic braces are large (7 x 6 cm) and move rigidly on the skin, the case where the
+# cluster orientation term of eq. (1) pays off: these tests use b = 0.01 (config/fitting.yaml's
+# default is tuned on the simulated lab, whose small random clusters deform; see there).
+RIGID_BRACES = Weights(1.0, 0.01)
+
+
 def test_accuracy_with_noise_artefact_and_occlusions(noisy):
     """1 mm noise, a 2 mm / 0.5 deg soft-tissue artefact, 3 % occluded: RMSE <= 1 deg per joint."""
     h = noisy.human
-    off = fit_offline(h.model, h.q_neutral(), (0.0, 0.9), _frames(noisy), None, SessionSettings.load())
+    settings = _with_weights(SessionSettings.load(), RIGID_BRACES)
+    off = fit_offline(h.model, h.q_neutral(), (0.0, 0.9), _frames(noisy), None, settings)
     assert off.refinement is not None
     errors = joint_errors_deg(h, off.q, noisy.q)
     assert max(errors.values()) <= 1.0, errors
-    # Position terms only (b = 0) must still be good, and differ from the b > 0 fit.
-    flat = SessionSettings.load()
-    flat = SessionSettings(FitSettings(flat.fit.weights.without_orientation(), flat.fit.solver, flat.fit.swap),
-                           flat.calibration, flat.refine, flat.filters, flat.min_markers)
-    off0 = fit_offline(h.model, h.q_neutral(), (0.0, 0.9), _frames(noisy), None, flat)
-    assert max(joint_errors_deg(h, off0.q, noisy.q).values()) <= 1.2
-    assert not np.allclose(off0.q, off.q)
+    # Position terms only (b = 0): worse on rigidly moving braces, yet within 1.2 deg.
+    off0 = fit_offline(h.model, h.q_neutral(), (0.0, 0.9), _frames(noisy), None,
+                       _with_weights(settings, RIGID_BRACES.without_orientation()))
+    errors0 = joint_errors_deg(h, off0.q, noisy.q)
+    assert max(errors.values()) < max(errors0.values()) <= 1.2
 
 
 def test_live_session_gives_every_frame_with_its_stamp(noisy):
     h = noisy.human
-    session = FitSession(h.model, h.q_neutral(), (0.0, 0.9), None, SessionSettings.load())
+    session = FitSession(h.model, h.q_neutral(), (0.0, 0.9), None, _with_weights(SessionSettings.load(), RIGID_BRACES))
     frames = _frames(noisy)
     outputs = [o for f in frames for o in session.push(*f)] + session.flush()
     assert [o.stamp_ns for o in outputs] == [f[0] for f in frames]

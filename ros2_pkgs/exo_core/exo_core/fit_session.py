@@ -9,7 +9,8 @@ The live order of work, shared by the kinematic_fitter node and the offline tool
 2. Fit each frame (fitting.py), warm-started; exoskeleton plates by rigid fits (rigid_fit.py).
 3. While fitting, keep every `sample_every`-th frame; once the body has moved far enough from
    the static posture (`min_excursion_rad` on any joint), estimate the common marker offset the
-   static trial cannot see (fitting.refine_common_offset) and go on with the refined layout.
+   static trial cannot see (fitting.refine_common_offset) and go on with the refined layout;
+   estimate it again each time the samples have doubled (deeper postures see it better).
 4. Velocities and accelerations from the causal filter (filters.LiveDerivatives).
 
 `fit_offline` runs the same steps, then refits the whole stream with the final layout and
@@ -42,6 +43,7 @@ class RefineSettings:
     max_samples: int = 30  # frames used by the refinement
     min_samples: int = 10
     min_excursion_rad: float = 0.8  # any joint this far from the static posture
+    max_refinements: int = 4  # at 1x, 2x, 4x, 8x the samples of the first
 
 
 @dataclass(frozen=True)
@@ -118,6 +120,8 @@ class FitSession:
         self._buffer: list[_Pending] = []
         self._samples: list[tuple[tuple[str, ...], np.ndarray, np.ndarray]] = []
         self._excursion = 0.0
+        self._next_refine = 0
+        self.refinements = 0
         self._derivatives = LiveDerivatives(model, settings.filters)
         self._joint_q = np.array([j.idx_q for j in model.joints[1:] if j.nq == 1], dtype=int)
 
@@ -192,24 +196,30 @@ class FitSession:
                 self.counts.unknown_labels[label] += 1
 
     def _maybe_refine(self, frame: _Pending, result: FitResult) -> None:
+        """Keep samples; refine once the body moved far enough, then again each time the
+        samples have doubled (up to `max_refinements`), each time from the static layout over
+        samples spread across everything seen so far: later, deeper postures see the offset
+        best."""
         s = self.settings.refine
-        if not s.enabled or self.refinement is not None or self.calibration is None:
+        if not s.enabled or self.calibration is None or self.refinements >= s.max_refinements:
             return
         if self.counts.fitted % s.sample_every == 0:
             self._samples.append((frame.labels, frame.positions, result.q.copy()))
             moved = np.abs(result.q[self._joint_q] - self.calibration.q_static[self._joint_q]).max(initial=0.0)
             self._excursion = max(self._excursion, float(moved))
-        if self._excursion < s.min_excursion_rad or len(self._samples) < s.min_samples:
+        due = len(self._samples) >= max(s.min_samples, self._next_refine)
+        if self._excursion < s.min_excursion_rad or not due:
             return
         pick = np.unique(np.linspace(0, len(self._samples) - 1, s.max_samples).astype(int))
         chosen = [self._samples[k] for k in pick]
-        assert self.fitter is not None
+        static = KinematicFitter(self.model, self.calibration.layout, self.calibration.q_static, self.settings.fit)
         self.refinement = refine_common_offset(
-            self.fitter, self.calibration.q_static, [(l, p) for l, p, _ in chosen], [q for _, _, q in chosen]
+            static, self.calibration.q_static, [(l, p) for l, p, _ in chosen], [q for _, _, q in chosen]
         )
-        q_now = self.fitter.q
-        self.fitter = KinematicFitter(self.model, self.refinement.layout, q_now, self.settings.fit)
-        self._samples.clear()
+        assert self.fitter is not None
+        self.fitter = KinematicFitter(self.model, self.refinement.layout, self.fitter.q, self.settings.fit)
+        self.refinements += 1
+        self._next_refine = 2 * len(self._samples)
 
 
 @dataclass(frozen=True)
