@@ -114,14 +114,23 @@ def wire(specs: Sequence[NodeSpec]) -> list[NodeSpec]:
     return wired
 
 
-def _overrides(parameters: dict[str, Any]) -> list[Parameter]:
-    # An empty list has no ROS type: leave the parameter at its (empty) default.
-    return [Parameter(k, value=v) for k, v in parameters.items() if v != []]
+def ros_parameters(spec: NodeSpec) -> dict[str, Any]:
+    """The spec's parameters as ROS can take them: an empty list has no ROS type, so it is
+    left out (the node's default is empty)."""
+    return {k: v for k, v in spec.parameters.items() if v != []}
 
 
-def _params_yaml(parameters: dict[str, Any]) -> str:
-    kept = {k: v for k, v in parameters.items() if v != []}
-    return yaml.safe_dump({"/**": {"ros__parameters": kept}}, sort_keys=True)
+def executable_of(spec: NodeSpec) -> str:
+    """The console script of a node module: `exo_nodes.player` -> `exo_player` (setup.py)."""
+    return "exo_" + spec.module.rsplit(".", 1)[-1]
+
+
+def _overrides(spec: NodeSpec) -> list[Parameter]:
+    return [Parameter(k, value=v) for k, v in ros_parameters(spec).items()]
+
+
+def _params_yaml(spec: NodeSpec) -> str:
+    return yaml.safe_dump({"/**": {"ros__parameters": ros_parameters(spec)}}, sort_keys=True)
 
 
 @contextlib.contextmanager
@@ -163,7 +172,7 @@ class Launcher:
             context = new_context()
         stop = StopFlag()
         try:
-            nodes = [import_module(s.module).make_node(context, s.name, _overrides(s.parameters))
+            nodes = [import_module(s.module).make_node(context, s.name, _overrides(s))
                      for s in self.specs]
             spin_until_finished(nodes, context, stop)
         finally:
@@ -178,7 +187,7 @@ class Launcher:
         """Start every node's process (the player waits for its consumers on its own)."""
         for spec in self.specs:
             params = self._log_path(spec).with_suffix(".params.yaml")
-            params.write_text(_params_yaml(spec.parameters))
+            params.write_text(_params_yaml(spec))
             command = [sys.executable, "-m", spec.module, "--ros-args",
                        "--params-file", str(params), "-r", f"__node:={spec.name}"]
             log = open(self._log_path(spec), "w")
