@@ -88,7 +88,7 @@ beam_grid_hz: 25.0
 # Table 5 column O); `regression` = seed 001 eq. (22) with the middle-trunk flexion read as the
 # lumbar joint angle (devices/misalignment.py): in these stoops it stays within a few degrees
 # of zero and turns negative when the hips flex more than the back, so the beams give ~0 N m
-# (CLBL -1.6 % for S1: the torso plate's weight outweighs them). The exo hip angle always
+# (CLBL -1.6 to -3.7 % for S1..S5: the torso plate outweighs them). The exo hip angle always
 # comes from eq. (23).
 beam_deflection: kinematic
 
