@@ -80,3 +80,19 @@ def test_repeated_and_backward_stamps_are_counted_not_used(side):
     assert len(pairer.pop_ready()) == 1
     pairer.push_mat(side, 10 * MS, _mat(3))
     assert pairer.stats.dropped_total == 2
+
+
+def test_a_left_frame_that_trails_its_right_frame_still_pairs():
+    """Topics arrive independently: here every left frame comes after the next joint states."""
+    pairer = Pairer()
+    out = []
+    for k in range(30):
+        pairer.push_joints(_joint(k * 10 * MS))
+    for k in range(15):
+        stamp = round(k * 1e9 / 60)
+        pairer.push_mat("right", stamp, _mat(stamp))
+        out += pairer.pop_ready()  # joints are far ahead already: only the left is missing
+        pairer.push_mat("left", stamp, _mat(-stamp))
+    out += pairer.pop_ready() + pairer.flush()
+    assert len(out) == 15 and pairer.stats.dropped_total == 0
+    assert all(not f.left_mirrored and f.left[0, 0] == -f.stamp_ns for f in out)

@@ -36,6 +36,8 @@ DEFAULT_TOLERANCE_NS: int = 6_000_000
 DEFAULT_MAT_TOLERANCE_NS: int = 2_000_000
 # Joint states older than this behind the newest mat frame are no longer needed.
 _KEEP_JOINTS_NS: int = 1_000_000_000
+# Auto mode: no left frame after this much of the right stream means a right-only recording.
+_MIRROR_AFTER_NS: int = 100_000_000
 
 
 @dataclass(frozen=True)
@@ -89,6 +91,8 @@ class Pairer:
         self._joints: list[JointSample] = []
         self._mats: dict[str, dict[int, np.ndarray]] = {"right": {}, "left": {}}
         self._seen_left = False
+        self._newest_left: int | None = None
+        self._newest_right: int = -(2**62)
         self._last_released_ns: int | None = None
 
     # -- input ---------------------------------------------------------------------------
@@ -105,6 +109,9 @@ class Pairer:
         """Add a mat frame of `side` ("right" or "left")."""
         if side == "left":
             self._seen_left = True
+            self._newest_left = stamp_ns if self._newest_left is None else max(self._newest_left, stamp_ns)
+        else:
+            self._newest_right = max(self._newest_right, stamp_ns)
         if self._last_released_ns is not None and stamp_ns <= self._last_released_ns:
             self.stats.dropped[f"{side} mat frame older than one already estimated"] += 1
             return
@@ -152,13 +159,22 @@ class Pairer:
         return None
 
     def _decide(self, stamp: int) -> str:
-        """"pair" once the joint states have passed the stamp by more than the tolerance.
+        """"pair" once the joint states have passed the stamp by more than the tolerance and
+        the left frame of the acquisition is there, or known not to come.
 
-        By then no nearer joint state can arrive, the next one (for the acceleration) is
-        there, and the left frame of the same acquisition, published with the right one, has
-        arrived if it exists.
+        By then no nearer joint state can arrive and the next one (for the acceleration) is
+        there. Topics are delivered independently, so the left frame may trail the right one:
+        it is known lost once a newer left frame has arrived, and a recording without a left
+        mat is recognised (auto mode) once the right stream is `_MIRROR_AFTER_NS` ahead with
+        no left frame ever seen.
         """
-        if self._joint_stamps and self._joint_stamps[-1] > stamp + self.tolerance_ns:
+        if not self._joint_stamps or self._joint_stamps[-1] <= stamp + self.tolerance_ns:
+            return "wait"
+        if self.left_mat == "mirror" or self._find_mat("left", stamp) is not None:
+            return "pair"
+        if self._newest_left is not None and self._newest_left > stamp + self.mat_tolerance_ns:
+            return "pair"
+        if self.left_mat == "auto" and self._newest_left is None and self._newest_right - stamp > _MIRROR_AFTER_NS:
             return "pair"
         return "wait"
 

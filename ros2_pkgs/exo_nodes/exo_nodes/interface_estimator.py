@@ -1,0 +1,397 @@
+"""The interface_estimator node: mats + fitted kinematics in, CONTRACT.md's chair outputs out.
+
+Thin adapter around exo_core: messages -> `Pairer` (exo_core.pairing) -> one
+`InterfaceEstimator.estimate` per paired frame (exo_core.estimator) -> messages.
+
+Inputs:
+- `/recording/info` (latched, outside flow control as for the fitter): subject (builds the
+  model) and plate origins;
+- under flow control (acknowledged on /exo/flow): `/pressure_mat/right`, `/pressure_mat/left`
+  (60 Hz), the fitter's `/human/joint_states` (joint angles and velocities) and
+  `/exo/pose_fitted` (pelvis pose and velocity, pad poses; exo_core.fit_session.pack_pose_state),
+  joined by their common stamp into the model's (q, v) and the pads' poses.
+Outputs, each stamped with the mat frame's stamp: `/interface/<side>/cop`, `/pressure`,
+`/wrench`, `/exo/support`, `/muscles/state`, `/human/joint_states` (position and velocity of
+the paired fitted state plus effort = net joint moments), and `/diagnostics` per frame (solver
+status, solve time, iterations, residual use, frames dropped and why) and once at the end.
+
+/human/joint_states has two publishers while the fitter publishes its kinematics there: the
+fitter at the marker rate with position and velocity, this node at the mat rate with all three
+columns. A consumer that wants the moments takes the messages whose effort is filled; this
+node itself ignores those (its own) on input. Cleaner, and proposed to the fitter's owner: the
+fitter publishes on an internal topic (parameter `kinematics_topic` here) and this node is the
+only publisher of /human/joint_states.
+
+Pairing tolerance: `pairing_tolerance_ms` (config/estimator.yaml, 6 ms: just over half the
+100 Hz joint-state period). What could not be paired is counted by reason and reported as
+`drop:<topic>:<reason>` on /diagnostics and in END (so the run summary lists it).
+
+Back-pressure: inputs are acknowledged only while this node's own outputs are within its flow
+window toward the recorder, so a slow recorder slows the player instead of filling queues.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import Counter, OrderedDict, deque
+from dataclasses import dataclass
+
+import numpy as np
+import yaml
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+from std_msgs.msg import String
+
+from exo_core import config
+from exo_core.estimator import EstimationError, EstimatorSettings, FrameEstimate, FrameInput, InterfaceEstimator
+from exo_core.fit_session import EXO_POSE_TOPIC, unpack_pose_state
+from exo_core.models.human import HumanModel, build_human
+from exo_core.pairing import JointSample, PairedFrame, Pairer
+from exo_msgs_py import convert, topics
+from exo_msgs_py.definitions import message_class
+from exo_nodes.flow import DEFAULT_WINDOW, FlowReporter, FlowWindow, report_values
+from exo_nodes.graph import SuiteNode, data_qos, drain_subscription, run_main
+from exo_nodes.kinematic_fitter import subject_from_info
+
+NODE_NAME = "interface_estimator"
+SIDES = ("right", "left")
+WORLD = "world"
+OUTPUTS: tuple[str, ...] = (
+    *(topics.cop_topic(s) for s in SIDES),
+    *(topics.pressure_topic(s) for s in SIDES),
+    *(topics.wrench_topic(s) for s in SIDES),
+    topics.EXO_SUPPORT,
+    topics.MUSCLES,
+    topics.HUMAN_JOINTS,
+)
+INPUTS: tuple[str, ...] = (topics.MAT_RIGHT, topics.MAT_LEFT, topics.HUMAN_JOINTS, EXO_POSE_TOPIC)
+# Half-joined kinematic stamps kept: the fitter publishes its whole calibration window (2 s,
+# 200 frames) in one burst after calibrating, so one topic can run that far ahead of the other.
+_JOIN_LIMIT = 3000
+# A frame whose pad markers were occluded carries each pad on its thigh: the pad is strapped
+# under the thigh, so the last seen pad-in-thigh placement (kept for up to PAD_HOLD_NS) is
+# moved with the thigh's fitted pose.
+PAD_HOLD_NS = 2_000_000_000
+FRAMES_PER_TICK = 3  # estimates per 1 ms timer tick (~10 ms of work at most between flow reads)
+MAX_BATCH = 64  # messages taken per subscription wake-up
+
+
+@dataclass(frozen=True)
+class NodeSettings:
+    producers: tuple[str, ...]
+    kinematics_topic: str
+    window: int
+    estimator: EstimatorSettings
+    tolerance_ns: int
+    mat_tolerance_ns: int
+    left_mat: str
+
+    @classmethod
+    def declare(cls, node: SuiteNode) -> "NodeSettings":
+        p = node.declare_parameter
+        pairing = config.load("estimator").get("pairing", {})
+        overrides: dict[str, object] = {}
+        for key in ("s0", "c1", "c2"):
+            value = p(key, -1.0).value
+            if value >= 0:
+                overrides[key] = float(value)
+        for key in ("criterion", "backend"):
+            value = p(key, "").value
+            if value:
+                overrides[key] = value
+        return cls(
+            producers=tuple(p("producers", Parameter.Type.STRING_ARRAY).value or ()),
+            kinematics_topic=p("kinematics_topic", topics.HUMAN_JOINTS).value,
+            window=int(p("window", DEFAULT_WINDOW).value),
+            estimator=EstimatorSettings.from_config(**overrides),
+            tolerance_ns=int(float(p("pairing_tolerance_ms", float(pairing.get("tolerance_ms", 6.0))).value) * 1e6),
+            mat_tolerance_ns=int(float(pairing.get("mat_tolerance_ms", 2.0)) * 1e6),
+            left_mat=str(pairing.get("left_mat", "auto")),
+        )
+
+
+class KinematicsJoin:
+    """Joins the fitter's joint angles and its pelvis/pad poses of one stamp into (q, v) and pads."""
+
+    def __init__(self, human: HumanModel) -> None:
+        self.human = human
+        self._half: OrderedDict[int, dict] = OrderedDict()
+        self.pads: OrderedDict[int, dict[str, np.ndarray]] = OrderedDict()
+        self._on_thigh: dict[str, tuple[int, np.ndarray]] = {}  # side -> (stamp, pad in thigh frame)
+        self._data = human.model.createData()
+
+    def pads_near(self, stamp_ns: int) -> dict[str, np.ndarray] | None:
+        """Pad poses of the fitted frame at `stamp_ns` (seen, or carried on the thighs)."""
+        return self.pads.get(stamp_ns)
+
+    def add(self, stamp_ns: int, kind: str, value) -> JointSample | None:
+        entry = self._half.setdefault(stamp_ns, {})
+        entry[kind] = value
+        while len(self._half) > _JOIN_LIMIT:
+            self._half.popitem(last=False)
+        if "joints" not in entry or "pose" not in entry:
+            return None
+        del self._half[stamp_ns]
+        return self._sample(stamp_ns, entry["joints"], entry["pose"])
+
+    def _sample(self, stamp_ns: int, joints, pose) -> JointSample | None:
+        poses, base_v = pose
+        if "pelvis" not in poses:
+            return None
+        h = self.human
+        q, v = h.q_neutral(), np.zeros(h.model.nv)
+        T = poses["pelvis"]
+        import pinocchio as pin
+
+        q[:7] = pin.SE3ToXYZQUAT(pin.SE3(T[:3, :3], T[:3, 3]))
+        if base_v is not None:
+            v[:6] = base_v
+        for k, name in enumerate(joints.names):
+            if name in h.idx_q:
+                q[h.idx_q[name]] = joints.position[k]
+                if len(joints.velocity) == len(joints.names):
+                    v[h.idx_v[name]] = joints.velocity[k]
+        pads = self._pads(stamp_ns, q, poses)
+        if pads is not None:
+            self.pads[stamp_ns] = pads
+            while len(self.pads) > _JOIN_LIMIT:
+                self.pads.popitem(last=False)
+        return JointSample(stamp_ns, q, v)
+
+
+    def _pads(self, stamp_ns: int, q: np.ndarray, poses: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
+        thighs = _thigh_poses(self.human, self._data, q)
+        out = {}
+        for side, thigh in zip(SIDES, thighs):
+            seen = poses.get(f"exo_{side[0]}_seat")
+            if seen is not None:
+                self._on_thigh[side] = (stamp_ns, np.linalg.solve(thigh, seen))
+                out[side] = seen
+            elif side in self._on_thigh and stamp_ns - self._on_thigh[side][0] <= PAD_HOLD_NS:
+                out[side] = thigh @ self._on_thigh[side][1]
+        return out if len(out) == 2 else None
+
+
+def _thigh_poses(human: HumanModel, data, q: np.ndarray) -> list[np.ndarray]:
+    import pinocchio as pin
+
+    pin.framesForwardKinematics(human.model, data, q)
+    return [data.oMf[human.frame_id(f"{side[0]}_thigh")].homogeneous for side in SIDES]
+
+
+class InterfaceEstimatorNode(SuiteNode):
+    def __init__(self, context: Context | None = None, parameter_overrides=None, name: str = NODE_NAME) -> None:
+        super().__init__(name, context=context, parameter_overrides=parameter_overrides)
+        self.s = NodeSettings.declare(self)
+        self._pairer = Pairer(self.s.tolerance_ns, self.s.mat_tolerance_ns, self.s.left_mat)
+        self._join: KinematicsJoin | None = None
+        self._estimator: InterfaceEstimator | None = None
+        self._plates: dict[str, np.ndarray] = {}
+        self._held: list[tuple[str, object]] = []  # inputs before /recording/info
+        self._drops: Counter = Counter()  # (topic, reason) -> n
+        self._solves: Counter = Counter()  # solver status -> n
+        self._solve_time_s = 0.0
+        self._estimated = 0
+        self._last_stamp_ns = 0
+        self._pending: Counter = Counter()  # taken, not yet acknowledged (back-pressure)
+        self._ended = False
+        self._inputs = [t if t != topics.HUMAN_JOINTS else self.s.kinematics_topic for t in INPUTS]
+        self._in = FlowReporter(self, self._inputs, list(self.s.producers), self.s.window)
+        self._out = FlowWindow(self, self.s.window, self._release)
+        depth = max(self.s.window, topics.STREAM_DEPTH)
+        self._pubs = {t: self.create_publisher(message_class(topics.type_of(t)), t, data_qos(depth)) for t in OUTPUTS}
+        self._diag = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.DIAGNOSTICS,
+                                           topics.qos_for(topics.DIAGNOSTICS))
+        self.create_subscription(String, topics.INFO, self._on_info, data_qos(1, latched=True))
+        handlers = {topics.MAT_RIGHT: self._on_mat("right"), topics.MAT_LEFT: self._on_mat("left"),
+                    self.s.kinematics_topic: self._on_joints, EXO_POSE_TOPIC: self._on_pose}
+        for topic in self._inputs:
+            type_name = topics.JOINT_STATE if topic in (self.s.kinematics_topic, EXO_POSE_TOPIC) else topics.type_of(topic)
+            drain_subscription(self, message_class(type_name), topic, self._taking(topic, handlers[topic]),
+                               data_qos(depth), raw=False, max_batch=MAX_BATCH)
+        self._ready: deque[PairedFrame] = deque()
+        self.create_timer(0.001, self._work)
+        self.create_timer(0.02, self._check_end)
+        self._in.announce_ready()
+
+    # --- inputs -------------------------------------------------------------------------------
+    def _taking(self, topic: str, handler):
+        def on_message(msg) -> None:
+            if handler(msg) is False:  # not ours to count (our own /human/joint_states)
+                return
+            self._pending[topic] += 1
+        return on_message
+
+    def _on_info(self, msg: String) -> None:
+        if self._estimator is not None:
+            return
+        try:
+            info = yaml.safe_load(msg.data) or {}
+            human = build_human(subject_from_info(info))
+        except Exception as exc:  # a bad info message: one clear line, frames stay held
+            self.get_logger().error(f"/recording/info unusable: {exc}")
+            self._drops[(topics.INFO, "unusable info")] += 1
+            return
+        self._estimator = InterfaceEstimator(human, self.s.estimator)
+        self._join = KinematicsJoin(human)
+        self._plates = {n: np.asarray(p["origin"], float) for n, p in (info.get("force_plates") or {}).items()}
+        held, self._held = self._held, []
+        for kind, msg_held in held:
+            self._dispatch(kind, msg_held)
+
+    def _on_mat(self, side: str):
+        def handler(msg) -> None:
+            self._dispatch(f"mat_{side}", msg)
+        return handler
+
+    def _on_joints(self, msg):
+        if len(msg.effort):  # ours: the estimator's own output on the shared topic
+            return False
+        self._dispatch("joints", msg)
+        return True
+
+    def _on_pose(self, msg) -> None:
+        self._dispatch("pose", msg)
+
+    def _dispatch(self, kind: str, msg) -> None:
+        if self._estimator is None:
+            self._held.append((kind, msg))
+            return
+        stamp = convert.header_stamp_ns(msg)
+        if kind.startswith("mat_"):
+            side = kind[4:]
+            try:
+                image = convert.image_from_msg(msg)
+            except convert.ConversionError as exc:
+                self._drops[(topics.mat_topic(side), f"unreadable image ({exc.__class__.__name__})")] += 1
+                return
+            self._pairer.push_mat(side, stamp, image)
+            return
+        value = convert.joint_state_from_msg(msg) if kind == "joints" else unpack_pose_state(list(msg.name), np.array(msg.position))
+        sample = self._join.add(stamp, kind, value)
+        if sample is not None:
+            self._pairer.push_joints(sample)
+
+    # --- the work -----------------------------------------------------------------------------
+    def _work(self) -> None:
+        """A few frames per timer tick: callbacks stay short, so the executor keeps serving
+        /exo/flow (a long callback lets the flow topic's history overwrite an END marker)."""
+        if self._estimator is not None:
+            self._ready.extend(self._pairer.pop_ready())
+            for _ in range(min(len(self._ready), FRAMES_PER_TICK)):
+                self._estimate(self._ready.popleft())
+        self._release()
+
+    def _estimate(self, paired: PairedFrame) -> None:
+        pads = self._join.pads_near(paired.joints.stamp_ns)
+        if pads is None:
+            self._drops[(topics.MAT_RIGHT, "no pad pose (plate markers unseen for too long)")] += 1
+            return
+        frame = FrameInput(paired.stamp_ns, paired.joints.q, paired.joints.v, paired.qdd, pads,
+                           {"right": paired.right, "left": paired.left}, self._plates)
+        try:
+            estimate = self._estimator.estimate(frame)
+        except EstimationError as exc:
+            self._drops[(topics.MAT_RIGHT, f"estimation failed: {exc.problem}")] += 1
+            return
+        self._solve_time_s += estimate.diagnostics.solve_time_s
+        self._solves[estimate.diagnostics.status] += 1
+        self._estimated += 1
+        self._last_stamp_ns = max(self._last_stamp_ns, estimate.stamp_ns)
+        self._publish(estimate, paired)
+
+    def _publish(self, e: FrameEstimate, paired: PairedFrame) -> None:
+        stamp = e.stamp_ns
+        for side, pad in e.pads.items():
+            mat = f"pressure_mat_{side}"
+            self._send(topics.cop_topic(side), convert.point_to_msg(pad.cop, stamp, mat))
+            self._send(topics.pressure_topic(side), convert.image_to_msg(pad.pressure, stamp, mat))
+            self._send(topics.wrench_topic(side), convert.wrench_to_msg(pad.wrench.force, pad.wrench.moment, stamp, WORLD))
+        self._send(topics.EXO_SUPPORT, convert.wrench_to_msg(e.support.force, e.support.moment, stamp, WORLD))
+        self._send(topics.MUSCLES, convert.joint_state_to_msg(e.muscle_names, e.activations, None, e.muscle_forces, stamp))
+        human = self._estimator.human
+        q = [paired.joints.q[human.idx_q[n]] for n in e.joint_names]
+        v = [paired.joints.v[human.idx_v[n]] for n in e.joint_names]
+        self._send(topics.HUMAN_JOINTS, convert.joint_state_to_msg(e.joint_names, q, v, e.joint_moments, stamp))
+        self._diag.publish(convert.diagnostics_to_msg([self._status(e)], stamp))
+
+    def _send(self, topic: str, msg) -> None:
+        self._pubs[topic].publish(msg)
+        self._out.record_sent(topic)
+
+    # --- flow ---------------------------------------------------------------------------------
+    def _release(self) -> None:
+        """Acknowledge what was taken only while the recorder keeps up with our outputs, so a
+        slow recorder holds the player back instead of filling queues."""
+        # We consume /human/joint_states (the fitter's) and publish it too: our own READY must
+        # not make us a consumer of our own output in the window's bookkeeping.
+        self._out.consumers.pop(self.get_name(), None)
+        if not (self._out.open() or self._ended):
+            return
+        for topic, n in list(self._pending.items()):
+            for _ in range(n):
+                self._in.count(topic)
+        self._pending.clear()
+
+    def _check_end(self) -> None:
+        self._release()
+        if not self._ended and self.s.producers and self._in.drained and not self._ready:
+            if self._estimator is not None:
+                for frame in [*self._pairer.pop_ready(), *self._pairer.flush()]:
+                    self._estimate(frame)
+            self._ended = True
+            self._release()
+            self._in.ack()
+            self._out.send_end(self._all_drops(), {"frames_estimated": str(self._estimated)})
+            self._diag.publish(convert.diagnostics_to_msg([self._summary_status()], self._last_stamp_ns))
+            self._in.announce_done()
+            self.get_logger().info(f"end of stream: {self._estimated} frames estimated, "
+                                   f"{sum(self._all_drops().values())} dropped")
+        if self._ended and (self._out.all_done() or not self._out.consumers):
+            self.finish()
+
+    def request_stop(self) -> None:
+        if not self._ended:
+            self._out.send_end(self._all_drops(), {"interrupted": "true"})
+            self._ended = True
+        self.finish()
+
+    # --- reporting ----------------------------------------------------------------------------
+    def _all_drops(self) -> dict[tuple[str, str], int]:
+        drops = Counter(self._drops)
+        for reason, n in self._pairer.stats.dropped.items():
+            drops[(topics.MAT_RIGHT, reason)] += n
+        return dict(drops)
+
+    def _status(self, e: FrameEstimate):
+        d = e.diagnostics
+        values = {
+            "solver_status": d.status, "solve_time_s": f"{d.solve_time_s:.6f}", "iterations": d.iterations,
+            "residual_use": f"{d.residual_use:.3e}", "equality_residual": f"{d.equality_residual:.3e}",
+            "criterion": d.criterion, "backend": d.backend, "support_pct": f"{e.support_pct:.2f}",
+            "frames_estimated": self._estimated, "pairing_tolerance_ms": self.s.tolerance_ns / 1e6,
+        }
+        values |= report_values({}, self._all_drops(), {})
+        return convert.node_status(self.get_name(), values, level=0 if d.status == "optimal" else 1, message=d.status)
+
+    def _summary_status(self):
+        values = {"frames_estimated": self._estimated, "frames_paired": self._pairer.stats.paired,
+                  "mean_solve_time_s": f"{self._solve_time_s / max(self._estimated, 1):.6f}",
+                  "pairing_tolerance_ms": self.s.tolerance_ns / 1e6}
+        values |= {f"solver_status:{k}": n for k, n in self._solves.items()}
+        values |= report_values(self._out.sent, self._all_drops(), {})
+        return convert.node_status(self.get_name(), values, message="end of stream")
+
+
+def make_node(context: Context, name: str, parameter_overrides: list[Parameter]) -> InterfaceEstimatorNode:
+    """The launcher's in-process constructor (see launcher.NodeSpec)."""
+    return InterfaceEstimatorNode(context, parameter_overrides, name)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_main(lambda context: InterfaceEstimatorNode(context), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
