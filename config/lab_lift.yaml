@@ -1,4 +1,5 @@
-# The spinal-lift scenario of the simulated lab (exo_core.lab.lift, lift_motion, lift_exo).
+# The spinal-lift scenario of the simulated lab (exo_core.lab.lift, lift_motion, lift_exo,
+# lift_session).
 # Seed 001 (Harant, Naef, Mombaur): stoop lifts of five subjects, a 10 kg box from a 0.3 m
 # pedestal, three phases (section 4). Read through exo_core.config.load("lab_lift"). SI units;
 # keys ending in _deg are degrees. "Our choice" marks numbers no source fixes. Sensor clocks,
