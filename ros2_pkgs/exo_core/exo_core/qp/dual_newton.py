@@ -42,16 +42,18 @@ class _Curvature:
 
     def __init__(self, qp: DiagonalQP, inv_h: np.ndarray, options: DualNewtonOptions) -> None:
         self.qp, self.inv_h, self.options = qp, inv_h, options
+        self.sqrt_inv_h = np.sqrt(inv_h)
         self.w: np.ndarray | None = None
         self.grams: list[np.ndarray] = []
 
     def matrix(self, z: np.ndarray) -> np.ndarray:
         # Coordinates exactly on a kink count as free: that Clarke element makes the first step
         # from lam = 0 (all x at 0) a real Newton step instead of a singular one.
-        w = np.where((z >= self.qp.lower) & (z <= self.qp.upper), self.inv_h, 0.0)
+        free = (z >= self.qp.lower) & (z <= self.qp.upper)
+        w = np.where(free, self.inv_h, 0.0)
         changed = None if self.w is None else np.flatnonzero(w != self.w)
         if changed is None or changed.size > self.options.rebuild_fraction * w.size:
-            self.grams = self.qp.C.block_grams(w)
+            self.grams = self.qp.C.block_grams(np.where(free, self.sqrt_inv_h, 0.0))
         elif changed.size:
             self.qp.C.update_block_grams(self.grams, changed, w[changed] - self.w[changed])
         self.w = w

@@ -97,9 +97,14 @@ class FactoredMatrix:
             out += inner if block.left is None else block.left @ inner @ block.left.T
         return out
 
-    def block_grams(self, w: np.ndarray) -> list[np.ndarray]:
-        """R_b diag(w_b) R_b^T per block, the inner part of `weighted_gram`."""
-        return [(block.right * w[lo:hi]) @ block.right.T for block, lo, hi in self._spans]
+    def block_grams(self, sqrt_w: np.ndarray) -> list[np.ndarray]:
+        """R_b diag(w_b) R_b^T per block (the inner part of `weighted_gram`), from sqrt(w) >= 0:
+        A A^T with A = R_b diag(sqrt w_b) runs as one symmetric rank-k update."""
+        grams = []
+        for block, lo, hi in self._spans:
+            A = block.right * sqrt_w[lo:hi]
+            grams.append(A @ A.T)
+        return grams
 
     def update_block_grams(self, grams: list[np.ndarray], changed: np.ndarray, dw: np.ndarray) -> None:
         """Add the contribution of weight changes dw at the sorted column indices `changed`."""
@@ -128,15 +133,6 @@ class FactoredMatrix:
         if not self.blocks:
             return np.zeros((self.n_rows, 0))
         return np.hstack([b.dense() for b in self.blocks])
-
-    def column_subset(self, keep: np.ndarray) -> "FactoredMatrix":
-        """The matrix restricted to the columns where the boolean mask `keep` is true."""
-        blocks = []
-        for block, lo, hi in self._spans:
-            mask = keep[lo:hi]
-            if mask.any():
-                blocks.append(MatrixBlock(block.left, block.right[:, mask]))
-        return FactoredMatrix(self.n_rows, tuple(blocks))
 
 
 def concatenate(matrices: list[FactoredMatrix]) -> FactoredMatrix:

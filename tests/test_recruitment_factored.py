@@ -1,0 +1,45 @@
+"""The factored equilibrium matrix against its dense form."""
+
+import numpy as np
+import pytest
+
+from exo_core.qp.factored import FactoredMatrix, FactoredShapeError, MatrixBlock, concatenate
+
+
+@pytest.fixture()
+def matrix():
+    rng = np.random.default_rng(7)
+    m = 9
+    blocks = (MatrixBlock(None, rng.normal(size=(m, 4))), MatrixBlock(rng.normal(size=(m, 6)), rng.normal(size=(6, 50))),
+              MatrixBlock(rng.normal(size=(m, 6)), rng.normal(size=(6, 30))))
+    return FactoredMatrix(m, blocks)
+
+
+def test_products_equal_the_dense_ones(matrix):
+    rng = np.random.default_rng(8)
+    D = matrix.dense()
+    assert D.shape == matrix.shape == (9, 84)
+    x, y, w = rng.normal(size=84), rng.normal(size=9), rng.uniform(0, 2, size=84)
+    np.testing.assert_allclose(matrix.matvec(x), D @ x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(matrix.rmatvec(y), D.T @ y, rtol=1e-12, atol=1e-12)
+    expected = (D * w) @ D.T
+    np.testing.assert_allclose(matrix.weighted_gram(w), expected, rtol=1e-12, atol=1e-10)
+    np.testing.assert_allclose(matrix.assemble_gram(matrix.block_grams(np.sqrt(w))), expected, rtol=1e-12, atol=1e-10)
+
+
+def test_incremental_gram_update(matrix):
+    rng = np.random.default_rng(9)
+    w0 = rng.uniform(0, 2, size=84)
+    w1 = w0.copy()
+    changed = np.array([1, 5, 40, 60, 83])
+    w1[changed] = np.where(rng.random(5) > 0.5, 0.0, 3.0)
+    grams = matrix.block_grams(np.sqrt(w0))
+    matrix.update_block_grams(grams, changed, w1[changed] - w0[changed])
+    np.testing.assert_allclose(matrix.assemble_gram(grams), matrix.weighted_gram(w1), rtol=1e-10, atol=1e-10)
+
+
+def test_shapes_are_checked(matrix):
+    with pytest.raises(FactoredShapeError):
+        FactoredMatrix(3, (MatrixBlock(np.ones((4, 6)), np.ones((6, 2))),))
+    with pytest.raises(FactoredShapeError):
+        concatenate([matrix, FactoredMatrix(2, (MatrixBlock(None, np.ones((2, 2))),))])
