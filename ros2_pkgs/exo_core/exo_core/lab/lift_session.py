@@ -7,6 +7,20 @@ holds the same motion's inverse dynamics without the exoskeleton, so the moment 
 seed 001 Table 5 (CLBL, hip, PLBL over the three phases) are computed from it, and the
 interface forces with the Table 4 limits.
 
+Truth keys (lab/truth.py file; SI, world axes unless stated), beside the common `time`,
+`phase`, `joint_names`, `q`, `qd`, `qdd`, `tau`, `root_q`, `root_residual`, `marker_labels`,
+`marker_positions`, `human_marker_local`, `effects`, `seed`, `body_mass`:
+- `plate_time` (P,): `feet_force`/`feet_moment`, `box_force`/`box_moment` (noise-free, about each
+  plate's origin), `handle_force`/`handle_moment` (about the world origin);
+- at `time`: `box_position`, `handle_force_at_markers`; scalars `box_mass`, `exo_worn`, `exo_mass`;
+- worn only: `tau_without_exo` (same motion, no exo), `contact_<pelvis|torso|r_thigh|l_thigh>_force`
+  and `_torque` (exo on human, the interface's own frame: x normal into the human, y shear along
+  the segment; moment about the interface origin), `contact_<name>_peak_<normal|shear|moment>`,
+  `contact_<name>_limit_<normal|shear>` (Table 4), `reduction_<lumbar_clbl|hip|lumbar_plbl>`
+  (fractions, Table 5's measures), `exo_hip_angle`, `exo_hip_torque` (one side), `beam_deflection`,
+  `beam_load` (pelvis x, z), `beam_torque`, `beam_fallbacks`, `exo_joint_names`, `encoder_time`,
+  `encoder_true` (noise-free encoder values).
+
 Registered as `spinal_lift` in lab/scenarios.py. The scenario request has no exo switch yet:
 conditions `stoop`, `squat`, `free` wear the exoskeleton, `<condition>_no_exo` does not (the
 recording's info then says the bare condition); a request attribute `exo = False`, once the
