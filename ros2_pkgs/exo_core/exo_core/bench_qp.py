@@ -10,6 +10,7 @@ x sqrt(h), identity Hessian, tight tolerances), its best formulation found (see 
 switch to the demo recording once it exists.
 """
 
+import os
 import time
 from dataclasses import asdict, dataclass
 from typing import Callable, Sequence
@@ -45,9 +46,12 @@ class QPBenchReport:
     frames: int
     n_variables: int  # of the first frame
     n_rows: int
-    median_ms: float  # fast back-end, warm-started frame to frame, quadratic criterion
+    median_ms: float  # fast back-end, warm-started frame to frame, quadratic criterion (wall)
     p99_ms: float
     max_ms: float
+    median_cpu_ms: float  # the same solves in thread CPU time: what other processes' load on
+    p99_cpu_ms: float  # the shared cores cannot inflate
+    load_average: float  # 1-minute load average at the start (2 cores)
     cold_median_ms: float  # same frames, no warm start
     median_iterations: float
     max_rel_objective_error: float  # fast vs Clarabel on the reference frames
@@ -103,9 +107,12 @@ def bench_qp(frames: Sequence[RecruitmentProblem], reference_frames: int = 5, pr
     `proxsuite_frames` of them (about a minute per full frame for the naive formulation).
     BLAS runs single-threaded, as in the estimator process (see qp/blas)."""
     limit_blas_threads(1)
-    warm, prev = [], None
+    load = os.getloadavg()[0]
+    warm, cpu_ms, prev = [], [], None
     for problem in frames:
+        start = time.thread_time()
         prev = solve(problem, "quadratic", "fast", warm_start=prev)
+        cpu_ms.append(1e3 * (time.thread_time() - start))
         warm.append(prev)
     cold = [solve(p, "quadratic", "fast") for p in frames]
     cubic, prev = [], None
@@ -140,6 +147,9 @@ def bench_qp(frames: Sequence[RecruitmentProblem], reference_frames: int = 5, pr
         median_ms=float(np.median(warm_ms)),
         p99_ms=float(np.percentile(warm_ms, 99)),
         max_ms=float(warm_ms.max()),
+        median_cpu_ms=float(np.median(cpu_ms)),
+        p99_cpu_ms=float(np.percentile(cpu_ms, 99)),
+        load_average=float(load),
         cold_median_ms=float(np.median([1e3 * r.solve_time_s for r in cold])),
         median_iterations=float(np.median([r.iterations for r in warm])),
         max_rel_objective_error=float(obj_err),
