@@ -84,7 +84,6 @@ class ChairFrames:
     seat_force: dict[str, np.ndarray]
     seat_moment_origin: dict[str, np.ndarray]
     plates: dict[str, tuple[np.ndarray, np.ndarray]]
-    knee_friction_torque: dict[str, np.ndarray]
 
 
 def _rot_y(angle: np.ndarray) -> np.ndarray:
@@ -336,8 +335,7 @@ class ChairSimulation:
         human_rate = human_momentum_rate(self.model, traj)
         legs_rate = self.legs.momentum_rate(t)
         plates = self._plates(human_rate, legs_rate, seat_f, seat_m)
-        torque = {s: (self.friction_torque[s](t) if self.friction_torque else np.zeros(t.size)) for s in SIDES}
-        return ChairFrames(t, traj, human_rate, legs_rate, pads, fields, seat_f, seat_m, plates, torque)
+        return ChairFrames(t, traj, human_rate, legs_rate, pads, fields, seat_f, seat_m, plates)
 
     def _plates(self, human: MomentumRate, legs: MomentumRate, seat_f: dict, seat_m: dict) -> dict:
         """Feet: what closes the human with the seat forces; exo: what closes the legs with the
@@ -375,5 +373,4 @@ def _concatenate(parts: list[ChairFrames]) -> ChairFrames:
         seat_force={s: cat([p.seat_force[s] for p in parts]) for s in SIDES},
         seat_moment_origin={s: cat([p.seat_moment_origin[s] for p in parts]) for s in SIDES},
         plates={n: (cat([p.plates[n][0] for p in parts]), cat([p.plates[n][1] for p in parts])) for n in parts[0].plates},
-        knee_friction_torque={s: cat([p.knee_friction_torque[s] for p in parts]) for s in SIDES},
     )

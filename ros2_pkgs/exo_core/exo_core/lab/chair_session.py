@@ -136,7 +136,8 @@ def _truth(sim, spec, times, at_markers, at_plates, at_mats, tau, labels, true_m
         "joint_names": np.array(human.joint_names),
         "q": at_markers.traj.q[:, iq], "qd": at_markers.traj.v[:, iv], "qdd": at_markers.traj.a[:, iv],
         "tau": tau[:, iv], "root_q": at_markers.traj.q[:, :7], "root_residual": tau[:, :6],
-        "marker_labels": np.array(labels), "marker_positions": true_markers.astype(np.float32),
+        # Noise-free marker positions in 2^-17 m (~8 um) steps: exact in binary, so they compress.
+        "marker_labels": np.array(labels), "marker_positions": sensors.quantise(true_markers, 2.0**-17).astype(np.float32),
         "human_marker_local": layout.local,
         "exo_joint_names": np.array(EXO_JOINTS), "exo_knee": np.column_stack([sim.legs.knee[s](times["markers"]) for s in SIDES]),
         "encoder_time": times["encoders"], "encoder_knee_true": knee_true,
@@ -152,8 +153,8 @@ def _truth(sim, spec, times, at_markers, at_plates, at_mats, tau, labels, true_m
         f = at_markers.seat_force[side]
         arrays[f"seat_force_{side}"] = f
         arrays[f"seat_moment_{side}"] = at_markers.seat_moment_origin[side] - np.cross(at_markers.pads.origin[side], f)
-        # 1/4 Pa steps (2.5e-5 of a typical 10 kPa): exact in binary, so the file compresses.
-        arrays[f"pressure_{side}"] = (np.round(4.0 * at_mats.fields[side].pressure) / 4.0).astype(np.float32)
+        # 1 Pa steps (1e-4 of a typical 10 kPa): exact in binary, so the file compresses.
+        arrays[f"pressure_{side}"] = np.round(at_mats.fields[side].pressure).astype(np.float32)
         arrays[f"pad_origin_{side}"] = at_markers.pads.origin[side]
         arrays[f"pad_rotation_{side}"] = at_markers.pads.rotation[side]
     return Truth(arrays)

@@ -7,12 +7,12 @@ gives the same bytes. Keys (SI units, world axes unless stated):
 - `time` (T,) s after the first stamp: the marker acquisition instants, at which
   `joint_names`, `q`, `qd`, `qdd`, `tau` (net joint moments, CONTRACT.md signs), `root_q`
   (x y z qx qy qz qw of the pelvis), `phase`, pad poses, exo knee angles, the noise-free
-  marker positions and `seat_force_<side>`, `seat_moment_<side>` (each pad on the thigh,
+  marker positions (`marker_positions`, float32, ~8 um steps) and `seat_force_<side>`, `seat_moment_<side>` (each pad on the thigh,
   world axes, about the pad-frame origin) are given;
 - `plate_time` (P,) s: `feet_force`, `feet_moment`, `exo_force`, `exo_moment` (noise-free
   plate wrenches, about each plate's origin);
 - `mat_time` (M,) s: `pressure_<side>` (M, 40, 20) Pa, the contact model's pressure at the
-  cells (in 1/4 Pa steps);
+  cells (in 1 Pa steps);
 - `effects`: JSON string of every effect's value and which are active; scalars describing the
   trial (`seed`, `body_mass`, `exo_mass`, ...).
 """
