@@ -24,26 +24,40 @@ from exo_core.qp.factored import FactoredMatrix
 QPSolver = Callable[[DiagonalQP, np.ndarray | None], QPSolution]
 
 
+def _abs_pow(a: np.ndarray, k: float) -> np.ndarray:
+    """|a|^k; small integer k by multiplication (np.power with a float exponent is ~10x slower,
+    and the line search evaluates this a dozen times per SQP step)."""
+    if k == 0:
+        return np.ones_like(a)
+    if k == 1:
+        return np.abs(a)
+    if k == 2:
+        return a * a
+    return np.abs(a) ** k
+
+
 @dataclass(frozen=True)
 class PolynomialCriterion:
     strength: np.ndarray  # N_i > 0
     power: float  # p >= 2
 
     def value(self, x: np.ndarray) -> float:
-        return float(np.sum(np.abs(x / self.strength) ** self.power))
+        a = x / self.strength
+        return float(np.sum(_abs_pow(a, self.power - 1) * np.abs(a)))
 
     def gradient(self, x: np.ndarray) -> np.ndarray:
         a = x / self.strength
-        return self.power * np.sign(a) * np.abs(a) ** (self.power - 1) / self.strength
+        return self.power * a * _abs_pow(a, self.power - 2) / self.strength
 
     def curvature(self, x: np.ndarray) -> np.ndarray:
-        a = np.abs(x / self.strength)
-        return self.power * (self.power - 1) * a ** (self.power - 2) / self.strength**2
+        a = x / self.strength
+        return self.power * (self.power - 1) * _abs_pow(a, self.power - 2) / self.strength**2
 
     def dual_map(self, s: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
         """argmin over the box of phi_i(x) - s_i x: the x a multiplier vector asks for."""
         q = 1.0 / (self.power - 1.0)
-        x = np.sign(s) * self.strength ** (self.power * q) * (np.abs(s) / self.power) ** q
+        root = np.sqrt(np.abs(s) / self.power) if q == 0.5 else (np.abs(s) / self.power) ** q
+        x = np.sign(s) * self.strength ** (self.power * q) * root
         return np.clip(x, lower, upper)
 
 
