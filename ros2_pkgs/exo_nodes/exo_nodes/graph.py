@@ -149,18 +149,21 @@ class StampReader:
         return None
 
     def stamp_ns(self, type_name: str, data: bytes) -> int | None:
-        offset = self.offset(type_name)
+        offset = self._offsets.get(type_name, -1)
+        if offset == -1:
+            offset = self.offset(type_name)
         if offset is None or len(data) < offset + 8:
             return None
-        if offset == 8 and struct.unpack_from(_endian(data) + "I", data, 4)[0] == 0:
+        # CDR encapsulation: byte 1 is 0x01 for little endian (CDR_LE), 0x00 for big endian.
+        little = data[1] & 1
+        if offset == 8 and (_COUNT_LE if little else _COUNT_BE).unpack_from(data, 4)[0] == 0:
             return None  # an empty sequence has no first element
-        sec, nanosec = struct.unpack_from(_endian(data) + "iI", data, offset)
+        sec, nanosec = (_STAMP_LE if little else _STAMP_BE).unpack_from(data, offset)
         return sec * NS_PER_S + nanosec
 
 
-def _endian(data: bytes) -> str:
-    # CDR encapsulation: byte 1 is 0x01 for little endian (CDR_LE), 0x00 for big endian.
-    return "<" if data[1] & 1 else ">"
+_STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
+_COUNT_LE, _COUNT_BE = struct.Struct("<I"), struct.Struct(">I")
 
 
 class SuiteNode(Node):

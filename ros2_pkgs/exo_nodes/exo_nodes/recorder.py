@@ -20,11 +20,10 @@ markers and /diagnostics.
 from __future__ import annotations
 
 import json
-import queue
 import sys
 import threading
 import time
-from collections import Counter, defaultdict
+from collections import Counter, defaultdict, deque
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -79,13 +78,19 @@ class RecorderSettings:
 class BagSink:
     """A writer thread in front of BagWriter; counts what it wrote and what failed, per topic.
 
-    The queue is bounded: if the disk falls behind, `put` blocks the executor thread, acks
-    stop, and the producers' windows close: back-pressure reaches the player."""
+    Hand-over is a deque the thread empties every POLL_S: a Queue would wake the thread (two
+    context switches and a GIL hand-off) for every message. The deque is bounded: if the
+    disk falls behind, `put` waits on the executor thread, acks stop, and the producers'
+    windows close, so back-pressure reaches the player."""
+
+    POLL_S = 0.005
 
     def __init__(self, path: str, max_queued: int) -> None:
         self._writer = BagWriter(path)
-        self._queue: queue.Queue = queue.Queue(maxsize=max_queued)
-        self.written: dict[str, int] = {}
+        self._items: deque[tuple[str, str, bytes, int]] = deque()
+        self._max_queued = max_queued
+        self._stop = threading.Event()
+        self.written: Counter[str] = Counter()
         self.failed: Counter[tuple[str, str]] = Counter()
         self.first_write_s: float | None = None
         self.last_write_s: float | None = None
@@ -95,28 +100,46 @@ class BagSink:
         self._thread.start()
 
     def put(self, topic: str, type_name: str, data: bytes, log_time_ns: int) -> None:
-        self._queue.put((topic, type_name, data, log_time_ns))
+        while len(self._items) >= self._max_queued:
+            time.sleep(self.POLL_S)
+        self._items.append((topic, type_name, data, log_time_ns))
 
     def _run(self) -> None:
-        while (item := self._queue.get()) is not None:
-            self._write(*item)
+        while True:
+            stopping = self._stop.is_set()  # read before draining: nothing put is left behind
+            self._drain()
+            if stopping:
+                return
+            self._stop.wait(self.POLL_S)
 
-    def _write(self, topic: str, type_name: str, data: bytes, log_time_ns: int) -> None:
-        try:
-            self._writer.write_raw(topic, type_name, data, log_time_ns)
-        except Exception as exc:  # a bad message must not stop the recording
-            self.failed[(topic, f"write failed: {exc.__class__.__name__}")] += 1
+    def _drain(self) -> None:
+        items, write = self._items, self._writer.write_raw
+        if not items:
             return
+        first = last = None
+        while items:
+            topic, type_name, data, log_time_ns = items.popleft()
+            try:
+                write(topic, type_name, data, log_time_ns)
+            except Exception as exc:  # a bad message must not stop the recording
+                self.failed[(topic, f"write failed: {exc.__class__.__name__}")] += 1
+                continue
+            self.written[topic] += 1
+            first = log_time_ns if first is None else min(first, log_time_ns)
+            last = log_time_ns if last is None else max(last, log_time_ns)
+        if first is not None:
+            self._note_batch(first, last)
+
+    def _note_batch(self, first_ns: int, last_ns: int) -> None:
         now = time.monotonic()
         self.first_write_s = self.first_write_s or now
         self.last_write_s = now
-        self.first_stamp_ns = log_time_ns if self.first_stamp_ns is None else min(self.first_stamp_ns, log_time_ns)
-        self.last_stamp_ns = log_time_ns if self.last_stamp_ns is None else max(self.last_stamp_ns, log_time_ns)
-        self.written[topic] = self.written.get(topic, 0) + 1
+        self.first_stamp_ns = first_ns if self.first_stamp_ns is None else min(self.first_stamp_ns, first_ns)
+        self.last_stamp_ns = last_ns if self.last_stamp_ns is None else max(self.last_stamp_ns, last_ns)
 
     def close(self) -> None:
         """Write everything queued, then the MCAP summary and footer."""
-        self._queue.put(None)
+        self._stop.set()
         self._thread.join()
         self._writer.close()
 
