@@ -32,8 +32,9 @@ chairless_chair:
   standing_pad: {rear_from_hip: -0.05, pitch_deg: 0.0}
   # Postures per seat height (our choice, consistent with seed 000 Fig. 1: lower seats bend the
   # knees more and keep the thigh near horizontal; the high seat pitches the thigh, and so the
-  # seat, forward-down: a vertical seat load then needs shear tan(thigh_pitch) of the normal load,
-  # 0.47 at high, close to the friction the estimator assumes (0.5): the seat tends to slip).
+  # seat, forward-down: a vertical seat load then needs shear tan(seat inclination) of the normal
+  # load, 0.48 at high (23 deg thigh + 2.5 deg pad pitch), just under the friction the estimator
+  # assumes (0.5): the seat tends to slip, and any lower friction (--effect friction=...) slips).
   #   thigh_pitch_deg: thigh below the horizontal (hip -> knee), = seat inclination
   #   shank_lean_deg: knee ahead of the ankle (the feet stay flat where they stood)
   #   pelvis_pitch_deg (negative = posterior tilt), lumbar_deg, thoracic_deg, arm_deg (arms
@@ -62,7 +63,7 @@ chairless_chair:
       pad: {rear_from_hip: -0.05, pitch_deg: 0.0}
       seat_share: 0.60
     high:
-      thigh_pitch_deg: 25.0
+      thigh_pitch_deg: 23.0
       shank_lean_deg: 16.0
       pelvis_pitch_deg: -3.0
       lumbar_deg: 6.0

@@ -12,9 +12,15 @@ the seat forces, the exo plate's whatever closes the legs' with the seat reactio
 two plates close Newton-Euler for body + chair in every frame by construction, and the net
 joint moments follow from inverse dynamics with the feet and seat wrenches applied.
 
-Sinking depth, slip and the legs are solved on a coarse grid (config `dynamics_rate_hz`) and
-interpolated by C2 splines; every sensor is then evaluated at its own acquisition instants
-with exact kinematics, contact and dynamics at those instants.
+The subject's habitual posture is set once from the effect-free trial: the trunk leans so
+that the feet's centre of pressure sits at mid-foot, and the chair legs' floor points are
+under the seat's centre of pressure. Hidden effects then act on that posture and chair.
+
+Sinking depth, slip, the legs and each pad's contact resultant are solved on a coarse grid
+(config `dynamics_rate_hz`) and interpolated by C2 splines; every instrument is evaluated at
+its own acquisition instants with exact kinematics and dynamics there (the plates close
+Newton-Euler exactly at every plate sample), the splined seat resultant, and, for the mats,
+the exact pressure field.
 """
 
 from __future__ import annotations
