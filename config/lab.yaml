@@ -33,8 +33,10 @@ chairless_chair:
   # Postures per seat height (our choice, consistent with seed 000 Fig. 1: lower seats bend the
   # knees more and keep the thigh near horizontal; the high seat pitches the thigh, and so the
   # seat, forward-down: a vertical seat load then needs shear tan(seat inclination) of the normal
-  # load, 0.48 at high (23 deg thigh + 2.5 deg pad pitch), just under the friction the estimator
-  # assumes (0.5): the seat tends to slip, and any lower friction (--effect friction=...) slips).
+  # load, ~0.45 at high (20 deg thigh + 4 deg pad pitch), just under the friction the estimator
+  # assumes (0.5): the seat tends to slip, and a lower friction (--effect friction=...) slips.
+  # The high seat's pad also meets the thigh at an angle, so its front part carries less: the
+  # contact area shrinks (~630 of 800 cells vs all 800 at low and comfort) and the peak rises).
   #   thigh_pitch_deg: thigh below the horizontal (hip -> knee), = seat inclination
   #   shank_lean_deg: knee ahead of the ankle (the feet stay flat where they stood)
   #   pelvis_pitch_deg (negative = posterior tilt), lumbar_deg, thoracic_deg, arm_deg (arms
@@ -63,13 +65,13 @@ chairless_chair:
       pad: {rear_from_hip: -0.05, pitch_deg: 0.0}
       seat_share: 0.60
     high:
-      thigh_pitch_deg: 23.0
+      thigh_pitch_deg: 20.0
       shank_lean_deg: 16.0
       pelvis_pitch_deg: -3.0
       lumbar_deg: 6.0
       thoracic_deg: 2.0
       arm_deg: 35.0
-      pad: {rear_from_hip: -0.07, pitch_deg: 2.5}
+      pad: {rear_from_hip: -0.07, pitch_deg: 4.0}   # front lifts off: smaller contact, higher peak
       seat_share: 0.45        # seed 000: less support at the high seat (our value)
   # Physiological sway in quiet sitting: RMS per channel, 0.1-0.5 Hz (the brief; seated postural
   # sway is of a few mm / tenths of a degree, e.g. Kyvelidou et al. 2009 for sitting CoP).
@@ -107,9 +109,10 @@ tissue:
   stiffening: 3.0
   # Posterior thigh as a cone: radius at the hip and at the knee. Thigh circumference of a
   # 1.63 m, 73.8 kg male is about 0.50 m proximal and 0.38 m above the knee (anthropometric
-  # surveys, e.g. ANSUR II medians scaled), radius = circumference / 2 pi.
+  # surveys, e.g. ANSUR II medians scaled), radius = circumference / 2 pi; the posterior surface
+  # is flatter than the circle at the hip (0.075 m used) and tapers toward the knee.
   radius_at_hip_m: 0.075
-  radius_at_knee_m: 0.060
+  radius_at_knee_m: 0.055
 
 sensors:
   clocks:                     # rate (CONTRACT.md), stamp jitter (std), first sample offset

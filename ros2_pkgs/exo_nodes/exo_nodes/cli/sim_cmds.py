@@ -23,7 +23,7 @@ import typer
 import yaml
 from rosbags.typesys import Stores, get_typestore
 
-from exo_core.lab.effects import EffectError, parse_effects
+from exo_core.lab.effects import REGISTRY, EffectError, parse_effects
 from exo_core.lab.recording import ImageStream, JointStream, MarkerStream, RecordingStreams, WrenchStream
 from exo_core.lab.scenarios import ScenarioError, ScenarioRequest, demo_recordings, simulate
 from exo_core.lab.settings import lab_settings
@@ -147,11 +147,13 @@ def _error(message: str) -> typer.Exit:
 
 @app.command("simulate")
 def simulate_command(
-    scenario: str = typer.Argument(..., help="chairless_chair (spinal_lift once its module is in)."),
+    scenario: str = typer.Argument(..., help="chairless_chair or spinal_lift (when its lab module is installed)."),
     out: Path = typer.Option(..., "--out", help="Output MCAP; <stem>.truth.npz is written beside it."),
-    condition: Optional[str] = typer.Option(None, "--condition", help="chairless_chair: low | comfort | high."),
+    condition: Optional[str] = typer.Option(None, "--condition", help="chairless_chair: low | comfort | high; "
+                                                                      "spinal_lift: stoop | squat | free."),
     subject: Optional[str] = typer.Option(None, "--subject", help="Built-in subject id (default: the scenario's)."),
-    effect: Optional[List[str]] = typer.Option(None, "--effect", help="Hidden effect NAME=VALUE (repeatable)."),
+    effect: Optional[List[str]] = typer.Option(None, "--effect", help="Hidden effect NAME=VALUE (repeatable): "
+                                                                   f"{', '.join(REGISTRY)}."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default: config/lab.yaml)."),
     duration: Optional[float] = typer.Option(None, "--duration", help="Trial length in s."),
 ) -> None:
