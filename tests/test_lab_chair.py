@@ -1,13 +1,14 @@
 """The chairless-chair scenario: equilibrium in every plate frame, loads, pressure, effects."""
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from exo_core.devices.seat_pad import CELL_AREA_M2
 from exo_core.lab.chair import ChairTrialSpec
 from exo_core.lab.chair_session import _seat_wrenches, record_chair
 from exo_core.lab.effects import Effects, parse_effects
-from exo_core.lab.equilibrium import GRAVITY, human_momentum_rate, net_joint_moments
+from exo_core.lab.equilibrium import human_momentum_rate, net_joint_moments
 from exo_core.lab.scenarios import ScenarioError, ScenarioRequest, simulate
 from exo_core.subject import BUILTIN_SUBJECTS
 
@@ -30,19 +31,23 @@ def test_plates_close_newton_euler_for_body_and_chair_in_every_plate_frame(comfo
     t = truth["plate_time"]
     frames = sim.evaluate(t)
     np.testing.assert_array_equal(frames.plates["feet"][0], truth["feet_force"])
-    # Independent of how the lab built the plates: Pinocchio's centroidal rate of the human
-    # (recomputed here) plus the chair legs' momentum rate must equal gravity + both plates.
-    human = human_momentum_rate(sim.model, frames.traj)
     legs = sim.legs.momentum_rate(t)
-    weight = (human.mass + legs.mass) * GRAVITY
-    com = (human.mass * human.com + legs.mass * legs.com) / (human.mass + legs.mass)
-    force = truth["feet_force"] + truth["exo_force"] + weight
-    moment = sum(truth[f"{n}_moment"] + np.cross(sim.plate_origins[n], truth[f"{n}_force"]) for n in ("feet", "exo"))
-    moment = moment + np.cross(com, weight)
-    residual = np.column_stack([force - human.linear - legs.linear, moment - human.angular - legs.angular])
-    scale = -weight[2]
-    assert t.size == 14999 and np.abs(residual).max() / scale <= 1e-6
+    legs_force, legs_moment = legs.external_wrench()
+    plates_force = truth["feet_force"] + truth["exo_force"]
+    plates_moment = sum(truth[f"{n}_moment"] + np.cross(sim.plate_origins[n], truth[f"{n}_force"]) for n in ("feet", "exo"))
+    # Independent of how the lab built the plates (centroidal rates): the human's free-flyer
+    # RNEA gives the external wrench its motion needs; with the legs' it must be both plates.
+    model, data = sim.model, sim.model.createData()
+    worst = 0.0
+    for k in range(t.size):
+        need = pin.rnea(model, data, frames.traj.q[k], frames.traj.v[k], frames.traj.a[k])[:6]
+        pin.forwardKinematics(model, data, frames.traj.q[k])  # rnea leaves data.oMi as it found it
+        supplied = data.oMi[1].actInv(pin.Force(plates_force[k] - legs_force[k], plates_moment[k] - legs_moment[k]))
+        worst = max(worst, np.abs(supplied.vector - need).max())
+    scale = (C1.mass + legs.mass) * 9.81
+    assert t.size == 14999 and worst / scale <= 1e-6
     # The sway is real motion: the momentum rate is not zero, so the check is not trivially met.
+    human = human_momentum_rate(model, frames.traj)
     assert np.abs(human.linear[t > QUIET_FROM, 0]).max() > 1e-3
 
 
