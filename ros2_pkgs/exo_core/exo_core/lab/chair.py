@@ -209,7 +209,7 @@ class ChairSimulation:
             force = force + friction[side](t)
         return force
 
-    def _pads(self, t: np.ndarray, slip: np.ndarray, sinks: dict[str, np.ndarray]):
+    def _pads(self, t: np.ndarray, slip: np.ndarray, sinks: dict[str, np.ndarray]) -> tuple[PadPoses, dict[str, ThighAxis]]:
         """Pad poses in the world and thigh axes in the pad frames at the reference (unsunk)
         placement, for each side."""
         r_thigh, hip_xz, hip_flexion = self._thigh_frames(t)
@@ -253,7 +253,8 @@ class ChairSimulation:
         return lean, float(seat_cop_x)
 
     # ------------------------------------------------------------------ coarse solve
-    def _solve_sinks(self, t: np.ndarray, slip: np.ndarray, friction) -> tuple[dict, dict, PadPoses]:
+    def _solve_sinks(self, t: np.ndarray, slip: np.ndarray, friction: dict[str, CubicSpline] | None
+                     ) -> tuple[dict[str, np.ndarray], dict[str, ContactField], PadPoses]:
         zero = {s: np.zeros(t.size) for s in SIDES}
         pads, axes = self._pads(t, slip, zero)
         sinks, fields = {}, {}
@@ -283,7 +284,7 @@ class ChairSimulation:
     def chair_state(self, pads: PadPoses, k: int) -> ChairState:
         return solve_chair({s: pads.pose(s, k) for s in SIDES}, self.floor_points, self.settings.chair.lengths)
 
-    def _friction_splines(self, t: np.ndarray, legs: LegMotion) -> tuple[dict, dict]:
+    def _friction_splines(self, t: np.ndarray, legs: LegMotion) -> tuple[dict[str, CubicSpline], dict[str, CubicSpline]]:
         chair, coulomb = self.settings.chair, self.effects.exo_friction
         forces, torques = {}, {}
         for side in SIDES:
@@ -343,7 +344,8 @@ class ChairSimulation:
         plates = self._plates(human_rate, legs_rate, seat_f, seat_m)
         return ChairFrames(t, traj, human_rate, legs_rate, pads, fields, seat_f, seat_m, plates)
 
-    def _plates(self, human: MomentumRate, legs: MomentumRate, seat_f: dict, seat_m: dict) -> dict:
+    def _plates(self, human: MomentumRate, legs: MomentumRate, seat_f: dict[str, np.ndarray],
+                seat_m: dict[str, np.ndarray]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Feet: what closes the human with the seat forces; exo: what closes the legs with the
         seat reactions. Moments moved to each plate's origin."""
         f_seat, m_seat = sum(seat_f.values()), sum(seat_m.values())

@@ -9,6 +9,8 @@ were. The physics is evaluated exactly at each instrument's instants (chair.py).
 from __future__ import annotations
 
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from exo_core.lab import sensors
@@ -85,7 +87,49 @@ def _info(sim: ChairSimulation, spec: ChairTrialSpec, settings: LabSettings) -> 
     }
 
 
+@dataclass(frozen=True)
+class MarkerTruth:
+    """Where the markers really were (skin and plates, before the mocap system) and what it sent."""
+
+    labels: tuple[str, ...]
+    layout: MarkerLayout
+    true: np.ndarray
+    measured: np.ndarray
+    present: np.ndarray
+
+
+def _markers(sim: ChairSimulation, spec: ChairTrialSpec, settings: LabSettings, t: np.ndarray,
+             frames: ChairFrames) -> MarkerTruth:
+    cfg = settings.sensors
+    layout = human_layout(sim.human, rng_for(spec.seed, "layout"), cfg.cluster_half_size, cfg.cluster_standoff)
+    sides = {s: (f"hip_flexion_{s}", f"knee_flexion_{s}") for s in ("r", "l")}
+    gains = sta_gains(layout, sides, sim.human.joint_names, cfg.markers.sta_m_per_rad, rng_for(spec.seed, "sta"))
+    true = np.concatenate([_human_markers(sim, frames, layout, gains), sim.legs.marker_positions(t)], axis=1)
+    measured, present = sensors.measure_markers(true, cfg.markers, 1.0 / cfg.clocks["markers"].rate_hz,
+                                                rng_for(spec.seed, "markers"))
+    return MarkerTruth(layout.labels + sim.legs.marker_labels, layout, true, measured, present)
+
+
+def _streams(sim: ChairSimulation, spec: ChairTrialSpec, settings: LabSettings, times: dict[str, np.ndarray],
+             at_plates: ChairFrames, at_mats: ChairFrames, markers: MarkerTruth, knee_read: np.ndarray) -> RecordingStreams:
+    start = settings.start_ns
+    stamps = {name: sensors.to_ns(t, start) for name, t in times.items()}
+    streams: dict = {}
+    for side in SIDES:
+        reading = sensors.measure_mat(at_mats.fields[side].pressure, times["mats"], settings.sensors.mats,
+                                      spec.effects.mat_gain, spec.effects.mat_creep, rng_for(spec.seed, f"mat_{side}"))
+        streams[MAT_TOPIC[side]] = ImageStream(stamps["mats"], f"pressure_mat_{side}", reading)
+    streams["/mocap/markers"] = MarkerStream(stamps["markers"], markers.labels, markers.measured, markers.present)
+    plate_rng = rng_for(spec.seed, "plates")
+    for name in ("feet", "exo"):
+        force, moment = sensors.measure_plate(*at_plates.plates[name], settings.sensors.plates, plate_rng)
+        streams[f"/force_plate/{name}"] = WrenchStream(stamps["plates"], f"force_plate_{name}", force, moment)
+    streams["/exo/joint_states"] = JointStream(stamps["encoders"], EXO_JOINTS, knee_read)
+    return RecordingStreams(_info(sim, spec, settings), start, streams)
+
+
 def record_chair(spec: ChairTrialSpec, settings: LabSettings | None = None) -> tuple[LabRecording, ChairSimulation]:
+    """Run one trial and record it; also returns the simulation (tests probe its physics)."""
     settings = settings or lab_settings()
     sim = ChairSimulation(spec, settings, rng_for(spec.seed, "sway"))
     clocks = settings.sensors.clocks
@@ -94,39 +138,17 @@ def record_chair(spec: ChairTrialSpec, settings: LabSettings | None = None) -> t
     at_plates = sim.evaluate(times["plates"])
     at_markers = sim.evaluate(times["markers"])
     at_mats = sim.evaluate(times["mats"], keep_pressure=True)
-
-    layout = human_layout(sim.human, rng_for(spec.seed, "layout"), settings.sensors.cluster_half_size,
-                          settings.sensors.cluster_standoff)
-    sides = {s: (f"hip_flexion_{s}", f"knee_flexion_{s}") for s in ("r", "l")}
-    gains = sta_gains(layout, sides, sim.human.joint_names, settings.sensors.markers.sta_m_per_rad, rng_for(spec.seed, "sta"))
-    skin = _human_markers(sim, at_markers, layout, gains)
-    exo_labels, exo_true = sim.legs.marker_labels, sim.legs.marker_positions(times["markers"])
-    labels = layout.labels + exo_labels
-    true_markers = np.concatenate([skin, exo_true], axis=1)
-    measured, present = sensors.measure_markers(true_markers, settings.sensors.markers, 1.0 / clocks["markers"].rate_hz,
-                                                rng_for(spec.seed, "markers"))
+    markers = _markers(sim, spec, settings, times["markers"], at_markers)
     knee_true, knee_read = _encoders(sim, times["encoders"], settings)
-
-    start = settings.start_ns
-    streams: dict = {}
-    for side in SIDES:
-        reading = sensors.measure_mat(at_mats.fields[side].pressure, times["mats"], settings.sensors.mats,
-                                      spec.effects.mat_gain, spec.effects.mat_creep, rng_for(spec.seed, f"mat_{side}"))
-        streams[MAT_TOPIC[side]] = ImageStream(sensors.to_ns(times["mats"], start), f"pressure_mat_{side}", reading)
-    streams["/mocap/markers"] = MarkerStream(sensors.to_ns(times["markers"], start), labels, measured, present)
-    plate_rng = rng_for(spec.seed, "plates")
-    for name in ("feet", "exo"):
-        force, moment = sensors.measure_plate(*at_plates.plates[name], settings.sensors.plates, plate_rng)
-        streams[f"/force_plate/{name}"] = WrenchStream(sensors.to_ns(times["plates"], start), f"force_plate_{name}", force, moment)
-    streams["/exo/joint_states"] = JointStream(sensors.to_ns(times["encoders"], start), EXO_JOINTS, knee_read)
-    recording = RecordingStreams(_info(sim, spec, settings), start, streams)
-
+    recording = _streams(sim, spec, settings, times, at_plates, at_mats, markers, knee_read)
     tau = net_joint_moments(sim.model, at_markers.traj, _seat_wrenches(sim, at_markers))
-    truth = _truth(sim, spec, times, at_markers, at_plates, at_mats, tau, labels, true_markers, knee_true, layout)
+    truth = _truth(sim, spec, times, at_markers, at_plates, at_mats, tau, markers, knee_true)
     return LabRecording(recording, truth), sim
 
 
-def _truth(sim, spec, times, at_markers, at_plates, at_mats, tau, labels, true_markers, knee_true, layout) -> Truth:
+def _truth(sim: ChairSimulation, spec: ChairTrialSpec, times: dict[str, np.ndarray], at_markers: ChairFrames,
+           at_plates: ChairFrames, at_mats: ChairFrames, tau: np.ndarray, markers: MarkerTruth,
+           knee_true: np.ndarray) -> Truth:
     human = sim.human
     iq = [human.idx_q[j] for j in human.joint_names]
     iv = [human.idx_v[j] for j in human.joint_names]
@@ -137,8 +159,9 @@ def _truth(sim, spec, times, at_markers, at_plates, at_mats, tau, labels, true_m
         "q": at_markers.traj.q[:, iq], "qd": at_markers.traj.v[:, iv], "qdd": at_markers.traj.a[:, iv],
         "tau": tau[:, iv], "root_q": at_markers.traj.q[:, :7], "root_residual": tau[:, :6],
         # Noise-free marker positions in 2^-17 m (~8 um) steps: exact in binary, so they compress.
-        "marker_labels": np.array(labels), "marker_positions": sensors.quantise(true_markers, 2.0**-17).astype(np.float32),
-        "human_marker_local": layout.local,
+        "marker_labels": np.array(markers.labels),
+        "marker_positions": sensors.quantise(markers.true, 2.0**-17).astype(np.float32),
+        "human_marker_local": markers.layout.local,
         "exo_joint_names": np.array(EXO_JOINTS), "exo_knee": np.column_stack([sim.legs.knee[s](times["markers"]) for s in SIDES]),
         "encoder_time": times["encoders"], "encoder_knee_true": knee_true,
         "plate_time": times["plates"], "mat_time": times["mats"],

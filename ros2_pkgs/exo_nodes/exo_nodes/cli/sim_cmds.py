@@ -24,7 +24,7 @@ import yaml
 from rosbags.typesys import Stores, get_typestore
 
 from exo_core.lab.effects import REGISTRY, EffectError, parse_effects
-from exo_core.lab.recording import ImageStream, JointStream, MarkerStream, RecordingStreams, WrenchStream
+from exo_core.lab.recording import ImageStream, JointStream, MarkerStream, RecordingStreams, Stream, WrenchStream
 from exo_core.lab.scenarios import ScenarioError, ScenarioRequest, demo_recordings, simulate
 from exo_core.lab.settings import lab_settings
 from exo_core.lab.truth import truth_path
@@ -92,7 +92,7 @@ class FixedLayout:
         return encoded
 
 
-def _encoded_stream(stream) -> tuple[str, list[bytes]]:
+def _encoded_stream(stream: Stream) -> tuple[str, list[bytes]]:
     """(type name, CDR of every frame) of one stream."""
     if isinstance(stream, MarkerStream):
         frames = []
