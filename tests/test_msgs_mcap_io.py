@@ -221,6 +221,26 @@ def test_write_path_flushes_a_chunk_once_its_oldest_message_is_due(tmp_path):
     assert [m.log_time_ns for m in BagReader(cut, require_info=False).messages()] == [1, 2, 3]
 
 
+def test_a_failed_background_flush_is_raised_on_the_next_write(tmp_path):
+    writer = BagWriter(tmp_path / "full_disk.mcap", flush_interval_s=0.05)
+    real_flush = writer._writer.flush
+
+    def disk_full():
+        raise OSError(28, "No space left on device")
+
+    writer._writer.flush = disk_full
+    writer.write_raw("/force_plate/feet", topics.WRENCH_STAMPED, b"\x00\x01\x00\x00", 1)
+    deadline = time.monotonic() + 5.0
+    while writer._flusher.is_alive() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert not writer._flusher.is_alive()  # the thread stopped on the error ...
+    with pytest.raises(OSError, match="background flush failed: .*No space left"):
+        writer.write_raw("/force_plate/feet", topics.WRENCH_STAMPED, b"\x00\x01\x00\x00", 2)
+    writer._writer.flush = real_flush  # ... and said so once; the file still closes cleanly
+    writer.close()
+    assert [m.log_time_ns for m in BagReader(tmp_path / "full_disk.mcap", require_info=False).messages()] == [1]
+
+
 def _plain_mcap(path: Path, profile="ros2", schema_encoding="ros2msg", message_encoding="cdr", info=INFO_YAML):
     """A one-channel MCAP written with plain mcap, to break one rule at a time."""
     writer = Writer(str(path))

@@ -121,6 +121,7 @@ class BagWriter:
         self._oldest_unflushed: float | None = None  # monotonic time of the open chunk's first message
         self.messages_written = 0
         self._closed = False
+        self._flush_error: BaseException | None = None  # what the flusher thread hit, raised on the next call
         self._stop = threading.Event()
         self._flusher = threading.Thread(target=self._flush_loop, name=f"BagWriter flush {self.path.name}", daemon=True)
         if background_flush:
@@ -171,6 +172,7 @@ class BagWriter:
         with self._lock:
             if self._closed:
                 raise ValueError(f"{self.path}: BagWriter is closed")
+            self._raise_flush_error_locked()
             channel = self._channels.get(topic)
             if channel is None or channel.type_name != type_name:
                 channel = self._add_channel_locked(topic, type_name, None, None)
@@ -187,11 +189,19 @@ class BagWriter:
         """Close the open chunk and hand everything to the OS now."""
         with self._lock:
             if not self._closed:
+                self._raise_flush_error_locked()
                 self._flush_locked()
 
     def _flush_locked(self) -> None:
         self._writer.flush()  # finalizes the chunk, writes its message indexes, flushes the file
         self._oldest_unflushed = None
+
+    def _raise_flush_error_locked(self) -> None:
+        """A failed background flush (disk full, file gone) is not silent: the caller's next
+        write, flush or close raises it, once; the thread has stopped flushing by then."""
+        error, self._flush_error = self._flush_error, None
+        if error is not None:
+            raise OSError(f"{self.path}: background flush failed: {error}") from error
 
     def _flush_loop(self) -> None:
         # Wakes ten times per interval, so data waits at most 1.1 intervals when writes stop.
@@ -204,7 +214,11 @@ class BagWriter:
                     and time.monotonic() - self._oldest_unflushed >= self._flush_interval_s
                 )
                 if due:
-                    self._flush_locked()
+                    try:
+                        self._flush_locked()
+                    except Exception as err:  # noqa: BLE001 - handed to the writing thread, see above
+                        self._flush_error = err
+                        return
 
     def close(self) -> None:
         """Write the summary (schemas, channels, statistics, chunk indexes) and the footer."""
@@ -215,8 +229,11 @@ class BagWriter:
             if self._closed:
                 return
             self._closed = True
-            self._writer.finish()
-            self._file.close()
+            try:
+                self._writer.finish()
+            finally:
+                self._file.close()
+            self._raise_flush_error_locked()
 
     def __enter__(self) -> BagWriter:
         return self
