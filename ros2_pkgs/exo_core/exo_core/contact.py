@@ -42,30 +42,34 @@ class ContactInputError(ValueError):
 
 @dataclass(frozen=True)
 class SeatConfig:
-    s0: float = 10.0
-    c1: float = 0.8
+    """Seed 000 eq. (1), S_ij = S0 [c1 + (i - 1)(c2 - c1)/39]; the defaults are config/contact.yaml's."""
+
+    s0: float = 10.0  # N; seed 000 studied 5..150 N without stating an optimum: a value inside that range
+    c1: float = 0.8  # seed 000 section 3.2: c1 = 0.8, c2 = 1.2 gave the CoP closest to the measured one
     c2: float = 1.2
 
 
 @dataclass(frozen=True)
 class FeetConfig:
+    """Sole node grid and strength: project choices, no literature value (config/contact.yaml)."""
+
     rows: int = 5
     cols: int = 3
-    length: float = 0.24
-    width: float = 0.09
-    node_strength_body_weight: float = 0.1
+    length: float = 0.24  # m
+    width: float = 0.09  # m
+    node_strength_body_weight: float = 0.1  # normal strength per node, fraction of body weight
 
 
 @dataclass(frozen=True)
 class ContactConfig:
-    friction_coefficient: float = 0.5
+    friction_coefficient: float = 0.5  # the project brief's value (config/contact.yaml)
     seat: SeatConfig = SeatConfig()
     feet: FeetConfig = FeetConfig()
 
 
 def contact_config_from_mapping(data: Mapping) -> ContactConfig:
     return ContactConfig(
-        friction_coefficient=float(data.get("friction_coefficient", 0.5)),
+        friction_coefficient=float(data.get("friction_coefficient", ContactConfig.friction_coefficient)),
         seat=SeatConfig(**data.get("seat", {})),
         feet=FeetConfig(**data.get("feet", {})),
     )
