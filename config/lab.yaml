@@ -19,6 +19,7 @@ chairless_chair:
     sit_down: 2.5
   load_onset: 0.35            # the seat starts taking load at this fraction of the sit-down
   exo_lengths: {lower: 0.45, upper: 0.42}   # seed 000: both halves at their shortest settings
+  exo_reference_height: 1.63  # ... for its 1.63 m subject; taller subjects get halves x height/1.63 (our rule)
   # Balance: the subject leans the trunk (lumbar flexion added to the condition's) so that the
   # feet's centre of pressure sits this far ahead of the ankles in the nominal sitting posture
   # (our choice: mid-foot; the chairless chair is a work seat, used leaning toward a bench).

@@ -180,3 +180,20 @@ def test_lower_friction_makes_the_high_seat_slip_and_the_feet_push(baselines):
 def test_unknown_scenario_is_a_clear_error():
     with pytest.raises(ScenarioError, match="unknown"):
         simulate(ScenarioRequest("treadmill", None, None, Effects(), 1, 6.0))
+
+
+def test_a_taller_subject_gets_longer_chair_legs_and_the_same_balance():
+    subject = BUILTIN_SUBJECTS["S3"]
+    recording, sim = record_chair(ChairTrialSpec("comfort", subject, Effects(), 7, 7.0))
+    exo = recording.streams.info["exo"]
+    assert exo["lower"] == pytest.approx(0.45 * subject.height / 1.63, abs=1e-4) and exo["upper"] > 0.42
+    truth = recording.truth.arrays
+    quiet = truth["plate_time"] > QUIET_FROM
+    vertical = truth["feet_force"][quiet, 2] + truth["exo_force"][quiet, 2]
+    assert vertical.mean() == pytest.approx((subject.mass + 2.0) * 9.81, rel=0.005)
+    # Balanced at mid-foot (0.06 m ahead of the ankles) when the sit-down ends; sway then moves
+    # the feet's centre of pressure by about a centimetre, staying on the foot.
+    force, moment = sim.evaluate(np.array([sim.timeline.phase("sit_down").end])).plates["feet"]
+    assert sim.plate_origins["feet"][0] - moment[0, 1] / force[0, 2] == pytest.approx(0.06, abs=1e-4)
+    feet_cop_x = sim.plate_origins["feet"][0] - truth["feet_moment"][quiet, 1] / truth["feet_force"][quiet, 2]
+    assert np.all((feet_cop_x > 0.0) & (feet_cop_x < 0.12))

@@ -40,7 +40,7 @@ from exo_core.lab.posture import KinematicTrajectory, SagittalPosture, configura
 from exo_core.lab.settings import ChairCondition, LabSettings
 from exo_core.lab.soft_contact import ContactField, ThighAxis, ThighSurface, contact_field, solve_sinking
 from exo_core.lab.timeline import Sway, min_jerk, sequential
-from exo_core.models.chair import SIDES, ChairState, make_pose, solve_chair
+from exo_core.models.chair import SIDES, ChairState, LegLengths, make_pose, solve_chair
 from exo_core.models.human import HumanModel, build_human
 from exo_core.subject import Subject
 
@@ -119,6 +119,10 @@ class ChairSimulation:
         self.spec, self.settings = spec, settings
         self.condition: ChairCondition = chair.conditions[spec.condition]
         self.human: HumanModel = build_human(spec.subject)
+        # Leg halves at their shortest for the seed-000 subject, lengthened in proportion for
+        # taller subjects (the device is adjustable; /recording/info gives what was used).
+        stretch = max(1.0, spec.subject.height / chair.exo_reference_height)
+        self.lengths = LegLengths(lower=chair.lengths.lower * stretch, upper=chair.lengths.upper * stretch)
         quiet = spec.duration - sum(chair.phases.values())
         self.timeline = sequential({**chair.phases, "quiet": quiet})
         sit = self.timeline.phase("sit_down")
@@ -279,10 +283,10 @@ class ChairSimulation:
 
     def _legs(self, t: np.ndarray, pads: PadPoses) -> LegMotion:
         states = [self.chair_state(pads, k) for k in range(t.size)]
-        return LegMotion.fit(t, states, self.settings.chair.lengths)
+        return LegMotion.fit(t, states, self.lengths)
 
     def chair_state(self, pads: PadPoses, k: int) -> ChairState:
-        return solve_chair({s: pads.pose(s, k) for s in SIDES}, self.floor_points, self.settings.chair.lengths)
+        return solve_chair({s: pads.pose(s, k) for s in SIDES}, self.floor_points, self.lengths)
 
     def _friction_splines(self, t: np.ndarray, legs: LegMotion) -> tuple[dict[str, CubicSpline], dict[str, CubicSpline]]:
         chair, coulomb = self.settings.chair, self.effects.exo_friction

@@ -82,7 +82,7 @@ def _info(sim: ChairSimulation, spec: ChairTrialSpec, settings: LabSettings) -> 
         "condition": spec.condition,
         "subject": {"id": subject.id, "mass": subject.mass, "height": subject.height, "sex": subject.sex},
         "calibration": {"start": cal.start, "end": cal.end},
-        "exo": {"lower": settings.chair.lengths.lower, "upper": settings.chair.lengths.upper},
+        "exo": {"lower": round(sim.lengths.lower, 4), "upper": round(sim.lengths.upper, 4)},
         "force_plates": {name: {"origin": [float(v) for v in origin]} for name, origin in sim.plate_origins.items()},
     }
 

@@ -47,6 +47,7 @@ class ChairSettings:
     phases: dict[str, float]
     load_onset: float
     lengths: LegLengths
+    exo_reference_height: float
     feet_cop_ahead_of_ankle: float
     standing_pad: PadPlacement
     conditions: dict[str, ChairCondition]
@@ -110,6 +111,7 @@ def _chair(raw: dict) -> ChairSettings:
         phases={k: float(v) for k, v in raw["phases"].items()},
         load_onset=float(raw["load_onset"]),
         lengths=LegLengths(lower=float(raw["exo_lengths"]["lower"]), upper=float(raw["exo_lengths"]["upper"])),
+        exo_reference_height=float(raw["exo_reference_height"]),
         feet_cop_ahead_of_ankle=float(raw["feet_cop_ahead_of_ankle"]),
         standing_pad=_pad(raw["standing_pad"]),
         conditions={name: _condition(name, c) for name, c in raw["conditions"].items()},
