@@ -68,14 +68,22 @@ def test_capacity_gives_strength_and_passive_torque_for_the_qp():
     assert float(moving.passive) < c.passive[0]
 
 
-def test_eq3_is_affine_in_activation():
+def test_eq3_by_hand_for_an_extensor_being_stretched():
+    # Eq. (3) composed here from its curves: tau_0 [a f^A(q) f^V(omega) + f^P(q)(1 - beta^P omega/omega_max)]
+    # with omega = -qdot for an extensor. Flexing the lumbar joint (qdot > 0) lengthens the
+    # extensor: eccentric, so f^V > 1 and the passive damping term > 1.
     p = MTGS["lumbar_extension_mtg"]
     q, qd = 1.0, 0.5
     t0, t1, th = (float(mtg.mtg_torque(p, a, q, qd)) for a in (0.0, 1.0, 0.5))
-    c = mtg.capacity(p, q, qd)
-    assert t0 == pytest.approx(float(c.passive))
-    assert t1 - t0 == pytest.approx(float(c.max_active))
-    assert th == pytest.approx(0.5 * (t0 + t1))
+    f_v = float(mtg.torque_velocity(-qd, p))
+    assert f_v > 1.0
+    active = p.max_isometric_torque * float(mtg.active_torque_angle(q, p)) * f_v
+    passive = p.max_isometric_torque * float(mtg.passive_torque_angle(q, p)) * (
+        1.0 + p.passive_damping * qd / p.max_velocity)
+    assert passive > 0.0
+    assert t0 == pytest.approx(passive, rel=1e-12)
+    assert t1 - t0 == pytest.approx(active, rel=1e-12)
+    assert th == pytest.approx(0.5 * (t0 + t1))  # affine in the activation
 
 
 def test_eq2_joint_torque_signs_and_damping():
