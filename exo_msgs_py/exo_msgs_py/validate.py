@@ -31,7 +31,7 @@ import numpy as np
 import yaml
 
 from exo_msgs_py import topics
-from exo_msgs_py.convert import joint_state_from_msg, marker_frame_from_msg, stamp_to_ns
+from exo_msgs_py.convert import joint_state_from_msg, marker_frame_from_msg, stamp_to_ns, wrench_from_msg
 from exo_msgs_py.marker_cdr import MarkerFrame
 from exo_msgs_py.protocol import (
     MAT_ENCODING,
@@ -174,9 +174,7 @@ def validate_markers(topic: str, msg: MarkerFrame | object) -> Validated:
 # --- wrench, joint states, info ---------------------------------------------------------------
 def validate_wrench(topic: str, msg: object, frame_id: str) -> Validated:
     _require(msg.header.frame_id == frame_id, topic, "header.frame_id", f"{msg.header.frame_id!r}, expected {frame_id!r}")
-    f, t = msg.wrench.force, msg.wrench.torque
-    force = np.array((f.x, f.y, f.z))
-    torque = np.array((t.x, t.y, t.z))
+    force, torque = wrench_from_msg(msg)
     _require(bool(np.isfinite(force).all()), topic, "wrench.force", f"non-finite {force.tolist()}")
     _require(bool(np.isfinite(torque).all()), topic, "wrench.torque", f"non-finite {torque.tolist()}")
     return Validated(topic, stamp_to_ns(msg.header.stamp), (force, torque))
