@@ -98,28 +98,32 @@ def solve_proxsuite_dense(qp: DiagonalQP, scale: bool = True, tolerances: bool =
     solver = proxsuite.proxqp.dense.QP(
         qp.n, qp.m, 0, True, proxsuite.proxqp.dense.HessianType.Diagonal
     )
-    if tolerances:
-        solver.settings.eps_abs = TOLERANCES.proxqp["eps_abs"]
-        solver.settings.eps_rel = TOLERANCES.proxqp["eps_rel"]
+    _proxsuite_tolerances(solver, tolerances)
     sc = _scaled(qp, scale)
     solver.init(np.diag(qp.h * sc.sigma**2), sc.g, sc.A, qp.d, None, None, None, sc.lower, sc.upper)
     solver.solve()
-    found = solver.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-    x = sc.sigma * np.array(solver.results.x) if found else None
-    # ProxSuite's Lagrangian adds +y^T (A x - b): lam = -y.
-    return _finish(qp, x, -np.array(solver.results.y), int(solver.results.info.iter))
+    return _proxsuite_solution(qp, solver, sc)
 
 
 def solve_proxsuite_sparse(qp: DiagonalQP, scale: bool = True, tolerances: bool = True) -> QPSolution:
     """ProxSuite sparse back-end; the box enters as the inequality block I x in [l, u]."""
     solver = proxsuite.proxqp.sparse.QP(qp.n, qp.m, qp.n)
-    if tolerances:
-        solver.settings.eps_abs = TOLERANCES.proxqp["eps_abs"]
-        solver.settings.eps_rel = TOLERANCES.proxqp["eps_rel"]
+    _proxsuite_tolerances(solver, tolerances)
     sc = _scaled(qp, scale)
     eye = sp.identity(qp.n, format="csc")
     solver.init(sp.diags(qp.h * sc.sigma**2, format="csc"), sc.g, sp.csc_matrix(sc.A), qp.d, eye, sc.lower, sc.upper)
     solver.solve()
+    return _proxsuite_solution(qp, solver, sc)
+
+
+def _proxsuite_tolerances(solver, tight: bool) -> None:
+    if tight:
+        solver.settings.eps_abs = TOLERANCES.proxqp["eps_abs"]
+        solver.settings.eps_rel = TOLERANCES.proxqp["eps_rel"]
+
+
+def _proxsuite_solution(qp: DiagonalQP, solver, sc: _Scaled) -> QPSolution:
+    """Back to the unscaled variables; ProxSuite's Lagrangian adds +y^T (A x - b): lam = -y."""
     found = solver.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
     x = sc.sigma * np.array(solver.results.x) if found else None
     return _finish(qp, x, -np.array(solver.results.y), int(solver.results.info.iter))
