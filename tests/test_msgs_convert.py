@@ -131,6 +131,10 @@ def test_marker_cdr_rejects_cut_and_foreign_bytes():
         markers_from_cdr(data[:-40])
     with pytest.raises(CdrError, match="encapsulation"):
         markers_from_cdr(b"\x00\x00" + data[2:])
+    # A label that is not UTF-8 is bad bytes too (the nodes catch CdrError, not UnicodeDecodeError).
+    bad = markers_to_cdr(["pelvis_1"], np.zeros((1, 3)), 1).replace(b"pelvis_1", b"pelvis\xff1")
+    with pytest.raises(CdrError, match="UTF-8"):
+        markers_from_cdr(bad)
 
 
 def test_header_stamp_of_any_contract_message():

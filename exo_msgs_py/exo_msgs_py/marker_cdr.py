@@ -145,7 +145,11 @@ def _read_string(data: memoryview, pos: int) -> tuple[str, int]:
     start = pos + 4
     if length == 0 or start + length > len(data):
         raise CdrError(pos, f"string of length {length} does not fit")
-    return bytes(data[start:start + length - 1]).decode(), start + length
+    try:
+        text = bytes(data[start:start + length - 1]).decode()
+    except UnicodeDecodeError as err:  # a label or frame that is not UTF-8: bad bytes, say so
+        raise CdrError(start + err.start, "string is not UTF-8") from err
+    return text, start + length
 
 
 def _skip_sequence(data: memoryview, pos: int, element_size: int, alignment: int) -> int:
