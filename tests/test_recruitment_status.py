@@ -98,3 +98,25 @@ def test_unknown_criterion_or_backend_is_a_typed_error():
     assert err.value.option == "criterion"
     with pytest.raises(UnknownOptionError):
         solve(problem, backend="gurobi")
+
+
+def test_sqp_step_failure_reports_the_residual_of_the_forces_it_returns():
+    from exo_core.qp.diagonal_qp import QPSolution
+    from exo_core.qp.dual_newton import solve_dual_newton
+    from exo_core.qp.sqp import PolynomialCriterion, solve_polynomial_sqp
+
+    frame = sparse_chair_frame(20, seed=1)
+    calls = []
+
+    def second_step_fails(qp, lam0):
+        calls.append(1)
+        sol = solve_dual_newton(qp, lam0)
+        if len(calls) == 2:  # a step QP that gives up far from C x = d
+            return QPSolution(sol.x + 1e3, sol.multipliers, "max_iterations", 5, 1e9)
+        return sol
+
+    result = solve_polynomial_sqp(PolynomialCriterion(frame.strength, 3), frame.C, frame.d, frame.lower,
+                                  frame.upper, second_step_fails)
+    assert result.status == "max_iterations"
+    assert result.equality_residual == pytest.approx(np.max(np.abs(frame.C.matvec(result.x) - frame.d)))
+    assert result.equality_residual < 1e-6 * np.max(np.abs(frame.d))  # the last good iterate

@@ -128,7 +128,8 @@ def solve_polynomial_sqp(
         sol = qp_solver(_step_qp(crit, x, C, d, lower, upper, floor), lam)
         total += sol.iterations
         if sol.status != "optimal":
-            return SQPSolution(x, lam, sol.status, k, total, sol.equality_residual)
+            # Report the last good iterate with its own residual, not the failed QP's point's.
+            return SQPSolution(x, lam, sol.status, k, total, _residual(C, x, d))
         step = sol.x - x
         lam = sol.multipliers
         # The QP is solved to ~1e-10 of |d|, so steps stall at that noise level: stop as well
@@ -138,5 +139,8 @@ def solve_polynomial_sqp(
         if small or flat:
             return SQPSolution(sol.x, lam, "optimal", k, total, sol.equality_residual)
         x = x + _exact_line_search(crit, x, step) * step
-    residual = float(np.max(np.abs(C.matvec(x) - d), initial=0.0))
-    return SQPSolution(x, lam, "max_iterations", options.max_iterations, total, residual)
+    return SQPSolution(x, lam, "max_iterations", options.max_iterations, total, _residual(C, x, d))
+
+
+def _residual(C: FactoredMatrix, x: np.ndarray, d: np.ndarray) -> float:
+    return float(np.max(np.abs(C.matvec(x) - d), initial=0.0))
