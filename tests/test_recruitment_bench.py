@@ -16,6 +16,7 @@ def test_bench_report_checks_the_fast_path_against_clarabel():
     assert report.max_force_error_per_strength <= 1e-4
     assert [r.name for r in report.references] == ["clarabel", "osqp"]
     assert report.naive_proxsuite_ms is None  # not run, and said so
+    assert report.fast_status == "optimal"  # a failed fast solve would be named here, not hidden
 
 
 def test_cli_prints_one_json_object():

@@ -62,6 +62,7 @@ class QPBenchReport:
     naive_proxsuite_ms: float | None  # ProxSuite, QP as given, defaults; None if not run
     proxsuite_scaled_ms: float | None  # ProxSuite, scaled variables, tight tolerances
     references: tuple[ReferenceRun, ...]
+    fast_status: str = "optimal"  # worst status of the fast path's solves (warm, cold, cubic)
 
     def to_dict(self) -> dict:
         """Plain JSON-ready mapping; a non-finite figure (a failed reference) becomes None."""
@@ -126,7 +127,7 @@ def bench_qp(frames: Sequence[RecruitmentProblem], reference_frames: int = 5, pr
     obj_err = max(_rel(warm[i].objective, r) for i, r in zip(picks, ref_obj))
     force_err = max(float(np.max(np.abs(warm[i].forces - sol.x) / frames[i].strength))
                     for i, (sol, _) in zip(picks, clarabel))
-    # OSQP at its default tolerances with polishing: how it would be used for speed.
+    # OSQP at loose tolerances (1e-5) with polishing: how it would be used for speed.
     osqp_solver = lambda qp: solve_qpsolvers(qp, "osqp", osqp_settings or OSQP_SPEED_SETTINGS)
     references = (
         ReferenceRun("clarabel", float(np.median([ms for _, ms in clarabel])), len(qps), 0.0,
@@ -160,4 +161,5 @@ def bench_qp(frames: Sequence[RecruitmentProblem], reference_frames: int = 5, pr
         naive_proxsuite_ms=references[2].median_ms if proxsuite_frames > 0 else None,
         proxsuite_scaled_ms=references[3].median_ms if proxsuite_frames > 0 else None,
         references=references,
+        fast_status=next((r.status for r in (*warm, *cold, *cubic) if r.status != "optimal"), "optimal"),
     )
