@@ -21,10 +21,9 @@ Truth keys (lab/truth.py file; SI, world axes unless stated), beside the common 
   `beam_load` (pelvis x, z), `beam_torque`, `beam_fallbacks`, `exo_joint_names`, `encoder_time`,
   `encoder_true` (noise-free encoder values).
 
-Registered as `spinal_lift` in lab/scenarios.py. The scenario request has no exo switch yet:
-conditions `stoop`, `squat`, `free` wear the exoskeleton, `<condition>_no_exo` does not (the
-recording's info then says the bare condition); a request attribute `exo = False`, once the
-request has one, does the same.
+Registered as `spinal_lift` in lab/scenarios.py. Conditions `stoop`, `squat`, `free` wear the
+exoskeleton, `<condition>_no_exo` does not (the recording's info then says the bare condition);
+the request's `exo = False` does the same.
 """
 
 from __future__ import annotations
@@ -39,7 +38,8 @@ from exo_core.lab.lift import MOVING_PHASES, SCENARIO, LiftFrames, LiftSettings,
     LiftTrialSpec, lift_settings, subject_by_id
 from exo_core.lab.marker_layout import MarkerLayout, human_layout, sta_gains
 from exo_core.lab.recording import JointStream, MarkerStream, RecordingStreams, WrenchStream
-from exo_core.lab.scenarios import LabRecording, ScenarioRequest, register
+from exo_core.lab.effects import Effects
+from exo_core.lab.scenarios import LabRecording, ScenarioRequest, register, register_demo
 from exo_core.lab.settings import LabSettings, lab_settings
 from exo_core.lab.truth import Truth
 from exo_core.models.spinal import INTERFACES
@@ -225,7 +225,7 @@ def lift_summary(truth: Truth) -> dict[str, float]:
 def spec_from_request(request: ScenarioRequest) -> LiftTrialSpec:
     settings = lift_settings()
     condition = request.condition or settings.default_condition
-    exo = not condition.endswith(NO_EXO_SUFFIX) and bool(getattr(request, "exo", True))
+    exo = not condition.endswith(NO_EXO_SUFFIX) and request.exo
     condition = condition.removesuffix(NO_EXO_SUFFIX)
     if request.duration is not None and request.duration <= 0.0:
         raise LiftSpecError("duration", f"{request.duration} s is not positive")
@@ -238,3 +238,7 @@ def simulate_lift(request: ScenarioRequest) -> LabRecording:
 
 
 register("spinal_lift", simulate_lift)
+# Demo recordings: one stoop lift of S1 with and one without the exoskeleton (issue 3 item 7).
+for _exo in (True, False):
+    register_demo(f"lift_stoop_{'exo' if _exo else 'no_exo'}",
+                  ScenarioRequest("spinal_lift", "stoop", "S1", Effects(), 7, None, exo=_exo))
