@@ -123,9 +123,11 @@ def build_problem(d: np.ndarray, blocks: Sequence[ColumnBlock]) -> RecruitmentPr
 
 @dataclass(frozen=True)
 class ResidualSettings:
-    force_strength: float = 5.0
-    moment_strength: float = 2.0
-    bound_factor: float = 1e4
+    """Weak pelvis residual actuators; the defaults are config/recruitment.yaml's."""
+
+    force_strength: float = 5.0  # N, the project brief's value (no literature number)
+    moment_strength: float = 2.0  # N m, the project brief's value
+    bound_factor: float = 1e4  # |f| <= this x strength: finite boxes, residuals effectively free
 
 
 RESIDUAL_LABELS = ("residual_fx", "residual_fy", "residual_fz", "residual_mx", "residual_my", "residual_mz")
