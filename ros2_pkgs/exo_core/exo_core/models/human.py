@@ -136,6 +136,7 @@ def _leg(side: str, seg: dict[str, SegmentParameters], geo: BodyGeometry) -> tup
 
 def _arm(side: str, seg: dict[str, SegmentParameters], geo: BodyGeometry) -> tuple[list[JointSpec], list[LinkSpec]]:
     shoulder = (0.0, _SIGN[side] * geo.shoulder_half_width, seg["trunk_upper"].length - geo.shoulder_drop)
+    # Elbow range 0..2.6 rad (about 150 deg, the usual active flexion range; our choice, no source).
     joints = [
         JointSpec(f"shoulder_flexion_{side}", "revolute", "trunk_upper", f"{side}_upper_arm", xyz=shoulder, axis=(0.0, -1.0, 0.0)),
         JointSpec(f"elbow_flexion_{side}", "revolute", f"{side}_upper_arm", f"{side}_forearm",
