@@ -35,6 +35,7 @@ class ScenarioRequest:
     effects: Effects
     seed: int
     duration: float | None  # None: the scenario's default
+    exo: bool = True  # spinal_lift: with (True) or without the exoskeleton
 
 
 @dataclass(frozen=True)

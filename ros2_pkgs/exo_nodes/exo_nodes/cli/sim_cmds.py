@@ -156,12 +156,13 @@ def simulate_command(
                                                                    f"{', '.join(REGISTRY)}."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default: config/lab.yaml)."),
     duration: Optional[float] = typer.Option(None, "--duration", help="Trial length in s."),
+    exo: bool = typer.Option(True, "--exo/--no-exo", help="spinal_lift: with or without the exoskeleton."),
 ) -> None:
     """Simulate one trial in the lab and write it as a recording (CONTRACT.md) plus its truth."""
     started = time.perf_counter()
     try:
         request = ScenarioRequest(scenario, condition, subject, parse_effects(effect or ()),
-                                  lab_settings().seed if seed is None else seed, duration)
+                                  lab_settings().seed if seed is None else seed, duration, exo)
         bag, truth, count = run_simulation(request, out)
     except (EffectError, ScenarioError, KeyError, ValueError) as err:
         raise _error(str(err)) from err
