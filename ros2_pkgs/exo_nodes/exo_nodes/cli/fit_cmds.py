@@ -92,12 +92,11 @@ def truth_path(bag: Path) -> Path:
 
 def joint_rmse(human: HumanModel, fit: OfflineFit, truth: Path, recording: MarkerRecording) -> dict[str, float]:
     """RMS error (deg) per joint against the truth file (time, joint_names, q), matched to the
-    fitted frames by time (truth `time` in s after the first marker stamp, or in ns)."""
+    fitted frames by time. The lab's truth is sampled at the marker acquisition instants, in s
+    after the trial start: its first sample is the recording's first marker frame."""
     data = np.load(truth, allow_pickle=False)
     t_truth = np.asarray(data["time"], dtype=float)
-    t_fit = fit.stamps_ns.astype(float)
-    if t_truth.max() < 1e12:  # seconds: relative to the recording's first marker stamp
-        t_fit = (fit.stamps_ns - recording.frames[0][0]) / NS_PER_S
+    t_fit = (fit.stamps_ns - recording.frames[0][0]) / NS_PER_S + t_truth[0]
     names = [str(n) for n in data["joint_names"]]
     q_truth = np.asarray(data["q"], dtype=float)
     nearest = np.clip(np.searchsorted(t_truth, t_fit), 1, len(t_truth) - 1)

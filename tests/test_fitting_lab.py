@@ -1,0 +1,89 @@
+"""Fitting on the simulated lab (exo_core.lab via `exo simulate`): 1 mm noise, soft-tissue
+artefact on thigh and shank, occlusions, random cluster shapes; the truth file beside the bag."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from exo_msgs_py import convert, topics
+from exo_msgs_py.mcap_io import BagReader
+from exo_nodes.cli.fit_cmds import fit_recording
+
+EXO = str(Path(sys.executable).with_name("exo"))
+
+
+@pytest.fixture(scope="module")
+def lab_bag(tmp_path_factory) -> Path:
+    bag = tmp_path_factory.mktemp("lab") / "comfort.mcap"
+    run = subprocess.run([EXO, "simulate", "chairless_chair", "--condition", "comfort", "--out", str(bag),
+                          "--duration", "9"], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    return bag
+
+
+def test_joint_rmse_within_one_degree_on_the_lab_recording(lab_bag):
+    run = subprocess.run([EXO, "fit-report", str(lab_bag), "--json"], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    report = json.loads(run.stdout)
+    rmse = report["joint_rmse_deg"]
+    assert len(rmse) == 19
+    assert max(rmse.values()) <= 1.0, rmse
+    assert len(report["clusters"]) == 14  # every cluster calibrated, rarely seen markers too
+    assert all(row["position_cm"] < 1.0 for row in report["clusters"])
+
+
+def test_seat_pad_poses_from_the_plate_markers(lab_bag):
+    _human, recording, fit = fit_recording(lab_bag)
+    truth = np.load(lab_bag.with_name(lab_bag.stem + ".truth.npz"))
+    t0 = recording.frames[0][0]
+    errors_mm, errors_deg = [], []
+    times = truth["time"]  # s after the trial start; markers are stamped at these instants
+    start_ns = recording.frames[0][0] - int(round(times[0] * 1e9))
+    for stamp, plates in zip(fit.stamps_ns, fit.plates):
+        if plates is None or "exo_r_seat" not in plates.poses:
+            continue
+        k = int(np.argmin(np.abs(times - (stamp - start_ns) / 1e9)))
+        pose = plates.poses["exo_r_seat"]
+        errors_mm.append(1000 * np.linalg.norm(pose[:3, 3] - truth["pad_origin_right"][k]))
+        errors_deg.append(np.degrees(np.linalg.norm(pin.log3(truth["pad_rotation_right"][k].T @ pose[:3, :3]))))
+    assert len(errors_mm) > 0.8 * len(fit.plates)
+    assert np.median(errors_mm) < 3.0 and np.median(errors_deg) < 2.0, (np.median(errors_mm), np.median(errors_deg))
+
+
+@pytest.mark.ros
+def test_node_on_the_lab_recording(lab_bag, tmp_path):
+    """The live node (causal, unfiltered positions) on the lab bag: one output per frame with
+    its stamp; seated-phase RMSE within 1.5 deg (the offline report's bar is 1 deg)."""
+    from exo_nodes.graph import allocate_domain_id, isolated_env
+    from exo_nodes.launcher import Launcher, NodeSpec, wire
+
+    out = tmp_path / "fit.mcap"
+    played = [topics.INFO, topics.MARKERS]  # the fitter's inputs only: plates and mats would just slow the test
+    specs = wire([
+        NodeSpec("exo_nodes.player", "player", {"bag": str(lab_bag), "fast": True, "topics": played},
+                 publishes=tuple(played)),
+        NodeSpec("exo_nodes.kinematic_fitter", "kinematic_fitter", subscribes=(topics.MARKERS,),
+                 publishes=(topics.HUMAN_JOINTS,)),
+        NodeSpec("exo_nodes.recorder", "recorder", {"out": str(out), "topics": [topics.HUMAN_JOINTS]},
+                 subscribes=(topics.HUMAN_JOINTS,)),
+    ])
+    result = Launcher(specs, out, env=isolated_env(allocate_domain_id()), timeout_s=180).run(in_process=True)
+    assert result.ok, result.exit_codes
+    inputs = [m.log_time_ns for m in BagReader(lab_bag).messages(topics=[topics.MARKERS])]
+    states = [convert.joint_state_from_msg(m.decode()) for m in BagReader(out, require_info=False).messages()]
+    assert [s.stamp_ns for s in states] == inputs
+    truth = np.load(lab_bag.with_name(lab_bag.stem + ".truth.npz"))
+    names = [str(n) for n in truth["joint_names"]]
+    q = np.array([[dict(zip(s.names, s.position))[n] for n in names] for s in states])
+    seated = truth["time"] > 6.0  # after the refinements
+    rmse = np.degrees(np.sqrt(((q[seated] - truth["q"][seated]) ** 2).mean(axis=0)))
+    assert rmse.max() <= 1.5, dict(zip(names, rmse.round(2)))
+    notes = result.summary()["notes"]["kinematic_fitter"]
+    assert notes["fitted"] == str(len(inputs)) and notes["refined"] == "True"
