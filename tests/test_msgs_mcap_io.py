@@ -241,14 +241,15 @@ def test_a_failed_background_flush_is_raised_on_the_next_write(tmp_path):
     assert [m.log_time_ns for m in BagReader(tmp_path / "full_disk.mcap", require_info=False).messages()] == [1]
 
 
-def _plain_mcap(path: Path, profile="ros2", schema_encoding="ros2msg", message_encoding="cdr", info=INFO_YAML):
+def _plain_mcap(path: Path, profile="ros2", schema_encoding="ros2msg", message_encoding="cdr", info=INFO_YAML,
+                info_cdr: bytes | None = None):
     """A one-channel MCAP written with plain mcap, to break one rule at a time."""
     writer = Writer(str(path))
     writer.start(profile=profile)
     schema = writer.register_schema("std_msgs/msg/String", schema_encoding, b"string data\n")
     channel = writer.register_channel(topics.INFO, message_encoding, schema)
     if info is not None:
-        writer.add_message(channel, 1, serialize(convert.string_to_msg(info)), 1)
+        writer.add_message(channel, 1, info_cdr or serialize(convert.string_to_msg(info)), 1)
     writer.finish()
 
 
@@ -259,6 +260,7 @@ def _plain_mcap(path: Path, profile="ros2", schema_encoding="ros2msg", message_e
     (lambda p: _plain_mcap(p, message_encoding="json"), "message encoding 'json'"),
     (lambda p: _plain_mcap(p, info=None), "no /recording/info"),
     (lambda p: _plain_mcap(p, info="format: exo-recording/9"), "unknown recording format 'exo-recording/9'"),
+    (lambda p: _plain_mcap(p, info_cdr=b"\x00\x01\x00\x00\xff\xff\xff\x7f"), "not a CDR std_msgs/String"),
 ])
 def test_invalid_recordings_get_one_clear_line(tmp_path, make, problem):
     path = tmp_path / "bad.mcap"

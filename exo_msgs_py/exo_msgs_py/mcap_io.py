@@ -391,7 +391,11 @@ class BagReader:
 
     def _parse_info(self, message: BagMessage) -> dict:
         try:
-            info = yaml.safe_load(message.decode().data)
+            text = message.decode().data
+        except RuntimeError as err:  # rclpy's RMWError: the bytes are not a CDR std_msgs/String
+            raise self._invalid(f"{topics.INFO} is not a CDR std_msgs/String") from err
+        try:
+            info = yaml.safe_load(text)
         except (yaml.YAMLError, AttributeError, TypeError) as err:
             raise self._invalid(f"{topics.INFO} is not YAML ({err.__class__.__name__})") from err
         if not isinstance(info, dict) or "format" not in info:
