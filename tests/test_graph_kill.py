@@ -1,8 +1,10 @@
-"""SIGKILL the recorder mid-run: `exo bag repair` recovers every message older than 1 s
-before the kill (BagWriter closes a chunk at least every 0.5 s)."""
+"""Stopping the graph mid-run. SIGTERM: the recorder drains, closes a complete bag and writes
+its summary. SIGKILL: `exo bag repair` recovers every message older than 1 s before the kill
+(BagWriter closes a chunk at least every 0.5 s)."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -24,16 +26,18 @@ NS = 1_000_000_000
 KILL_AFTER_S = 2.5  # sim seconds into a 5 s recording, replayed in real time
 
 
-def test_repair_recovers_everything_older_than_one_second_before_a_sigkill(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    env = use_graph_env(monkeypatch)
-    recording = tmp_path / "five_seconds.mcap"
-    write_recording(recording, duration_s=5.0)
-    first_ns = next(BagReader(recording).messages()).log_time_ns
-    out = tmp_path / "out.mcap"
-    launcher = Launcher(default_graph(recording, out, rate=1.0), out, env=env)
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("rec") / "five_seconds.mcap"
+    write_recording(path, duration_s=5.0)
+    return path
 
-    # The sim time at the kill, as the graph's own /clock says it (heard in this process).
+
+def _signal_recorder_mid_run(recording: Path, out: Path, env: dict[str, str], signum: int) -> int:
+    """Replay in real time, send `signum` to the recorder KILL_AFTER_S sim seconds in, stop
+    the rest; returns the sim time at the signal, as the graph's own /clock said it."""
+    first_ns = next(BagReader(recording).messages()).log_time_ns
+    launcher = Launcher(default_graph(recording, out, rate=1.0), out, env=env)
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("kill_watch", context=context)
@@ -41,20 +45,44 @@ def test_repair_recovers_everything_older_than_one_second_before_a_sigkill(
     node.create_subscription(Clock, topics.CLOCK, lambda m: clock_ns.__setitem__(0, convert.stamp_to_ns(m.clock)), 10)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
+    recorder = None
     try:
         launcher.start()
         launcher.wait_ready()
+        recorder = launcher.processes["recorder"]
         while clock_ns[0] < first_ns + KILL_AFTER_S * NS:
-            assert launcher.processes["recorder"].poll() is None
+            assert recorder.poll() is None
             executor.spin_once(timeout_sec=0.05)
-        os.kill(launcher.processes["recorder"].pid, signal.SIGKILL)
-        killed_at_ns = clock_ns[0]
+        os.kill(recorder.pid, signum)
+        signalled_at_ns = clock_ns[0]
+        recorder.wait(timeout=30)
     finally:
         launcher.stop()
         executor.shutdown()
         node.destroy_node()
         context.try_shutdown()
-    assert launcher.processes["recorder"].returncode == -signal.SIGKILL
+    assert recorder.returncode in (-signum, 128 + signum)
+    return signalled_at_ns
+
+
+def test_sigterm_makes_the_recorder_close_a_complete_bag_and_its_summary(
+        recording: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    out = tmp_path / "out.mcap"
+    _signal_recorder_mid_run(recording, out, use_graph_env(monkeypatch), signal.SIGTERM)
+    reader = BagReader(out)
+    assert not reader.truncated
+    written = sum(1 for _ in reader.messages())
+    summary = json.loads(out.with_name("out.summary.json").read_text())
+    assert summary["interrupted"] is True
+    assert 0 < summary["messages_out"] == written < sum(1 for _ in BagReader(recording).messages())
+
+
+def test_repair_recovers_everything_older_than_one_second_before_a_sigkill(
+        recording: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    env = use_graph_env(monkeypatch)
+    out = tmp_path / "out.mcap"
+    killed_at_ns = _signal_recorder_mid_run(recording, out, env, signal.SIGKILL)
+    assert not out.with_name("out.summary.json").exists()
 
     repaired = tmp_path / "repaired.mcap"
     done = subprocess.run([EXO, "bag", "repair", str(out), str(repaired)], env=env,

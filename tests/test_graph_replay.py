@@ -13,11 +13,13 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import Image
 
 from exo_msgs_py import convert, topics
 from exo_msgs_py.mcap_io import BagReader
 from exo_nodes.bench_io import write_recording
+from exo_nodes.flow import drop_key
 from exo_nodes.launcher import Launcher, default_graph
 from test_graph_helpers import EXO, assert_same_stream, graph_env, use_graph_env
 
@@ -59,10 +61,12 @@ def test_in_process_graph_keeps_every_message_and_stamp(recording: Path, tmp_pat
     assert result.summary()["lost"] == 0
 
 
-def test_a_plain_rclpy_subscriber_hears_the_graph_live(recording: Path, tmp_path: Path,
-                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_plain_rclpy_node_hears_the_graph_live_and_its_drops_reach_the_summary(
+        recording: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Not part of the suite, no flow control: it subscribes /pressure_mat/right while
-    `exo run` replays in real time, and gets the recording's frames, in order."""
+    `exo run` replays in real time, and gets the recording's frames, in order. It also
+    publishes drop counters on /diagnostics, as the compute nodes do: the recorder merges
+    them into the run summary."""
     env = use_graph_env(monkeypatch)
     expected = [m.log_time_ns for m in BagReader(recording).messages([topics.MAT_RIGHT])]
     context = rclpy.Context()
@@ -72,6 +76,10 @@ def test_a_plain_rclpy_subscriber_hears_the_graph_live(recording: Path, tmp_path
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     node.create_subscription(Image, topics.MAT_RIGHT,
                              lambda msg: heard.append(convert.stamp_to_ns(msg.header.stamp)), qos)
+    diagnostics = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.qos_for(topics.DIAGNOSTICS))
+    report = convert.diagnostics_to_msg(
+        [convert.node_status("outsider", {drop_key(topics.MAT_RIGHT, "unpaired"): 3})], 0)
+    node.create_timer(0.05, lambda: diagnostics.publish(report))
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     out = tmp_path / "out.mcap"
@@ -88,3 +96,4 @@ def test_a_plain_rclpy_subscriber_hears_the_graph_live(recording: Path, tmp_path
     # It may join a little after the first frames (it is not waited for), never miss later ones.
     assert len(heard) >= len(expected) // 2
     assert heard == expected[len(expected) - len(heard):]
+    assert _summary(out)["dropped"]["outsider"] == {topics.MAT_RIGHT: {"unpaired": 3}}

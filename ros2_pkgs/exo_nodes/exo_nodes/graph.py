@@ -6,6 +6,10 @@ subscription callback that goes on taking what is already queued (`drain_subscri
 reached ~33,000 msgs/s. So every high-rate subscription of the suite drains its queue in
 batches; the executor stays single-threaded and fair because a batch is bounded.
 
+Time: the player publishes /clock from the recording's stamps and the launcher gives every
+other node `use_sim_time: true` (rclpy's own parameter), so `node.get_clock()` is recording
+time; output stamps are still copied from the input frames (CONTRACT.md).
+
 Raw messages stay raw: `StampReader` reads a message's header stamp from its CDR bytes, so the
 player and the recorder order and time-stamp messages without decoding them.
 
@@ -25,6 +29,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -179,6 +184,13 @@ class SuiteNode(Node):
         super().__init__(name, context=context, parameter_overrides=list(parameter_overrides or []))
         self._finished = False
         self.exit_code = 0
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+    def create_timer(self, timer_period_sec, callback, callback_group=None, clock=None, **kwargs):
+        """Timers run on the steady clock unless told otherwise: with use_sim_time, sim time
+        stops when the stream ends, and a node must still drain, report and finish."""
+        return super().create_timer(timer_period_sec, callback, callback_group,
+                                    clock if clock is not None else self._steady, **kwargs)
 
     @property
     def finished(self) -> bool:

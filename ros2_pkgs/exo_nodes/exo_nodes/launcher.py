@@ -96,14 +96,18 @@ def default_graph(
     recorder = NodeSpec("exo_nodes.recorder", "recorder",
                         {"out": str(out), "topics": list(topics), **(recorder_parameters or {})},
                         subscribes=tuple(t for t in topics if t not in (contract.DIAGNOSTICS, contract.CLOCK)))
-    return wire([player, *processing, recorder])
+    return wire([player, *processing, recorder], clock_source=player.name)
 
 
-def wire(specs: Sequence[NodeSpec]) -> list[NodeSpec]:
-    """Set `consumers` on every producer and `producers` on every consumer."""
+def wire(specs: Sequence[NodeSpec], clock_source: str | None = None) -> list[NodeSpec]:
+    """Set `consumers` on every producer and `producers` on every consumer; with a
+    `clock_source` (the player, which publishes /clock from the recording's stamps), every
+    other node gets `use_sim_time: true`."""
     wired = []
     for spec in specs:
         params = dict(spec.parameters)
+        if clock_source is not None and spec.name != clock_source:
+            params.setdefault("use_sim_time", True)
         consumers = [o.name for o in specs if o is not spec and set(o.subscribes) & set(spec.publishes)]
         producers = [o.name for o in specs if o is not spec and set(o.publishes) & set(spec.subscribes)]
         if spec.publishes:
