@@ -9,7 +9,7 @@ from exo_core.contact import (
     resultant_wrench, rigid_contact_block, seat_contacts, seat_pressure_image, seat_strength,
     sole_contacts, sole_nodes,
 )
-from exo_core.devices.seat_pad import CELL_AREA_M2
+from exo_core.devices.seat_pad import CELL_AREA_M2, pad_grid
 from exo_core.qp.synthetic_chair import build_body, chair_frame, seat_pressure, seated_configuration
 from exo_core.recruitment import solve
 
@@ -40,6 +40,34 @@ def test_bad_pressure_is_rejected():
         seat_strength(np.full((40, 20), -1.0), CONFIG.seat)
     with pytest.raises(ContactInputError):
         seat_strength(np.zeros((20, 40)), CONFIG.seat)
+
+
+def test_seat_contacts_are_posed_by_the_pad_frame():
+    # Pad frame turned 90 deg about world z (pad x -> world y, pad y -> world -x), origin o:
+    # a pad point (a, b, c) sits at o + (-b, a, c) and its normal turns the same way.
+    pressure = np.zeros((40, 20))
+    pressure[[2, 30], [1, 17]] = 1e4
+    R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    origin = np.array([0.3, -0.1, 0.5])
+    contacts = seat_contacts("right", pressure, R, origin, CONFIG)
+    grid = pad_grid("right")
+    for k, cell in enumerate(contacts.index):
+        a, b, c = grid.centres.reshape(-1, 3)[cell]
+        np.testing.assert_allclose(contacts.points[k], origin + [-b, a, c], atol=1e-15)
+        na, nb, nc = grid.normals.reshape(-1, 3)[cell]
+        np.testing.assert_allclose(contacts.directions[k, 0], [-nb, na, nc], atol=1e-15)
+
+
+def test_resultant_moment_is_r_cross_f():
+    # One active cell pushing along its normal with 10 N: the moment about a point A is
+    # (p - A) x F, written out by components.
+    pressure = np.zeros((40, 20))
+    pressure[12, 4] = 1e4
+    contacts = seat_contacts("left", pressure, np.eye(3), np.zeros(3), CONFIG)
+    force, moment = resultant_wrench(contacts, np.array([10.0, 0.0, 0.0, 0.0, 0.0]), np.array([0.05, 0.0, 0.0]))
+    (px, py, pz), (fx, fy, fz) = contacts.points[0] - [0.05, 0.0, 0.0], force
+    np.testing.assert_allclose(force, 10.0 * contacts.directions[0, 0])
+    np.testing.assert_allclose(moment, [py * fz - pz * fy, pz * fx - px * fz, px * fy - py * fx], atol=1e-15)
 
 
 def test_pyramid_edges_have_unit_normal_part_and_mu_shear():
