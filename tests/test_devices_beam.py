@@ -54,6 +54,8 @@ def test_polynomial_of_order_eight_matches_the_elastica_at_a_general_angle(param
     assert approx.force == pytest.approx(exact.force, rel=1e-3)
     assert approx.length == pytest.approx(exact.length, rel=1e-5)
     assert approx.base_torque == pytest.approx(exact.base_torque, rel=1e-3)
+    # The end tangent sets the direction of the connector's load in the lift (lift_exo.py).
+    assert approx.tip_angle == pytest.approx(exact.tip_angle, rel=1e-3)
 
 
 def test_base_torque_is_the_moment_of_eq9_at_the_clamp(params):
