@@ -35,12 +35,12 @@ def test_out_of_reach_is_reported_not_raised(backend, criterion):
 def test_residuals_keep_the_pelvis_rows_feasible():
     # A free-floating body pushed by a muscle-free load: only the pelvis residuals can balance it.
     J = np.eye(6)
-    d = np.array([3.0, 0.0, -2.0, 0.0, 0.5, 0.0])
+    d = np.array([-3.0, 0.0, 2.0, 0.0, 0.5, 0.0])  # the most used residual pushes negatively
     problem = build_problem(d, [residual_block(J)])
     result = solve(problem)
     assert result.status == "optimal"
     np.testing.assert_allclose(result.forces, d, atol=1e-9)  # the only way to balance d
-    assert result.residual_use == pytest.approx(max(3.0 / 5.0, 2.0 / 5.0, 0.5 / 2.0))
+    assert result.residual_use == pytest.approx(max(3.0 / 5.0, 2.0 / 5.0, 0.5 / 2.0))  # |activation|
 
 
 def test_chair_uses_little_residual():
