@@ -36,6 +36,15 @@ def test_image_layout_is_the_contracts():
     assert back.dtype == np.float32 and np.array_equal(back, pressure)
 
 
+def test_big_endian_image_is_read_in_its_byte_order():
+    pressure = RNG.uniform(0, 2e4, (40, 20)).astype(np.float32)
+    msg = convert.image_to_msg(np.zeros((40, 20)), 5, "pressure_mat_right")
+    msg.is_bigendian = 1
+    msg.data = array.array("B", pressure.astype(">f4").tobytes())
+    back = convert.image_from_msg(msg)
+    assert back.dtype == np.float32 and np.array_equal(back, pressure)
+
+
 def test_image_rejects_wrong_shape_and_encoding():
     with pytest.raises(convert.ConversionError, match="shape"):
         convert.image_to_msg(np.zeros((20, 40)), 0, "pressure_mat_right")
