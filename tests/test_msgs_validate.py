@@ -131,5 +131,6 @@ def test_stamp_guard_drops_backwards_and_repeats_per_topic():
     assert [c.accepted for c in verdicts] == [True, True, False, False, True]
     assert verdicts[2].reason == v.STAMP_REPEATED and verdicts[3].reason == v.STAMP_BACKWARDS
     assert guard.check("/b", 15).accepted  # topics are independent
+    assert guard.check("/a", 30 + 3600 * 10**9).accepted  # a forward jump (acquisition paused) is kept
     assert guard.dropped_count("/a") == 2 and guard.dropped_count("/b") == 0
     assert guard.summary() == {"/a: stamp repeated": 1, "/a: stamp went backwards": 1}
