@@ -171,6 +171,26 @@ def test_truncated_file_reads_to_last_complete_chunk_and_repairs(tmp_path, where
         assert sum(1 for _ in rosbags_reader.messages()) == expected
 
 
+def test_repair_keeps_each_channels_schema_text_and_metadata(tmp_path):
+    # A source written by another tool, with its own schema text and QoS metadata.
+    src, dst = tmp_path / "other.mcap", tmp_path / "fixed.mcap"
+    schema_text = b"# written elsewhere\nstring data\n"
+    metadata = {"offered_qos_profiles": "- history: keep_last\n  depth: 7\n", "recorder": "other"}
+    writer = Writer(str(src))
+    writer.start(profile="ros2")
+    channel = writer.register_channel(
+        topics.INFO, "cdr", writer.register_schema("std_msgs/msg/String", "ros2msg", schema_text), metadata)
+    writer.add_message(channel, 1, serialize(convert.string_to_msg(INFO_YAML)), 1)
+    writer.finish()
+    report = repair(src, dst)
+    assert report.messages_recovered == 1 and not report.input_truncated
+    with open(dst, "rb") as f:
+        summary = make_reader(f).get_summary()
+    (channel_out,) = summary.channels.values()
+    assert dict(channel_out.metadata) == metadata
+    assert summary.schemas[channel_out.schema_id].data == schema_text
+
+
 def test_file_cut_before_its_first_chunk_has_no_info(tmp_path):
     full = tmp_path / "full.mcap"
     _many_chunks(full, n=50)
