@@ -113,6 +113,9 @@ def test_exo_supports_hip_and_back_within_table4_limits(worn):
     for name in ("pelvis", "torso", "r_thigh", "l_thigh"):
         assert float(a[f"contact_{name}_peak_normal"]) < float(a[f"contact_{name}_limit_normal"])
         assert float(a[f"contact_{name}_peak_shear"]) < float(a[f"contact_{name}_limit_shear"])
+    # The pelvis module (3.2 kg with the hip elements) hangs on the pelvis interface: shear along
+    # the segment (frame y) of at least its weight's order, so the peak is not of a zero column.
+    assert float(a["contact_pelvis_peak_shear"]) > 20.0
     # Seed 001 Table 5 column O: lumbar CLBL 4-13 %, hip 4-10 %, PLBL 4.5-12 %; same order here.
     assert 0.02 < float(a["reduction_lumbar_clbl"]) < 0.25
     assert 0.01 < float(a["reduction_hip"]) < 0.2
@@ -121,6 +124,17 @@ def test_exo_supports_hip_and_back_within_table4_limits(worn):
     lumbar = list(a["joint_names"]).index("lumbar_flexion")
     peak = np.argmax(np.abs(a["tau_without_exo"][:, lumbar]))
     assert abs(a["tau"][peak, lumbar]) < abs(a["tau_without_exo"][peak, lumbar])
+
+
+def test_interface_loads_in_their_own_frames_are_the_world_loads(worn):
+    """local = (R^T F, R^T M_o) with M_o the moment about the interface origin o: back to the
+    world, R f + nothing and R m + o x F about the world origin."""
+    frames = worn[1].evaluate(worn[0].truth.arrays["time"][::25])
+    for name, (f_local, m_local) in frames.exo_loads.local.items():
+        f_world, m_world = frames.exo_loads.on_human[name]
+        R, o = frames.exo_kin.interface_rotation[name], frames.exo_kin.interface_origin[name]
+        np.testing.assert_allclose(np.einsum("kij,kj->ki", R, f_local), f_world, atol=1e-9)
+        np.testing.assert_allclose(np.einsum("kij,kj->ki", R, m_local) + np.cross(o, f_world), m_world, atol=1e-9)
 
 
 def test_beam_load_is_consistent_with_its_clamp_torque(worn):
