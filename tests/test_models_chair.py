@@ -10,6 +10,7 @@ from exo_core.models.chair import (
     PREFIX,
     SIDES,
     ChairGeometryError,
+    body_inertias,
     LegLengths,
     apply,
     floor_point_for_mount,
@@ -129,6 +130,20 @@ def test_mass_and_com(seated):
     assert mass == pytest.approx(2.0)  # CONTRACT.md: 1.0 kg per leg
     assert abs(com[1]) < 1e-9  # symmetric posture
     assert 0.0 < com[2] < 0.45
+
+
+def test_leg_parts_have_the_stated_mass_com_and_inertia():
+    # devices.yaml: split 0.25 / 0.40 / 0.35 of 1.0 kg; halves thin rods (r = 15 mm) with the COM at
+    # mid-length along x; the pad a 0.205 x 0.11 x 0.03 m box with its COM at (0.1025, 0, -0.02).
+    parts = body_inertias(LENGTHS)
+    m, com, inertia = parts["upper"]
+    assert m == pytest.approx(0.40) and np.allclose(com, [0.21, 0.0, 0.0])
+    np.testing.assert_allclose(inertia, np.diag([0.5 * 0.40 * 0.015**2, 0.40 * 0.42**2 / 12, 0.40 * 0.42**2 / 12]))
+    m, com, inertia = parts["lower"]
+    assert m == pytest.approx(0.35) and np.allclose(com, [0.225, 0.0, 0.0])
+    m, com, inertia = parts["seat"]
+    assert m == pytest.approx(0.25) and np.allclose(com, [0.1025, 0.0, -0.02])
+    np.testing.assert_allclose(inertia, 0.25 / 12 * np.diag([0.11**2 + 0.03**2, 0.205**2 + 0.03**2, 0.205**2 + 0.11**2]))
 
 
 def test_unreachable_floor_point_is_a_typed_error(seated):
