@@ -84,6 +84,11 @@ def test_lumped_forearm_matches_parallel_axis_by_hand():
     assert -fa.com[2] == pytest.approx(zc, rel=1e-3)
     ixx = m1 * (0.276 * 0.2689) ** 2 + m2 * (0.628 * 0.0862) ** 2 + m1 * (z1 - zc) ** 2 + m2 * (z2 - zc) ** 2
     assert fa.inertia[0, 0] == pytest.approx(ixx, rel=2e-3)
+    # About the long axis both COMs lie on it: no parallel-axis term (de Leva r_long 12.1 %, 40.1 %).
+    izz = m1 * (0.121 * 0.2689) ** 2 + m2 * (0.401 * 0.0862) ** 2
+    assert fa.inertia[2, 2] == pytest.approx(izz, rel=2e-3)
+    iyy = m1 * (0.265 * 0.2689) ** 2 + m2 * (0.513 * 0.0862) ** 2 + m1 * (z1 - zc) ** 2 + m2 * (z2 - zc) ** 2
+    assert fa.inertia[1, 1] == pytest.approx(iyy, rel=2e-3)
 
 
 def test_parameters_are_read_only():
