@@ -56,6 +56,12 @@ def test_neutral_posture_stands_on_the_floor(c1):
     # soles of the right foot at -y, left at +y; toes ahead of the heels
     r_heel, r_toe, l_heel = c1.frame_positions(q, ["r_sole_1_lat", "r_sole_5_lat", "l_sole_1_lat"])
     assert r_heel[1] < 0 < l_heel[1] and r_toe[0] > r_heel[0]
+    # `lat` points are outward of the `med` ones on each foot (-y on the right, +y on the left).
+    r_med, l_med = c1.frame_positions(q, ["r_sole_1_med", "l_sole_1_med"])
+    assert r_heel[1] < r_med[1] and l_heel[1] > l_med[1]
+    # The posterior thigh line (seat contact) lies behind the femur axis, below the hip.
+    hip, post = c1.frame_positions(q, ["r_thigh", "r_thigh_post_5"])
+    assert post[0] == pytest.approx(hip[0] - c1.geometry.thigh_posterior_depth, abs=1e-12) and post[2] < hip[2]
 
 
 def test_total_mass_and_com_against_de_leva(c1):
