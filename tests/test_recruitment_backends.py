@@ -39,6 +39,14 @@ def test_backends_agree_with_clarabel(small_frame, clarabel_small, backend):
     assert np.max(np.abs(result.forces - clarabel_small.forces) / small_frame.strength) <= 1e-4
 
 
+@pytest.mark.parametrize("backend", ("clarabel", "osqp", "proxsuite"))
+def test_reference_multipliers_are_in_the_fast_paths_sign(small_frame, backend):
+    # They warm-start the next frame, so with the wrong sign C^T lam would point away from the optimum.
+    result = solve(small_frame, "quadratic", backend)
+    kkt = kkt_residuals(quadratic_qp(small_frame), result.forces, result.multipliers, inside_tol=1e-6)
+    assert kkt.stationarity <= 1e-6 and kkt.complementarity <= 1e-6
+
+
 def test_fast_kkt_on_the_chair(small_frame):
     result = solve(small_frame, "quadratic", "fast")
     qp = quadratic_qp(small_frame)
