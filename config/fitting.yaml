@@ -14,8 +14,10 @@ fitting:
     # 0.82 at 0.001, 1.06 at 0.003, 2.46 at 0.01. Larger b pays off for large rigid braces.
     orientation: {default: 0.001}
   solver:
-    max_iterations: 2          # per frame, warm-started (constant-velocity prediction): the
-                               # second step is already ~1e-5 rad (quadratic convergence)
+    max_iterations: 3          # trials per warm-started frame, rejected LM steps included
+    accepted_steps: 1          # ... which stops after one accepted Gauss-Newton step from the
+                               # constant-velocity prediction: the next step is ~3 % of it
+                               # (measured); on the lab, joint RMSE 0.770 deg vs 0.771 with 2
     cold_max_iterations: 60    # first frame after calibration
     lambda_initial: 1.0e-4     # LM damping relative to diag(J^T J)
     lambda_up: 10.0

@@ -9,11 +9,14 @@ import pytest
 from exo_core.calibration import MarkerLayout, calibrate_static, cluster_frames, skew_batch
 from exo_core.filters import FilterSettings, LiveDerivatives, offline_derivatives, zero_lag_lowpass
 from exo_core.fit_session import FitSession, SessionSettings, fit_offline
-from exo_core.fitting import FitSettings, KinematicFitter, Weights, log3_batch, refine_common_offset
+from exo_core.fitting import FitSettings, KinematicFitter, SolverSettings, Weights, log3_batch, refine_common_offset
 from exo_core.rigid_fit import PlateFitter, rigid_transform
 from test_fitting_synth import brace_markers, joint_errors_deg, make_trial
 
 NS = 1_000_000_000
+# Converge every frame (the warm-start default stops after one accepted step): for the tests
+# that expect an exact fit of clean data.
+CONVERGED = FitSettings(solver=SolverSettings(max_iterations=20, accepted_steps=20))
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +94,7 @@ def test_refinement_finds_the_offset_and_the_fit_is_exact_on_clean_data(clean):
     h = clean.human
     cal = calibrate_static(h.model, h.q_neutral(), list(clean.labels), clean.markers[clean.time < clean.calibration_end])
     true_offset = (cal.base_pose[:3, 3] - clean.q[0, :3])
-    fitter = KinematicFitter(h.model, cal.layout, cal.q_static)
+    fitter = KinematicFitter(h.model, cal.layout, cal.q_static, CONVERGED)
     qs = [fitter.fit(clean.labels, m, cold_start=cal.q_static if k == 0 else None).q for k, m in enumerate(clean.markers)]
     pick = np.linspace(110, len(qs) - 1, 20).astype(int)
     ref = refine_common_offset(fitter, cal.q_static, [(clean.labels, clean.markers[k]) for k in pick], [qs[k] for k in pick])
@@ -99,10 +102,15 @@ def test_refinement_finds_the_offset_and_the_fit_is_exact_on_clean_data(clean):
     assert np.allclose(ref.offset_m, true_offset, atol=5e-4)
     assert abs(ref.offset_m[0] - true_offset[0]) < 1e-5
     assert ref.cost_after < 1e-6 * ref.cost_before
-    refit = KinematicFitter(h.model, ref.layout, cal.q_static)
+    refit = KinematicFitter(h.model, ref.layout, cal.q_static, CONVERGED)
     q = np.array([refit.fit(clean.labels, m, cold_start=cal.q_static if k == 0 else None).q
                   for k, m in enumerate(clean.markers)])
     assert max(joint_errors_deg(h, q, clean.q).values()) < 0.01
+    # One accepted step per frame (the live default) tracks the same clean motion within 0.1 deg.
+    live = KinematicFitter(h.model, ref.layout, cal.q_static)
+    q1 = np.array([live.fit(clean.labels, m, cold_start=cal.q_static if k == 0 else None).q
+                   for k, m in enumerate(clean.markers)])
+    assert 0.01 < max(joint_errors_deg(h, q1, clean.q).values()) < 0.1
 
 
 def _with_weights(settings: SessionSettings, weights: Weights) -> SessionSettings:

@@ -7,6 +7,8 @@ Pinocchio-derived body (exo_core.opensim_peer)."""
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,8 @@ from exo_core.fit_session import SessionSettings, fit_offline
 from exo_core.fitting import FitSettings, KinematicFitter
 from test_fitting_synth import make_trial
 
-opensim = pytest.importorskip("opensim")
+if importlib.util.find_spec("opensim") is None:  # not importorskip: opensim must come in via
+    pytest.skip("opensim is not installed", allow_module_level=True)  # opensim_peer (env fix)
 from exo_core.opensim_peer import OpenSimPeer  # noqa: E402
 
 

@@ -49,7 +49,8 @@ class FittingError(ValueError):
 
 @dataclass(frozen=True)
 class SolverSettings:
-    max_iterations: int = 2  # per frame with a warm start
+    max_iterations: int = 3  # trials per frame with a warm start (rejected ones included)
+    accepted_steps: int = 1  # a warm-started frame stops after this many accepted steps
     cold_max_iterations: int = 60  # from neutral, or after tracking was lost
     lambda_initial: float = 1e-4  # LM damping, relative to diag(J^T J)
     lambda_up: float = 10.0
@@ -249,8 +250,11 @@ class KinematicFitter:
         frame, unknown = self._frame(labels, positions)
         swapped = self._repair_swaps(frame)
         solver = self.settings.solver
-        iterations = solver.max_iterations if cold_start is None else solver.cold_max_iterations
-        q, evaluation, n_iter, converged = self._solve(self._prediction(), frame, iterations)
+        if cold_start is None:
+            q, evaluation, n_iter, converged = self._solve(self._prediction(), frame, solver.max_iterations,
+                                                           solver.accepted_steps)
+        else:
+            q, evaluation, n_iter, converged = self._solve(self.q, frame, solver.cold_max_iterations, None)
         self._previous, self.q = self.q, q
         self._virtual_last = evaluation.virtual
         return self._result(q, evaluation, frame, n_iter, converged, unknown, swapped)
@@ -437,18 +441,21 @@ class KinematicFitter:
             q[self._limit_idx] = np.clip(q[self._limit_idx], self._lower, self._upper)
         return q
 
-    def _solve(self, q: np.ndarray, frame: _Frame, max_iterations: int) -> tuple[np.ndarray, _Evaluation, int, bool]:
+    def _solve(
+        self, q: np.ndarray, frame: _Frame, max_iterations: int, accepted_steps: int | None
+    ) -> tuple[np.ndarray, _Evaluation, int, bool]:
         """Levenberg-Marquardt, each step projected onto the joint limits.
 
         A trial point costs one residual evaluation; the Jacobian is reduced only at accepted
         points from which another step is taken. Converged when a step is below
-        `step_tolerance` in every coordinate: Gauss-Newton from a warm start then leaves an
-        error far below that step."""
+        `step_tolerance` in every coordinate or the cost stops falling; with a warm start the
+        solver also stops after `accepted_steps` accepted steps (rejected trials, up to
+        `max_iterations`, do not count)."""
         s = self.settings.solver
         current = self._evaluate(self._project(q.copy()), frame)
         jtj, grad = self._linearise(current, frame)
         lam = s.lambda_initial
-        iterations = 0
+        iterations = accepted = 0
         converged = False
         while iterations < max_iterations:
             iterations += 1
@@ -461,12 +468,13 @@ class KinematicFitter:
             if trial.cost < current.cost:
                 gain = current.cost - trial.cost
                 current = trial
+                accepted += 1
                 lam = max(lam * s.lambda_down, 1e-12)
                 converged = small_step or gain <= s.cost_tolerance * current.cost
             else:
                 lam *= s.lambda_up
                 converged = small_step
-            if converged or iterations == max_iterations:
+            if converged or iterations == max_iterations or accepted == accepted_steps:
                 break
             if current is trial:
                 jtj, grad = self._linearise(current, frame)

@@ -16,6 +16,7 @@ Inertia does not enter IK; every body gets a small nominal mass so OpenSim accep
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,9 +38,24 @@ class PeerError(RuntimeError):
         self.problem = problem
 
 
-def _osim():
-    import opensim  # imported here: only the peer needs it
+_ENV_KEYS = ("LD_LIBRARY_PATH", "PATH", "SIMBODY_HOME")
 
+
+def _osim():
+    """The opensim module, imported on first use (only the peer needs it).
+
+    Importing opensim 4.6 rewrites this process's LD_LIBRARY_PATH (dropping the ROS library
+    folders), PATH and SIMBODY_HOME; child processes started afterwards (an `exo` command, a
+    node) then cannot load rclpy. The loader read LD_LIBRARY_PATH at start-up, so putting the
+    variables back changes nothing for this process and keeps its children working."""
+    saved = {key: os.environ.get(key) for key in _ENV_KEYS}
+    import opensim
+
+    for key, value in saved.items():
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value
     return opensim
 
 
