@@ -152,3 +152,11 @@ def test_a_wrong_image_is_a_typed_error(human):
     bad = dataclasses.replace(frame, pressure={"right": np.ones((20, 40)), "left": np.ones((40, 20))})
     with pytest.raises(EstimationError, match="right pressure image"):
         InterfaceEstimator(human, EstimatorSettings.from_config()).estimate(bad)
+
+
+def test_a_pad_away_from_its_thigh_is_a_typed_error(human, pressure):
+    frame = _seated_frame(human, pressure)
+    moved = {s: p.copy() for s, p in frame.pad_poses.items()}
+    moved["left"][:3, 3] += [0.0, 0.0, 0.5]
+    with pytest.raises(EstimationError, match="left pad is 0.[0-9]+ m from its thigh"):
+        InterfaceEstimator(human, EstimatorSettings.from_config()).estimate(dataclasses.replace(frame, pad_poses=moved))

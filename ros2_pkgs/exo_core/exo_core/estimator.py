@@ -61,6 +61,9 @@ from exo_core.recruitment import (
 Criterion = Literal["quadratic", "cubic"]
 SIDES: tuple[str, ...] = ("right", "left")
 GRAVITY = 9.81
+# A pad farther than this from its thigh's hip-knee segment cannot be under that thigh: the
+# kinematics or the pad pose are wrong, and the VFP forces would act on the thigh at a distance.
+PAD_THIGH_MAX_M = 0.15
 _FLAT_CELLS = cell_centres_mat().reshape(-1, 2)
 
 
@@ -130,7 +133,7 @@ class Wrench:
     def shifted(self, point: np.ndarray) -> "Wrench":
         """The same wrench about another point: M' = M + (about - point) x F."""
         point = np.asarray(point, float)
-        return Wrench(self.force, self.moment + np.cross(self.about - point, self.force), point)
+        return Wrench(self.force, self.moment + _cross3(self.about - point, self.force), point)
 
 
 @dataclass(frozen=True)
@@ -228,12 +231,27 @@ class InterfaceEstimator:
     def estimate(self, frame: FrameInput) -> FrameEstimate:
         self._check(frame)
         tau = inverse_dynamics(self.model, self.data, KinematicState(frame.q, frame.v, frame.a))
+        self._check_pads(frame)
         blocks = self._blocks(frame)
         problem = build_problem(tau, blocks.columns)
         result = solve(problem, self.settings.criterion, self.settings.backend, self._warm, self.solver)
         if result.status == "optimal":
             self._warm = result
         return self._outputs(frame, tau, problem, result, blocks)
+
+    def _check_pads(self, frame: FrameInput) -> None:
+        """Each pad must lie under its thigh (after inverse_dynamics placed the frames)."""
+        for side in SIDES:
+            hip = self.data.oMf[self._thigh[side]]
+            length = self.human.segments[f"{side[0]}_thigh"].length
+            knee = hip.act(np.array([0.0, 0.0, -length]))
+            origin = np.asarray(frame.pad_poses[side])[:3, 3]
+            axis = knee - hip.translation
+            t = np.clip((origin - hip.translation) @ axis / (axis @ axis), 0.0, 1.0)
+            distance = float(np.linalg.norm(origin - hip.translation - t * axis))
+            if distance > PAD_THIGH_MAX_M:
+                raise EstimationError(frame.stamp_ns, f"{side} pad is {distance:.2f} m from its thigh "
+                                                      f"(> {PAD_THIGH_MAX_M} m): kinematics or pad pose wrong")
 
     def _check(self, frame: FrameInput) -> None:
         for side in SIDES:
@@ -400,6 +418,11 @@ class InterfaceEstimator:
             force = support.force + np.array([0.0, 0.0, 2 * 1.0 * GRAVITY])
             predicted["/force_plate/exo"] = Wrench(force, np.full(3, np.nan), np.asarray(exo_origin, float))
         return predicted
+
+
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for two 3-vectors (np.cross costs ~20x more for one pair)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _wrench(contacts: ContactPoints, forces: np.ndarray, about: np.ndarray) -> Wrench:

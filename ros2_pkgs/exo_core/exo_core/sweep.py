@@ -141,8 +141,8 @@ def _mean_configuration(model, qs: np.ndarray) -> np.ndarray:
 def quiet_frame(streams: RecordingStreams, quiet_s: float = QUIET_WINDOW_S) -> QuietFrame:
     """Seed 000's static model of one trial: the averaged last `quiet_s` seconds of quiet sitting.
 
-    Kinematics: the fitter's offline pass (fit_session.fit_offline) over the calibration window
-    and the quiet window, joint angles and pad poses (rigid plate fits) averaged over the quiet
+    Kinematics: the fitter's offline pass (fit_session.fit_offline) over the whole trial (its
+    warm-started tracking must follow the sit-down to land on the seated posture), joint angles and pad poses (rigid plate fits) averaged over the quiet
     window, velocities and accelerations zero (a static posture, as seed 000 models it).
     Mats: time-mean image per side (a right-only recording mirrors it to the left). Measured
     support: weight minus the feet plate's mean vertical force, % of body weight.
@@ -155,14 +155,12 @@ def quiet_frame(streams: RecordingStreams, quiet_s: float = QUIET_WINDOW_S) -> Q
     frames = streams.marker_frames
     if not frames:
         raise SweepError(streams.condition, "recording has no markers")
-    t0, t_end = frames[0][0], frames[-1][0]
+    t_end = frames[-1][0]
     quiet_from = t_end - int(quiet_s * 1e9)
-    calib_end = t0 + int(streams.calibration_s[1] * 1e9)
-    used = [f for f in frames if f[0] <= calib_end or f[0] >= quiet_from]
     human = build_human(streams.subject)
     plates = MarkerLayout.from_known({label: local for side in ("right", "left")
                                       for label, (_, local) in marker_positions_local(side).items()})
-    fit = fit_offline(human.model, human.q_neutral(), streams.calibration_s, used, plates)
+    fit = fit_offline(human.model, human.q_neutral(), streams.calibration_s, frames, plates)
     quiet = fit.stamps_ns >= quiet_from
     if not np.any(quiet):
         raise SweepError(streams.condition, "no fitted frame in the quiet window")

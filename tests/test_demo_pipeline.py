@@ -1,0 +1,100 @@
+"""The chair pipeline end to end (player -> kinematic_fitter -> interface_estimator -> recorder,
+in one process) on a short simulated comfort-height trial, and the report built from it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from exo_core.devices.seat_pad import MAT_LENGTH_M, MAT_WIDTH_M
+from exo_msgs_py import convert, topics
+from exo_msgs_py.mcap_io import BagReader
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    from exo_core.lab.effects import Effects
+    from exo_core.lab.scenarios import ScenarioRequest
+    from exo_nodes.cli.demo_cmds import report_series, run_pipeline
+    from exo_nodes.cli.sim_cmds import run_simulation
+    from exo_core.report import write_report
+
+    folder = tmp_path_factory.mktemp("demo")
+    recording, _, _ = run_simulation(ScenarioRequest("chairless_chair", "comfort", None, Effects(), 3, 6.5),
+                                     folder / "comfort.mcap")
+    out = folder / "out" / "demo.mcap"
+    result = run_pipeline(recording, out, in_process=True)
+    html = write_report(report_series(recording, out, result.summary()), out.parent)
+    return recording, out, result, html
+
+
+def _messages(path, topic):
+    return [(m.log_time_ns, m.decode()) for m in BagReader(path, require_info=False).messages([topic])]
+
+
+def test_the_graph_ends_cleanly_without_losing_or_dropping_anything(run):
+    _, _, result, _ = run
+    summary = result.summary()
+    assert result.ok and not summary["interrupted"]
+    assert summary["lost"] == 0
+    assert summary["dropped"] == {}
+
+
+def test_every_mat_frame_gets_every_output_with_its_own_stamp(run):
+    recording, out, _, _ = run
+    mat_stamps = {t for t, _ in _messages(recording, topics.MAT_RIGHT)}
+    for topic in (*(f(s) for s in topics.SIDES for f in (topics.cop_topic, topics.pressure_topic, topics.wrench_topic)),
+                  topics.EXO_SUPPORT, topics.MUSCLES):
+        stamps = [convert.header_stamp_ns(msg) for _, msg in _messages(out, topic)]
+        assert sorted(stamps) == sorted(mat_stamps), topic
+    efforts = [msg for _, msg in _messages(out, topics.HUMAN_JOINTS) if len(msg.effort)]
+    assert sorted(convert.header_stamp_ns(m) for m in efforts) == sorted(mat_stamps)
+    names = list(efforts[0].name)
+    assert {"hip_flexion_r", "knee_flexion_r", "ankle_dorsiflexion_r", "lumbar_flexion"} <= set(names)
+    assert all(np.all(np.isfinite(m.effort)) and len(m.position) == len(m.velocity) == len(names) for m in efforts)
+
+
+def test_cop_lies_on_the_mat_and_pressure_only_where_the_mat_is_loaded(run):
+    recording, out, _, _ = run
+    measured = {convert.header_stamp_ns(m): convert.image_from_msg(m) for _, m in _messages(recording, topics.MAT_LEFT)}
+    for _, msg in _messages(out, topics.cop_topic("left")):
+        assert msg.header.frame_id == "pressure_mat_left" and msg.point.z == 0.0
+        if np.isfinite(msg.point.x):
+            assert 0 <= msg.point.x <= MAT_LENGTH_M and 0 <= msg.point.y <= MAT_WIDTH_M
+    for _, msg in _messages(out, topics.pressure_topic("left")):
+        estimated = convert.image_from_msg(msg)
+        assert np.all(estimated[measured[convert.header_stamp_ns(msg)] == 0] == 0)
+        assert estimated.min() >= 0
+
+
+def test_quiet_sitting_support_is_carried_by_the_pads_and_muscles_are_named(run):
+    _, out, _, _ = run
+    support = _messages(out, topics.EXO_SUPPORT)
+    right, left = _messages(out, topics.wrench_topic("right")), _messages(out, topics.wrench_topic("left"))
+    weight = 73.8 * 9.81
+    last = support[-1][1]
+    pads_z = right[-1][1].wrench.force.z + left[-1][1].wrench.force.z
+    assert last.wrench.force.z == pytest.approx(pads_z, rel=1e-9)
+    assert 0.3 * weight < last.wrench.force.z < 0.95 * weight  # seated: the seat carries a large share
+    muscles = _messages(out, topics.MUSCLES)[-1][1]
+    assert {"vastus_lateralis_r", "gastrocnemius_r", "soleus_r", "erector_spinae"} <= set(muscles.name)
+    assert np.all((np.array(muscles.position) >= -1e-9) & (np.array(muscles.position) <= 1 + 1e-9))
+
+
+def test_diagnostics_report_the_solver_on_every_frame(run):
+    _, out, _, _ = run
+    statuses = [s for _, msg in _messages(out, topics.DIAGNOSTICS) for s in convert.diagnostics_from_msg(msg)
+                if s.name == "interface_estimator"]
+    per_frame = [s for s in statuses if "solver_status" in s.values]
+    assert per_frame and all(s.values["solver_status"] == "optimal" for s in per_frame)
+    assert all(float(s.values["residual_use"]) < 0.5 for s in per_frame)
+    assert any(s.message == "end of stream" for s in statuses)
+
+
+def test_the_report_shows_every_plot(run):
+    *_, html = run
+    text = html.read_text()
+    for png in ("pressure_maps.png", "cop_support.png", "joint_moments.png", "activations.png"):
+        assert png in text and (html.parent / png).stat().st_size > 5_000
