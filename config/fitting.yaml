@@ -32,7 +32,6 @@ fitting:
 calibration:
   min_fraction_seen: 0.1       # of the calibration window's frames (a static average needs few)
   outlier_m: 0.01              # samples this far from a marker's median are ignored
-  scale_segments: false        # report OpenSim-scale-like segment factors (not applied)
 
 refine:                        # the common marker offset the static trial cannot see
   enabled: true

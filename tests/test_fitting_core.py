@@ -270,3 +270,18 @@ def test_plate_poses_by_rigid_fit():
     fitted = PlateFitter(layout).fit(list(layout.labels[:2]) + ["exo_r_upper_3"], measured)
     assert np.allclose(fitted.poses["exo_r_upper"], pose) and fitted.unseen == ()
     assert PlateFitter(layout).fit(list(layout.labels[:2]), measured[:2]).unseen == ("exo_r_upper",)
+
+
+def test_pose_message_round_trip_and_device_plate_layouts():
+    from exo_core.fit_session import chair_plate_layout, pack_pose_state, unpack_pose_state
+
+    poses = {"pelvis": pin.SE3.Random().homogeneous, "exo_r_seat": pin.SE3.Random().homogeneous}
+    names, values = pack_pose_state(poses, np.arange(6.0))
+    assert names[:7] == [f"pelvis_{f}" for f in ("x", "y", "z", "qx", "qy", "qz", "qw")]
+    back, velocity = unpack_pose_state(names, values)
+    assert set(back) == set(poses) and all(np.allclose(back[k], poses[k]) for k in poses)
+    assert np.allclose(velocity, np.arange(6.0))
+    layout = chair_plate_layout()  # CONTRACT.md marker plates, lateral outward
+    assert len(layout.labels) == 18 and len(layout.clusters) == 6
+    local = dict(zip(layout.labels, layout.local))
+    assert np.allclose(local["exo_r_seat_1"], [0.03, -0.065, -0.03]) and np.allclose(local["exo_l_seat_1"], [0.03, 0.065, -0.03])

@@ -134,14 +134,12 @@ class Calibration:
     frames_used: np.ndarray  # (N,) frames in which each marker was seen (after outliers)
     spread_m: np.ndarray  # (N,) RMS distance of a marker's samples from its mean
     skipped: tuple[str, ...]  # labels seen too rarely to calibrate, or not on a model segment
-    scale_factors: dict[str, float] = field(default_factory=dict)  # segment -> length factor
 
 
 @dataclass(frozen=True)
 class CalibrationSettings:
     min_fraction_seen: float = 0.5  # of the window's frames, for a marker to be calibrated
     outlier_m: float = 0.01  # samples this far from a marker's median are ignored
-    scale_segments: bool = False  # OpenSim-scale-tool-like scaling from marker distances
 
 
 def robust_mean(samples: np.ndarray, outlier_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -260,8 +258,7 @@ def calibrate_static(
     layout = MarkerLayout.from_known(local)
     order = [labels.index(label) for label in layout.labels]
     skipped = tuple(label for label, u in zip(labels, use) if not u)
-    factors = scale_factors(model, q_static, centroids) if settings.scale_segments else {}
-    return Calibration(layout, pose, q_static, count[order], spread[order], skipped, factors)
+    return Calibration(layout, pose, q_static, count[order], spread[order], skipped)
 
 
 def _centroids(labels: list[str], positions: np.ndarray) -> dict[str, np.ndarray]:
@@ -270,42 +267,3 @@ def _centroids(labels: list[str], positions: np.ndarray) -> dict[str, np.ndarray
     for label, p in zip(labels, positions):
         by_segment.setdefault(label_segment(label), []).append(p)
     return {segment: np.mean(ps, axis=0) for segment, ps in by_segment.items()}
-
-
-def scale_factors(model: pin.Model, q_static: np.ndarray, centroids: dict[str, np.ndarray]) -> dict[str, float]:
-    """Per segment length factor, as OpenSim's scale tool measures it: a distance between two
-    observed points over the same distance in the model.
-
-    The observed pair is the centroid of a segment's cluster and that of its child segment's
-    cluster; the model pair is the two segments' centres of mass. The factor of a segment is
-    that ratio (1 for a segment without an observed child). Reported, not applied: the model
-    builder owns the segment lengths.
-    """
-    placements = frame_placements(model, q_static, list(centroids))
-    centres = {s: _segment_centre(model, placements[s], s) for s in centroids}
-    factors = {}
-    for segment in centroids:
-        child = _child_segment(model, segment, set(centroids))
-        if child is None:
-            continue
-        model_d = np.linalg.norm(centres[child] - centres[segment])
-        observed_d = np.linalg.norm(centroids[child] - centroids[segment])
-        if model_d > 1e-6:
-            factors[segment] = float(observed_d / model_d)
-    return factors
-
-
-def _child_segment(model: pin.Model, segment: str, candidates: set[str]) -> str | None:
-    """The nearest observed segment whose frame hangs below this one in the kinematic tree."""
-    joint = model.frames[model.getFrameId(segment)].parentJoint
-    best, best_depth = None, None
-    for other in candidates:
-        if other == segment:
-            continue
-        other_joint = model.frames[model.getFrameId(other)].parentJoint
-        supports = list(model.supports[other_joint])
-        if joint in supports and other_joint != joint:
-            depth = len(supports) - supports.index(joint)
-            if best_depth is None or depth < best_depth:
-                best, best_depth = other, depth
-    return best
