@@ -37,7 +37,7 @@ def _signal_recorder_mid_run(recording: Path, out: Path, env: dict[str, str], si
     """Replay in real time, send `signum` to the recorder KILL_AFTER_S sim seconds in, stop
     the rest; returns the sim time at the signal, as the graph's own /clock said it."""
     first_ns = next(BagReader(recording).messages()).log_time_ns
-    launcher = Launcher(default_graph(recording, out, rate=1.0), out, env=env)
+    launcher = Launcher(default_graph(recording, out, rate=1.0, wait_for=[topics.CLOCK]), out, env=env)
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("kill_watch", context=context)

@@ -64,7 +64,8 @@ def test_in_process_graph_keeps_every_message_and_stamp(recording: Path, tmp_pat
 def test_a_plain_rclpy_node_hears_the_graph_live_and_its_drops_reach_the_summary(
         recording: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Not part of the suite, no flow control: it subscribes /pressure_mat/right while
-    `exo run` replays in real time, and gets the recording's frames, in order. It also
+    `exo run` replays in real time, and gets every frame of the recording, in order (the
+    replay waits for it: --wait-for-subscriber, as for a viewer). It also
     publishes drop counters on /diagnostics, as the compute nodes do: the recorder merges
     them into the run summary."""
     env = use_graph_env(monkeypatch)
@@ -83,7 +84,8 @@ def test_a_plain_rclpy_node_hears_the_graph_live_and_its_drops_reach_the_summary
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     out = tmp_path / "out.mcap"
-    run = subprocess.Popen([EXO, "run", str(recording), "--out", str(out), "--rate", "1"], env=env,
+    run = subprocess.Popen([EXO, "run", str(recording), "--out", str(out), "--rate", "1",
+                            "--wait-for-subscriber", topics.MAT_RIGHT], env=env,
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         while run.poll() is None:
@@ -93,7 +95,5 @@ def test_a_plain_rclpy_node_hears_the_graph_live_and_its_drops_reach_the_summary
         node.destroy_node()
         context.try_shutdown()
     assert run.returncode == 0, run.stdout.read()
-    # It may join a little after the first frames (it is not waited for), never miss later ones.
-    assert len(heard) >= len(expected) // 2
-    assert heard == expected[len(expected) - len(heard):]
+    assert heard == expected
     assert _summary(out)["dropped"]["outsider"] == {topics.MAT_RIGHT: {"unpaired": 3}}

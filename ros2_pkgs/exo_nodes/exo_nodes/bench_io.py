@@ -169,7 +169,7 @@ class BenchReport:
         return asdict(self)
 
 
-def run_bench(duration_s: float = 60.0, repeat: int = 1, baseline_duration_s: float = 10.0) -> BenchReport:
+def run_bench(duration_s: float = 60.0, repeat: int = 3, baseline_duration_s: float = 10.0) -> BenchReport:
     with tempfile.TemporaryDirectory(prefix="exo-bench-io-") as tmp:
         workdir = Path(tmp)
         plan = write_recording(workdir / "bench.mcap", duration_s)

@@ -79,6 +79,7 @@ def default_graph(
     rate: float = 1.0,
     fast: bool = False,
     check: str = "full",
+    wait_for: Sequence[str] = (),
     processing: Sequence[NodeSpec] = (),
     recorder_parameters: dict[str, Any] | None = None,
 ) -> list[NodeSpec]:
@@ -91,7 +92,8 @@ def default_graph(
     if not topics:
         topics = [t for spec in processing for t in spec.publishes] or channels
     player = NodeSpec("exo_nodes.player", "player",
-                      {"bag": str(recording), "rate": float(rate), "fast": bool(fast), "check": check},
+                      {"bag": str(recording), "rate": float(rate), "fast": bool(fast), "check": check,
+                       "wait_for": list(wait_for)},
                       publishes=tuple(channels))
     recorder = NodeSpec("exo_nodes.recorder", "recorder",
                         {"out": str(out), "topics": list(topics), **(recorder_parameters or {})},

@@ -32,6 +32,7 @@ END into the run summary.
 
 from __future__ import annotations
 
+import itertools
 import sys
 import time
 from collections import Counter
@@ -66,6 +67,7 @@ class PlayerSettings:
     window: int  # unacknowledged messages allowed per consumer
     consumers: tuple[str, ...]  # node names that must be READY before the first message
     topics: tuple[str, ...]  # channels to play; empty = every channel of the bag
+    wait_for: tuple[str, ...]  # topics that also need one subscriber outside the suite (a viewer)
     clock_period_s: float  # sim-time spacing of /clock messages
     ready_timeout_s: float
     stall_timeout_s: float  # no acknowledgement for this long while the window is full
@@ -82,6 +84,7 @@ class PlayerSettings:
             window=int(p("window", DEFAULT_WINDOW).value),
             consumers=tuple(p("consumers", Parameter.Type.STRING_ARRAY).value or ()),
             topics=tuple(p("topics", Parameter.Type.STRING_ARRAY).value or ()),
+            wait_for=tuple(p("wait_for", Parameter.Type.STRING_ARRAY).value or ()),
             clock_period_s=float(p("clock_period_s", 0.01).value),
             ready_timeout_s=float(p("ready_timeout_s", 30.0).value),
             stall_timeout_s=float(p("stall_timeout_s", 10.0).value),
@@ -221,12 +224,15 @@ class Player(SuiteNode):
         if not self._flow.ready(list(self.s.consumers)):
             return False
         pubs = {**self._pubs, topics.CLOCK: self._clock_pub}
-        return all(pub.get_subscription_count() >= self._flow.subscribers_expected(topic)
+        return all(pub.get_subscription_count()
+                   >= self._flow.subscribers_expected(topic) + (topic in self.s.wait_for)
                    for topic, pub in pubs.items())
 
     def _start(self) -> None:
-        info = [m for m in self._reader.messages([topics.INFO])] if topics.INFO in self._pubs else []
-        self._stream = iter([*info[:1], *self._reader.messages([t for t in self._pubs if t != topics.INFO])])
+        # /recording/info first (CONTRACT.md), then the other channels streamed in file order.
+        info = self._reader.messages([topics.INFO]) if topics.INFO in self._pubs else iter(())
+        rest = self._reader.messages([t for t in self._pubs if t != topics.INFO])
+        self._stream = itertools.chain(itertools.islice(info, 1), rest)
         self._set_phase(Phase.PLAYING)
         self._start_wall_ns = time.monotonic_ns()
         self.get_logger().info(f"playing {self.s.bag} to {sorted(self._flow.consumers)}")

@@ -40,6 +40,9 @@ def run_command(
     fast: bool = typer.Option(False, "--fast", help="As fast as the graph takes it (no message lost)."),
     check: str = typer.Option("full", "--check", help=f"Input checks in the player: {', '.join(CHECK_MODES)} "
                                                       "or none (see exo_nodes.player)."),
+    wait_for: Optional[List[str]] = typer.Option(
+        None, "--wait-for-subscriber", help="Topic (repeatable) that must also have a subscriber "
+                                            "outside the graph (a viewer) before the replay starts."),
     in_process: bool = typer.Option(False, "--in-process", help="All nodes in this process, one executor."),
     timeout: Optional[float] = typer.Option(None, "--timeout", help="Stop the graph after this many seconds."),
 ) -> None:
@@ -49,7 +52,8 @@ def run_command(
     if check not in (*CHECK_MODES, "none"):
         raise _error(f"--check {check!r}: expected one of {', '.join(CHECK_MODES)}, none")
     try:
-        specs = default_graph(recording, out, topics or (), rate=rate, fast=fast, check=check)
+        specs = default_graph(recording, out, topics or (), rate=rate, fast=fast, check=check,
+                              wait_for=wait_for or ())
         result = Launcher(specs, out, timeout_s=timeout).run(in_process=in_process)
     except InvalidRecording as err:
         raise _error(str(err)) from err
@@ -68,7 +72,7 @@ def run_command(
 def bench_io_command(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     duration: float = typer.Option(60.0, "--duration", min=1.0, help="Seconds of synthetic recording."),
-    repeat: int = typer.Option(1, "--repeat", min=1, help="Replays to take the median of."),
+    repeat: int = typer.Option(3, "--repeat", min=1, help="Replays to take the median of."),
 ) -> None:
     """Player -> recorder throughput, separate processes, --fast, against plain rclpy dispatch."""
     from exo_nodes.bench_io import run_bench  # numpy-heavy; keep `exo --help` light
