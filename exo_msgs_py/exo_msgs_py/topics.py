@@ -33,6 +33,9 @@ EXO_SUPPORT = "/exo/support"
 CONTACT_PREFIX = "/exo/contact/"
 CONTACT_NAMES = ("pelvis", "torso", "r_thigh", "l_thigh")
 MUSCLES = "/muscles/state"
+# Beyond the contract (the output side may grow): the fitter's pelvis and exoskeleton poses,
+# packed by exo_core.fit_session.pack_pose_state, which the estimator reads.
+EXO_POSE_FITTED = "/exo/pose_fitted"
 DIAGNOSTICS = "/diagnostics"
 SIDES = ("right", "left")
 
@@ -125,6 +128,7 @@ OUTPUT_TOPICS: dict[str, str] = {
     EXO_SUPPORT: WRENCH_STAMPED,
     **{contact_topic(n): WRENCH_STAMPED for n in CONTACT_NAMES},
     MUSCLES: JOINT_STATE,
+    EXO_POSE_FITTED: JOINT_STATE,
     DIAGNOSTICS: DIAGNOSTIC_ARRAY,
 }
 
