@@ -8,9 +8,10 @@ backend: fast
 
 # Contact-muscle strength of the seat VFPs, seed 000 eq. (1): S_ij = S0 [c1 + (i-1)(c2-c1)/39].
 # These override config/contact.yaml's seat block for the estimator. c1 = 0.8, c2 = 1.2 is the
-# gradient seed 000 found closest to the measured CoP (section 3.2); S0 sits in the optimal zone
-# that `exo sweep` finds on the lab's comfort-height recording (out/sweep/optimal.json; re-run
-# `exo sweep` after changing the model and update this value).
+# gradient seed 000 found closest to the measured CoP (section 3.2). S0 = 20 N is the vertex of
+# the support-CoP curve that `exo sweep --criterion quadratic` finds on the lab's comfort-height
+# recording with that gradient (low 15 N, high 20 N; with seed 000's cubic criterion the comfort
+# vertex is 10 N). Re-run the sweep after changing the model and update this value.
 seat:
   s0: 20.0
   c1: 0.8

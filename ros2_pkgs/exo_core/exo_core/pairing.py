@@ -37,7 +37,7 @@ DEFAULT_MAT_TOLERANCE_NS: int = 2_000_000
 # Joint states older than this behind the newest mat frame are no longer needed.
 _KEEP_JOINTS_NS: int = 1_000_000_000
 # Auto mode: no left frame after this much of the right stream means a right-only recording.
-_MIRROR_AFTER_NS: int = 100_000_000
+_MIRROR_AFTER_NS: int = 2_000_000_000  # > a subscription batch of frames (64 at 60 Hz ~ 1 s)
 
 
 @dataclass(frozen=True)

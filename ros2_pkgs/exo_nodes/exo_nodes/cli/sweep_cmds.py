@@ -138,7 +138,10 @@ def sweep_command(
     write_optimal(rows, out / "optimal.json")
     (out / "quiet_frames.json").write_text(json.dumps(
         {c: {"recording": str(recordings[c]), "measured_support_pct": q.measured_support_pct,
-             "measured_cop_from_front_m": q.measured_cop_from_front_m} for c, q in frames.items()}, indent=2))
+             "measured_cop_from_front_m": q.measured_cop_from_front_m,
+             "fitted_root_xyz": q.frame.q[:3].tolist(),
+             "fitted_pad_origin": {s: q.frame.pad_poses[s][:3, 3].tolist() for s in q.frame.pad_poses}}
+         for c, q in frames.items()}, indent=2))
     figures = write_figures(out, curves, frames)
     typer.echo(f"{len(rows)} runs -> {out / 'sweep.csv'}, {out / 'optimal.json'}, "
                + ", ".join(str(f) for f in figures))
