@@ -127,3 +127,20 @@ def test_a_truncated_recording_plays_up_to_its_last_complete_chunk(tmp_path: Pat
     assert summary["notes"]["player"]["input_truncated"] == "true"
     assert summary["messages_out"] == readable and summary["lost"] == 0
     assert stamps_by_topic(out) == stamps_by_topic(cut)
+
+
+def test_a_channel_of_the_wrong_type_is_refused_and_the_rest_plays(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from sensor_msgs.msg import CompressedImage
+
+    recording = tmp_path / "wrong_type.mcap"
+    with BagWriter(recording) as writer:
+        writer.write(topics.INFO, convert.string_to_msg(INFO_YAML), T0)
+        for k in range(3):
+            writer.write(topics.MAT_RIGHT, CompressedImage(format="png"), T0 + k * MS)
+            writer.write(PLATE, convert.wrench_to_msg((0, 0, 1), (0, 0, 0), T0 + k * MS, force_plate_frame("feet")), T0 + k * MS)
+    out = tmp_path / "out.mcap"
+    summary = _run(recording, out, monkeypatch).summary()
+    reason = f"channel type sensor_msgs/msg/CompressedImage, expected {topics.IMAGE}"
+    assert summary["dropped"]["player"][topics.MAT_RIGHT] == {reason: 3}
+    assert sorted(stamps_by_topic(out)) == sorted([topics.INFO, PLATE])
+    assert summary["topics"][PLATE]["written"] == 3

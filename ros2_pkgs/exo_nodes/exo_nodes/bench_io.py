@@ -155,6 +155,7 @@ class BenchReport:
     messages_out: int
     lost: int
     messages_per_s: float  # median over repeats
+    messages_per_s_runs: list[float]  # every repeat: the machine is shared, so they vary
     realtime_factor: float
     run_wall_s: float
     repeats: int
@@ -184,6 +185,7 @@ def run_bench(duration_s: float = 60.0, repeat: int = 3, baseline_duration_s: fl
         messages_out=min(r.messages_out for r in runs),
         lost=worst.lost,
         messages_per_s=round(rate, 1),
+        messages_per_s_runs=[round(r.messages_per_s, 1) for r in runs],
         realtime_factor=round(statistics.median(r.realtime_factor for r in runs), 2),
         run_wall_s=round(statistics.median(r.run_wall_s for r in runs), 2),
         repeats=repeat,

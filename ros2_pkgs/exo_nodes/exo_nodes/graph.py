@@ -36,6 +36,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from exo_msgs_py import topics
 from exo_msgs_py.definitions import message_class
 
 # ROS_DOMAIN_ID values that map to valid DDS ports on Linux (REP 2000 / Fast DDS port rules).
@@ -84,6 +85,14 @@ def data_qos(depth: int, latched: bool = False) -> QoSProfile:
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
     )
+
+
+def stream_qos(topic: str, window: int) -> QoSProfile:
+    """What the player publishes and the recorder subscribes with: reliable; the latched
+    /recording/info transient local; every other stream at least `window` deep."""
+    if topic == topics.INFO:
+        return data_qos(1, latched=True)
+    return data_qos(max(window, topics.STREAM_DEPTH))
 
 
 def drain_subscription(

@@ -37,6 +37,7 @@ from exo_msgs_py import topics as contract
 from exo_msgs_py.mcap_io import BagReader
 
 from exo_nodes.graph import READY_LINE, GraphError, StopFlag, new_context, spin_until_finished
+from exo_nodes.player import playable_channels
 from exo_nodes.recorder import summary_path
 
 POLL_S = 0.05
@@ -68,8 +69,9 @@ class RunResult:
 
 
 def recording_topics(recording: str | Path) -> list[str]:
-    """The channels of a recording; raises InvalidRecording (one clear line) for a bad file."""
-    return list(BagReader(recording).topics)
+    """The channels of a recording the player can play (see player.playable_channels);
+    raises InvalidRecording (one clear line) for a bad file."""
+    return list(playable_channels(BagReader(recording))[0])
 
 
 def default_graph(

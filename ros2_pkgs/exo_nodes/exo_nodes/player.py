@@ -53,7 +53,7 @@ from exo_msgs_py.protocol import mat_frame
 from exo_msgs_py.validate import InvalidMessage, MarkersValue, StampGuard, Validated, validate
 
 from exo_nodes.flow import DEFAULT_WINDOW, FlowWindow, report_values
-from exo_nodes.graph import GraphError, StampReader, SuiteNode, data_qos, run_main
+from exo_nodes.graph import GraphError, StampReader, SuiteNode, data_qos, run_main, stream_qos
 
 NODE_NAME = "player"
 NS_PER_S = 1_000_000_000
@@ -152,6 +152,24 @@ def _rebuild(checked: Validated) -> bytes:
     return serialize_message(convert.image_to_msg(checked.value, checked.stamp_ns, mat_frame(side)))
 
 
+def playable_channels(reader: BagReader) -> tuple[dict[str, str], dict[tuple[str, str], int]]:
+    """The bag's channels the contract knows with the contract's type (topic -> type), and
+    the others with why they are not played ((topic, reason) -> messages in the channel):
+    a subscriber of the contract's type would never match them."""
+    playable, refused = {}, {}
+    for topic, info in reader.topics.items():
+        try:
+            expected = topics.type_of(topic)
+        except topics.UnknownTopic:
+            refused[(topic, "channel outside the contract")] = info.count
+            continue
+        if info.type_name != expected:
+            refused[(topic, f"channel type {info.type_name}, expected {expected}")] = info.count
+        else:
+            playable[topic] = info.type_name
+    return playable, refused
+
+
 class Phase(Enum):
     WAITING = "waiting for consumers"
     PLAYING = "playing"
@@ -164,6 +182,7 @@ class Player(SuiteNode):
         super().__init__(name, context=context, parameter_overrides=parameter_overrides)
         self.s = PlayerSettings.declare(self)
         self._reader = BagReader(self.s.bag)  # raises InvalidRecording: one clear line
+        self._refused: dict[tuple[str, str], int] = {}
         self._check = None if self.s.check == "none" else InputCheck(self.s.check)
         self._flow = FlowWindow(self, self.s.window, self._pump)
         self._pubs = self._create_publishers()
@@ -186,22 +205,19 @@ class Player(SuiteNode):
 
     # --- set-up -----------------------------------------------------------------------------
     def _channels(self) -> dict[str, str]:
-        available = {t: info.type_name for t, info in self._reader.topics.items()}
-        wanted = self.s.topics or tuple(available)
-        missing = [t for t in wanted if t not in available]
+        playable, self._refused = playable_channels(self._reader)
+        wanted = self.s.topics or tuple(playable)
+        missing = [t for t in wanted if t not in playable]
         if missing:
-            raise GraphError(self.get_name(), f"{self.s.bag}: no channel {', '.join(missing)}")
-        return {t: available[t] for t in wanted}
+            raise GraphError(self.get_name(), f"{self.s.bag}: no playable channel {', '.join(missing)}")
+        return {t: playable[t] for t in wanted}
 
     def _create_publishers(self) -> dict[str, object]:
         pubs = {}
         for topic, type_name in self._channels().items():
-            pubs[topic] = self.create_publisher(message_class(type_name), topic, self._qos(topic))
+            pubs[topic] = self.create_publisher(message_class(type_name), topic,
+                                                stream_qos(topic, self.s.window))
         return pubs
-
-    def _qos(self, topic: str):
-        latched = topic == topics.INFO
-        return data_qos(1 if latched else max(self.s.window, topics.STREAM_DEPTH), latched=latched)
 
     # --- the loop ---------------------------------------------------------------------------
     def _tick(self) -> None:
@@ -331,7 +347,8 @@ class Player(SuiteNode):
 
     # --- reporting --------------------------------------------------------------------------
     def _drops(self) -> dict[tuple[str, str], int]:
-        return {} if self._check is None else self._check.drops()
+        checked = {} if self._check is None else self._check.drops()
+        return {**self._refused, **checked}
 
     def _notes(self) -> dict[str, str]:
         notes = {"input_truncated": str(bool(self._reader.truncated)).lower()}

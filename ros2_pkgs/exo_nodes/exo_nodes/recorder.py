@@ -36,7 +36,7 @@ from exo_msgs_py.definitions import message_class
 from exo_msgs_py.mcap_io import BagWriter
 
 from exo_nodes.flow import DEFAULT_WINDOW, FlowReporter, FlowStatus, drop_key, parse_drop_key
-from exo_nodes.graph import StampReader, SuiteNode, data_qos, drain_subscription, run_main
+from exo_nodes.graph import StampReader, SuiteNode, data_qos, drain_subscription, run_main, stream_qos
 
 NODE_NAME = "recorder"
 NS_PER_S = 1_000_000_000
@@ -218,16 +218,12 @@ class Recorder(SuiteNode):
         for topic in self.s.topics:
             type_name = topics.type_of(topic)
             drain_subscription(self, message_class(type_name), topic, self._handler(topic, type_name),
-                               self._qos(topic), raw=True, max_batch=self.s.max_batch)
+                               stream_qos(topic, self.s.window), raw=True, max_batch=self.s.max_batch)
         clock_type = message_class(topics.CLOCK_TYPE)
         self.create_subscription(clock_type, topics.CLOCK, self._on_clock, data_qos(10), raw=True)
         diag_type = message_class(topics.DIAGNOSTIC_ARRAY)
         self.create_subscription(diag_type, topics.DIAGNOSTICS, self._on_diagnostics,
                                  topics.qos_for(topics.DIAGNOSTICS))
-
-    def _qos(self, topic: str):
-        latched = topic == topics.INFO
-        return data_qos(1 if latched else max(self.s.window, topics.STREAM_DEPTH), latched=latched)
 
     def _handler(self, topic: str, type_name: str) -> Callable[[bytes], None]:
         def on_message(data: bytes) -> None:
