@@ -240,8 +240,11 @@ class InterfaceEstimator:
         return self._outputs(frame, tau, problem, result, blocks)
 
     def _check_pads(self, frame: FrameInput) -> None:
-        """Each pad must lie under its thigh (after inverse_dynamics placed the frames)."""
+        """Each loaded pad must lie under its thigh (after inverse_dynamics placed the frames).
+        An unloaded pad carries no VFP, so where it is does not matter (standing, sitting down)."""
         for side in SIDES:
+            if not np.any(np.asarray(frame.pressure[side]) > 0):
+                continue
             hip = self.data.oMf[self._thigh[side]]
             length = self.human.segments[f"{side[0]}_thigh"].length
             knee = hip.act(np.array([0.0, 0.0, -length]))
@@ -386,7 +389,7 @@ class InterfaceEstimator:
         contacts = blocks.contacts.get(kind)
         if contacts is None:  # an unloaded pad: nothing measured, nothing estimated
             zero = np.zeros(3)
-            return PadEstimate(side, np.full(3, np.nan), np.zeros((MAT_ROWS, MAT_COLS)),
+            return PadEstimate(side, np.array([np.nan, np.nan, 0.0]), np.zeros((MAT_ROWS, MAT_COLS)),
                                Wrench(zero, zero, pose[:3, 3].copy()), 0, 0.0)
         f = result.forces[problem.spans[kind]]
         normal = f.reshape(len(contacts), -1).sum(axis=1)  # N = sum of the five (contact.py)
