@@ -112,7 +112,7 @@ def test_files_decode_with_mcap_ros2(tmp_path):
     by_topic = {channel.topic: msg for _, channel, _, msg in decoded}
     assert by_topic[topics.INFO].data == INFO_YAML
     assert by_topic[topics.force_plate_topic("feet")].header.frame_id == "force_plate_feet"
-    assert by_topic[topics.FLOW].data == [3, 2**63 + 5]
+    assert [(kv.key, kv.value) for kv in by_topic[topics.FLOW].values] == [("sub:/mocap/markers", str(2**63 + 5))]
 
 
 def _many_chunks(path: Path, n: int = 600) -> list[bytes]:

@@ -26,7 +26,7 @@ CONTRACT_TYPES = {
     "/muscles/state": "sensor_msgs/msg/JointState",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     "/clock": "rosgraph_msgs/msg/Clock",
-    "/exo/flow": "std_msgs/msg/UInt64MultiArray",
+    "/exo/flow": "diagnostic_msgs/msg/DiagnosticStatus",
 }
 
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import MultiArrayDimension, UInt64MultiArray
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
 from exo_msgs_py import convert, topics
 from exo_msgs_py.protocol import PROTOCOL_LABELS, force_plate_frame, mat_frame
@@ -35,8 +35,8 @@ class Sample:
 def sample_messages(stamp_ns: int = 1_700_000_000_123_456_789, seed: int = 0) -> list[Sample]:
     """A message on every contract topic family (inputs, outputs, infrastructure)."""
     rng = np.random.default_rng(seed)
-    flow = UInt64MultiArray(data=[3, 2**63 + 5])
-    flow.layout.dim = [MultiArrayDimension(label="received", size=2, stride=2)]
+    flow = DiagnosticStatus(name="recorder", message="ACK", hardware_id="exo_flow",
+                            values=[KeyValue(key="sub:/mocap/markers", value=str(2**63 + 5))])
     estimator = convert.node_status(
         "interface_estimator", {"solver": "proxsuite", "solve_time_s": 0.0012}, level=1, message="slow")
     by_topic = {

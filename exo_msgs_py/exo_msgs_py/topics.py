@@ -52,7 +52,8 @@ POINT_STAMPED = "geometry_msgs/msg/PointStamped"
 STRING = "std_msgs/msg/String"
 DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
-UINT64_MULTI_ARRAY = "std_msgs/msg/UInt64MultiArray"
+# /exo/flow: READY/ACK/END/DONE with KeyValue counters (exo_nodes.flow)
+DIAGNOSTIC_STATUS = "diagnostic_msgs/msg/DiagnosticStatus"
 
 
 class UnknownTopic(KeyError):
@@ -132,7 +133,7 @@ OUTPUT_TOPICS: dict[str, str] = {
     DIAGNOSTICS: DIAGNOSTIC_ARRAY,
 }
 
-INFRASTRUCTURE_TOPICS: dict[str, str] = {CLOCK: CLOCK_TYPE, FLOW: UINT64_MULTI_ARRAY}
+INFRASTRUCTURE_TOPICS: dict[str, str] = {CLOCK: CLOCK_TYPE, FLOW: DIAGNOSTIC_STATUS}
 
 _FIXED_TYPES = {**INPUT_TOPICS, **OUTPUT_TOPICS, **INFRASTRUCTURE_TOPICS}
 # Families whose member names are open-ended: any `/force_plate/<name>`, any `/exo/contact/<x>`.
