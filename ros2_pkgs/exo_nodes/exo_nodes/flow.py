@@ -39,11 +39,12 @@ DEFAULT_WINDOW = 500  # messages in flight per consumer; reliable queues are at 
 READY, ACK, END, DONE = "READY", "ACK", "END", "DONE"
 ACK_PERIOD_S = 0.01  # acks are cumulative, so a late or merged one loses nothing
 
-# Transient-local so a node that joins late still hears READY/END; depth covers the burst of
-# acks a node can send between two reads of a busy peer.
+# Transient-local so a node that joins late still hears READY/END. KEEP_ALL, not KEEP_LAST:
+# a busy peer can fall hundreds of acks behind, and a bounded history then overwrote the one
+# END that tells it to drain (the graph only ended through the player's DONE time-out).
 FLOW_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=200,
+    history=HistoryPolicy.KEEP_ALL,
+    depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
