@@ -125,6 +125,8 @@ class BagSink:
                 self.failed[(topic, f"write failed: {exc.__class__.__name__}")] += 1
                 continue
             self.written[topic] += 1
+            if log_time_ns <= 0:  # an unset stamp (a node's closing diagnostics) spans nothing
+                continue
             first = log_time_ns if first is None else min(first, log_time_ns)
             last = log_time_ns if last is None else max(last, log_time_ns)
         if first is not None:
