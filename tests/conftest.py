@@ -6,16 +6,22 @@ import pytest
 
 # Importing opensim 4.6 rewrites LD_LIBRARY_PATH, PATH and SIMBODY_HOME of the importing process;
 # a child process started afterwards (an `exo` command, a node) can then no longer load rclpy.
-# Whatever a test imports, the next test's children see the environment the session began with.
+# The snapshot is taken when pytest loads this file, before any test or fixture (a module-scoped
+# fixture may import opensim before a function-scoped one runs), and is put back after each test.
 _LOADER_KEYS = ("LD_LIBRARY_PATH", "PATH", "SIMBODY_HOME")
+_SESSION_START = {key: os.environ.get(key) for key in _LOADER_KEYS}
 
 
-@pytest.fixture(autouse=True)
-def _keep_the_loader_environment():
-    saved = {key: os.environ.get(key) for key in _LOADER_KEYS}
-    yield
-    for key, value in saved.items():
+def _restore_loader_environment() -> None:
+    for key, value in _SESSION_START.items():
         if value is None:
             os.environ.pop(key, None)
         else:
             os.environ[key] = value
+
+
+@pytest.fixture(autouse=True)
+def _keep_the_loader_environment():
+    _restore_loader_environment()
+    yield
+    _restore_loader_environment()

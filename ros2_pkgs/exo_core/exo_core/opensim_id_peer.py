@@ -25,6 +25,7 @@ from typing import Mapping
 
 import numpy as np
 
+from exo_core.opensim_peer import import_opensim
 from exo_core.models.human import HumanModel
 
 _TINY_MASS = 1e-9
@@ -81,7 +82,7 @@ class OpenSimHuman:
     """The OpenSim twin of a HumanModel; `inverse_dynamics` returns joint moments by name."""
 
     def __init__(self, human: HumanModel) -> None:
-        import opensim as osim
+        osim = import_opensim()  # keeps the loader environment of child processes intact
 
         self._osim = osim
         self.human = human

@@ -41,7 +41,7 @@ class PeerError(RuntimeError):
 _ENV_KEYS = ("LD_LIBRARY_PATH", "PATH", "SIMBODY_HOME")
 
 
-def _osim():
+def import_opensim():
     """The opensim module, imported on first use (only the peer needs it).
 
     Importing opensim 4.6 rewrites this process's LD_LIBRARY_PATH (dropping the ROS library
@@ -60,7 +60,7 @@ def _osim():
 
 
 def _vec3(v) -> "object":
-    return _osim().Vec3(float(v[0]), float(v[1]), float(v[2]))
+    return import_opensim().Vec3(float(v[0]), float(v[1]), float(v[2]))
 
 
 def _revolute_axis(joint: pin.JointModel) -> np.ndarray:
@@ -98,7 +98,7 @@ class OpenSimPeer:
 
     @staticmethod
     def build(model: pin.Model, layout: MarkerLayout, weights: dict[str, float]) -> "OpenSimPeer":
-        osim = _osim()
+        osim = import_opensim()
         om = osim.Model()
         om.setName("exo_peer")
         bodies: dict[int, object] = {0: om.getGround()}
@@ -139,7 +139,7 @@ class OpenSimPeer:
         Starts from the Pinocchio configuration q_start (so both solvers begin in the same
         basin); returns the revolute coordinates (T, len(joint_names)), in joint_names order.
         """
-        osim = _osim()
+        osim = import_opensim()
         table = osim.TimeSeriesTableVec3()
         column = {label: k for k, label in enumerate(labels)}
         used = [label for label in self.marker_labels if label in column]
