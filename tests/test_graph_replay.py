@@ -97,3 +97,18 @@ def test_a_plain_rclpy_node_hears_the_graph_live_and_its_drops_reach_the_summary
     assert run.returncode == 0, run.stdout.read()
     assert heard == expected
     assert _summary(out)["dropped"]["outsider"] == {topics.MAT_RIGHT: {"unpaired": 3}}
+
+
+@pytest.mark.timeout(60)
+def test_in_process_graph_ends_when_the_player_gives_up_waiting(recording: Path, tmp_path: Path,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """A viewer that never comes: the player fails its ready time-out, and the recorder, which
+    was ready, still hears END, closes its bag and the one-process graph ends (it hung)."""
+    env = use_graph_env(monkeypatch)
+    out = tmp_path / "out.mcap"
+    specs = default_graph(recording, out, fast=True, wait_for=[topics.MAT_RIGHT])
+    specs[0].parameters["ready_timeout_s"] = 1.0
+    result = Launcher(specs, out, env=env).run(in_process=True)
+    assert result.exit_codes["player"] == 1 and result.exit_codes["recorder"] == 0
+    summary = _summary(out)
+    assert summary["messages_out"] == 0 and summary["lost"] == 0

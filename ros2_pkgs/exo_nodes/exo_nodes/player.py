@@ -332,7 +332,9 @@ class Player(SuiteNode):
 
     def _fail(self, problem: str) -> None:
         self.get_logger().error(problem)
-        if self._phase is Phase.PLAYING:
+        # END in WAITING too (nothing sent): consumers that are up drain and close instead
+        # of waiting for an END that never comes (in one process the graph hung there).
+        if self._phase in (Phase.WAITING, Phase.PLAYING):
             self._flow.send_end(self._drops(), self._notes())
         self.finish(1)
 
