@@ -1,6 +1,5 @@
 """Every `exo` subcommand answers --help (DEVELOPERS.md: `--help` on every subcommand)."""
 
-import click
 import pytest
 import typer
 from typer.testing import CliRunner
@@ -8,12 +7,12 @@ from typer.testing import CliRunner
 from exo_nodes.cli.main import app
 
 
-def _command_paths(group: click.Group, prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
+def _command_paths(group, prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
     paths = []
     for name, command in group.commands.items():
         path = (*prefix, name)
         paths.append(path)
-        if isinstance(command, click.Group):
+        if hasattr(command, "commands"):  # a group: bag, bench
             paths.extend(_command_paths(command, path))
     return paths
 
