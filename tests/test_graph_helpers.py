@@ -111,3 +111,30 @@ def test_allocated_domains_are_valid_and_distinct() -> None:
     env = isolated_env(7)
     assert env["ROS_DOMAIN_ID"] == "7" and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert dict(os.environ) == before  # a copy: the process environment is left alone
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
+def test_bag_sink_counts_a_failed_write_and_refuses_to_wait_on_a_dead_writer(tmp_path: Path) -> None:
+    from exo_nodes.recorder import BagSink
+
+    good = serialize_message(convert.string_to_msg("x"))
+    sink = BagSink(str(tmp_path / "a.mcap"), max_queued=4)
+    sink.put(topics.INFO, "std_msgs/msg/String", good, 1_000)
+    sink.put(topics.INFO, "sensor_msgs/msg/Image", good, 2_000)  # second type on a channel: fails
+    sink.close()
+    assert sink.written == {topics.INFO: 1}
+    assert sink.failed == {(topics.INFO, "write failed: ValueError"): 1}
+
+    dead = BagSink(str(tmp_path / "b.mcap"), max_queued=1)
+
+    def broken(*_args) -> None:
+        raise RuntimeError("bookkeeping bug")
+
+    dead._note_batch = broken  # the writer thread dies on its first batch
+    dead.put(topics.INFO, "std_msgs/msg/String", good, 1_000)
+    dead._thread.join(30)
+    assert not dead._thread.is_alive()
+    dead.put(topics.INFO, "std_msgs/msg/String", good, 2_000)  # fills the queue
+    with pytest.raises(RuntimeError, match="writer thread stopped"):
+        dead.put(topics.INFO, "std_msgs/msg/String", good, 3_000)  # used to wait forever
+    dead._writer.close()

@@ -84,6 +84,8 @@ class BagSink:
     windows close, so back-pressure reaches the player."""
 
     POLL_S = 0.005
+    PUT_TIMEOUT_S = 60.0  # a full queue that does not move for this long: the disk is gone
+    CLOSE_TIMEOUT_S = 60.0  # writing what is queued at close
 
     def __init__(self, path: str, max_queued: int) -> None:
         self._writer = BagWriter(path)
@@ -100,7 +102,18 @@ class BagSink:
         self._thread.start()
 
     def put(self, topic: str, type_name: str, data: bytes, log_time_ns: int) -> None:
+        """Queue one message; waits while the queue is full (back-pressure), but never for a
+        writer thread that died or a queue that stopped moving for PUT_TIMEOUT_S."""
+        deadline = None
         while len(self._items) >= self._max_queued:
+            if not self._thread.is_alive():
+                raise RuntimeError(f"{self._writer.path}: the writer thread stopped; "
+                                   f"{len(self._items)} messages left unwritten")
+            now = time.monotonic()
+            deadline = deadline or now + self.PUT_TIMEOUT_S
+            if now > deadline:
+                raise TimeoutError(f"{self._writer.path}: writer queue full for "
+                                   f"{self.PUT_TIMEOUT_S:.0f} s (disk stalled?)")
             time.sleep(self.POLL_S)
         self._items.append((topic, type_name, data, log_time_ns))
 
@@ -142,7 +155,10 @@ class BagSink:
     def close(self) -> None:
         """Write everything queued, then the MCAP summary and footer."""
         self._stop.set()
-        self._thread.join()
+        self._thread.join(self.CLOSE_TIMEOUT_S)
+        if self._thread.is_alive():
+            raise TimeoutError(f"{self._writer.path}: writer thread still writing after "
+                               f"{self.CLOSE_TIMEOUT_S:.0f} s; {len(self._items)} messages queued")
         self._writer.close()
 
 
