@@ -96,3 +96,31 @@ def test_a_left_frame_that_trails_its_right_frame_still_pairs():
     out += pairer.pop_ready() + pairer.flush()
     assert len(out) == 15 and pairer.stats.dropped_total == 0
     assert all(not f.left_mirrored and f.left[0, 0] == -f.stamp_ns for f in out)
+
+
+@pytest.mark.ros
+def test_node_counts_frames_held_for_an_unusable_info_as_drops(monkeypatch: pytest.MonkeyPatch):
+    """No usable /recording/info: the node holds its inputs, and at the end every held frame
+    is a counted drop (it used to vanish: counts in != out with nothing said)."""
+    from std_msgs.msg import String
+
+    from exo_msgs_py import convert, topics
+    from exo_nodes.graph import new_context
+    from exo_nodes.interface_estimator import InterfaceEstimatorNode
+    from test_graph_helpers import use_graph_env
+
+    use_graph_env(monkeypatch)
+    context = new_context([])
+    node = InterfaceEstimatorNode(context)
+    try:
+        node._on_info(String(data="subject: {}"))  # no id, mass, height
+        for k in range(3):
+            node._dispatch("mat_right", convert.image_to_msg(_mat(1.0).astype(np.float32), k * MS, "m"))
+        drops = node._all_drops()
+        assert drops == {(topics.INFO, "unusable info"): 1}  # held, not yet dropped
+        node._drop_held()
+        assert node._all_drops() == {(topics.INFO, "unusable info"): 1,
+                                     (topics.MAT_RIGHT, "no usable /recording/info"): 3}
+    finally:
+        node.destroy_node()
+        context.try_shutdown()

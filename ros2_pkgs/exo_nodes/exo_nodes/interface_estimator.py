@@ -340,6 +340,7 @@ class InterfaceEstimatorNode(SuiteNode):
             if self._estimator is not None:
                 for frame in [*self._pairer.pop_ready(), *self._pairer.flush()]:
                     self._estimate(frame)
+            self._drop_held()
             self._ended = True
             self._release()
             self._in.ack()
@@ -350,6 +351,14 @@ class InterfaceEstimatorNode(SuiteNode):
                                    f"{sum(self._all_drops().values())} dropped")
         if self._ended and (self._out.all_done() or not self._out.consumers):
             self.finish()
+
+    def _drop_held(self) -> None:
+        """Frames still held at the end (no usable /recording/info came) are drops, counted."""
+        kinds = {"mat_right": topics.MAT_RIGHT, "mat_left": topics.MAT_LEFT,
+                 "joints": self.s.kinematics_topic, "pose": EXO_POSE_TOPIC}
+        for kind, _msg in self._held:
+            self._drops[(kinds[kind], "no usable /recording/info")] += 1
+        self._held = []
 
     def request_stop(self) -> None:
         if not self._ended:
