@@ -1,12 +1,14 @@
 """The chairless-chair scenario: equilibrium in every plate frame, loads, pressure, effects."""
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from exo_core.devices.seat_pad import CELL_AREA_M2
+from exo_core.devices.seat_pad import CELL_AREA_M2, pad_grid
 from exo_core.lab.chair import ChairTrialSpec
-from exo_core.lab.chair_session import _seat_wrenches, record_chair
+from exo_core.lab.chair_session import MAT_TOPIC, _seat_wrenches, record_chair
 from exo_core.lab.effects import Effects, parse_effects
 from exo_core.lab.equilibrium import human_momentum_rate, net_joint_moments
 from exo_core.lab.scenarios import ScenarioError, ScenarioRequest, simulate
@@ -76,9 +78,69 @@ def test_quiet_sitting_weight_on_the_plates_and_the_seat_share(comfort):
     seat = truth["seat_force_right"][:, 2] + truth["seat_force_left"][:, 2]
     marker_quiet = truth["time"] > QUIET_FROM
     assert seat[marker_quiet].mean() / (C1.mass * 9.81) == pytest.approx(0.60, abs=0.01)
-    mats = streams["/pressure_mat/right"].images.sum(axis=(1, 2)) + streams["/pressure_mat/left"].images.sum(axis=(1, 2))
+    # The mat reads pressure on the curved trough: the cells' pressures, each along its own
+    # cell normal, sum to the pad's normal load (pad z), which is not the vertical seat share.
     mat_quiet = truth["mat_time"] > QUIET_FROM
-    assert abs(CELL_AREA_M2 * mats[mat_quiet].mean() / seat[marker_quiet].mean() - 1.0) < 0.05
+    for side in ("right", "left"):
+        rotation = truth[f"pad_rotation_{side}"][marker_quiet]
+        normal = np.einsum("tc,tc->t", truth[f"seat_force_{side}"][marker_quiet], rotation[:, :, 2]).mean()
+        cell_normal_z = pad_grid(side).normals[..., 2]
+        read = CELL_AREA_M2 * (streams[MAT_TOPIC[side]].images[mat_quiet] * cell_normal_z).sum(axis=(1, 2)).mean()
+        assert read / normal == pytest.approx(1.0, abs=0.01), side
+        exact = CELL_AREA_M2 * (truth[f"pressure_{side}"][mat_quiet] * cell_normal_z).sum(axis=(1, 2)).mean()
+        assert exact / normal == pytest.approx(1.0, abs=0.002), side
+
+
+def test_mat_rows_run_from_the_rear_edge_like_the_pad_x(comfort):
+    """Row 0 at the pad's rear edge (CONTRACT.md): the mat's centre of pressure along the rows
+    is where the pad's resultant puts it in the pad frame (x = -M_y / F_z about the origin)."""
+    recording, _ = comfort
+    truth, streams = recording.truth.arrays, recording.streams.streams
+    quiet, mat_quiet = truth["time"] > QUIET_FROM, truth["mat_time"] > QUIET_FROM
+    centres = (np.arange(40) + 0.5) * 0.0051
+    for side in ("right", "left"):
+        rotation = truth[f"pad_rotation_{side}"][quiet]
+        force = np.einsum("tji,tj->ti", rotation, truth[f"seat_force_{side}"][quiet])
+        moment = np.einsum("tji,tj->ti", rotation, truth[f"seat_moment_{side}"][quiet])
+        cop_pad = np.mean(-moment[:, 1] / force[:, 2])
+        rows = streams[MAT_TOPIC[side]].images[mat_quiet].sum(axis=2)
+        cop_mat = np.mean(rows @ centres / rows.sum(axis=1))
+        assert 0.04 < cop_pad < 0.16 and abs(cop_mat - cop_pad) < 0.004, side
+
+
+def test_recorded_plates_are_the_truth_within_their_noise_and_about_their_origins(comfort):
+    recording, sim = comfort
+    truth, streams = recording.truth.arrays, recording.streams.streams
+    noise = sim.settings.sensors.plates
+    for name in ("feet", "exo"):
+        stream = streams[f"/force_plate/{name}"]
+        for measured, true, sigma in ((stream.force, truth[f"{name}_force"], noise.force_noise_n),
+                                      (stream.torque, truth[f"{name}_moment"], noise.moment_noise_nm)):
+            error = measured - true
+            assert np.abs(error).max() < 6.0 * sigma and np.abs(error.mean(axis=0)).max() < 0.05 * sigma
+            assert np.std(error) == pytest.approx(sigma, rel=0.05)
+    # The plate pushes up on what stands on it, and its moment is about its top-centre origin:
+    # the chair legs' centre of pressure lies near their floor points, the feet's on the feet
+    # (its exact place, 0.06 m ahead of the ankles, is checked for the taller subject below).
+    quiet = truth["plate_time"] > QUIET_FROM
+    for name, lower, upper in (("exo", sim.base_x - 0.01, sim.base_x + 0.01), ("feet", 0.0, 0.12)):
+        force, moment = truth[f"{name}_force"][quiet], truth[f"{name}_moment"][quiet]
+        assert np.all(force[:, 2] > 100.0)
+        cop = sim.plate_origins[name][:2] + np.column_stack([-moment[:, 1], moment[:, 0]]) / force[:, 2:3]
+        assert np.all((cop[:, 0] > lower) & (cop[:, 0] < upper)) and np.abs(cop[:, 1]).max() < 1e-6, name
+
+
+def test_pads_and_their_marker_plates_sit_on_their_own_side(comfort):
+    """World y is the subject's left: the right pad at -y, its marker plate further out (-y)."""
+    recording, _ = comfort
+    truth = recording.truth.arrays
+    labels = list(truth["marker_labels"])
+    for side, sign in (("right", -1.0), ("left", 1.0)):
+        origin = truth[f"pad_origin_{side}"]
+        assert np.all(sign * origin[:, 1] > 0.05)
+        for k in (1, 2, 3):
+            marker = truth["marker_positions"][:, labels.index(f"exo_{side[0]}_seat_{k}")]
+            np.testing.assert_allclose(sign * (marker[:, 1] - origin[:, 1]), 0.065, atol=1e-4)
 
 
 def test_calibration_trial_is_static_standing_with_zero_angles(comfort):
@@ -110,10 +172,19 @@ def test_same_seed_same_streams_other_seed_other_noise():
     a, _ = _session("low", duration=6.0, seed=3)
     b, _ = _session("low", duration=6.0, seed=3)
     c, _ = _session("low", duration=6.0, seed=4)
+    assert a.streams.info == b.streams.info and set(a.streams.streams) == set(b.streams.streams)
     for topic, stream in a.streams.streams.items():
-        np.testing.assert_array_equal(stream.stamps, b.streams.streams[topic].stamps)
-    np.testing.assert_array_equal(a.streams.streams["/force_plate/feet"].force, b.streams.streams["/force_plate/feet"].force)
-    assert not np.array_equal(a.streams.streams["/force_plate/feet"].force, c.streams.streams["/force_plate/feet"].force)
+        for field in dataclasses.fields(stream):
+            np.testing.assert_array_equal(getattr(stream, field.name), getattr(b.streams.streams[topic], field.name),
+                                          err_msg=f"{topic} {field.name}")
+    assert a.truth.arrays.keys() == b.truth.arrays.keys()
+    for key, value in a.truth.arrays.items():
+        np.testing.assert_array_equal(value, b.truth.arrays[key], err_msg=key)
+    for topic in ("/force_plate/feet", "/force_plate/exo", "/pressure_mat/right", "/pressure_mat/left"):
+        stream, other = a.streams.streams[topic], c.streams.streams[topic]
+        values = stream.images if topic.startswith("/pressure") else stream.force
+        assert not np.array_equal(values, other.images if topic.startswith("/pressure") else other.force), topic
+    assert not np.array_equal(a.streams.streams["/mocap/markers"].positions, c.streams.streams["/mocap/markers"].positions)
 
 
 # ----------------------------------------------------------------------------- hidden effects
