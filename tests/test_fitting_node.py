@@ -115,3 +115,31 @@ def test_fit_report_names_a_bad_file(tmp_path):
     bad.write_bytes(b"not an mcap")
     run = subprocess.run([EXO, "fit-report", str(bad)], capture_output=True, text=True, timeout=60)
     assert run.returncode == 2 and str(bad) in run.stderr and run.stderr.count("\n") == 1
+
+
+@pytest.mark.ros
+def test_frames_held_for_an_unusable_info_are_counted_drops_at_the_end(monkeypatch: pytest.MonkeyPatch) -> None:
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import String
+
+    from exo_msgs_py import topics
+    from exo_msgs_py.marker_cdr import markers_to_cdr
+    from exo_nodes.flow import END, FlowStatus
+    from exo_nodes.graph import new_context
+    from exo_nodes.kinematic_fitter import KinematicFitter
+    from test_graph_helpers import use_graph_env
+
+    use_graph_env(monkeypatch)
+    context = new_context([])
+    node = KinematicFitter(context, [Parameter("producers", value=["player"])])
+    try:
+        node._on_info(String(data="subject: {}"))
+        for k in range(2):
+            node._on_markers(markers_to_cdr(["a"], np.zeros((1, 3)), 1_000 + k))
+        node._flow.ends["player"] = FlowStatus("player", END, counts={topics.MARKERS: 2})
+        node._check_end()
+        assert node._all_drops() == {(topics.INFO, "unusable info"): 1,
+                                     (topics.MARKERS, "no usable /recording/info"): 2}
+    finally:
+        node.destroy_node()
+        context.try_shutdown()

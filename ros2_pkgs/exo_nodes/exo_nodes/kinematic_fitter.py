@@ -183,6 +183,9 @@ class KinematicFitter(SuiteNode):
             if self._session is not None:
                 for output in self._session.flush():
                     self._publish(output)
+            for _data in self._held:  # no usable /recording/info came: counted, not lost
+                self._drop("no usable /recording/info")
+            self._held = []
             self._ended = True
             self._publish_diagnostics()
             self._out.send_end(self._all_drops(), {})
