@@ -67,3 +67,17 @@ def test_sweep_writes_the_csv_the_zone_and_the_figures(swept):
 def test_sweep_names_a_missing_folder(tmp_path):
     result = CliRunner().invoke(app, ["sweep", "--bags", str(tmp_path / "none"), "--out", str(tmp_path / "o")])
     assert result.exit_code == 2 and "no chairless-chair recordings" in result.output
+
+
+def test_find_recordings_skips_what_is_not_a_recording_but_not_other_errors(tmp_path, monkeypatch):
+    from exo_nodes.cli import sweep_cmds
+
+    (tmp_path / "notes.mcap").write_text("not an mcap")
+    assert sweep_cmds.find_recordings(tmp_path) == {}
+
+    def broken(*_args, **_kwargs):
+        raise RuntimeError("a bug in the reader")
+
+    monkeypatch.setattr("exo_msgs_py.mcap_io.BagReader", broken)
+    with pytest.raises(RuntimeError, match="a bug in the reader"):  # used to read as "not a seat height"
+        sweep_cmds.find_recordings(tmp_path)

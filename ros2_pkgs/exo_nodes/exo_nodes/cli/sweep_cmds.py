@@ -68,13 +68,13 @@ def read_recording(path: Path):
 
 def find_recordings(folder: Path) -> dict[str, Path]:
     """condition -> the chairless-chair recording of that seat height in `folder`."""
-    from exo_msgs_py.mcap_io import BagReader
+    from exo_msgs_py.mcap_io import BagReader, InvalidRecording
 
     found: dict[str, Path] = {}
     for path in sorted(folder.glob("*.mcap")):
         try:
             info = BagReader(path).info or {}
-        except Exception:  # not a recording of ours: not a seat height
+        except InvalidRecording:  # not a recording of ours: not a seat height
             continue
         if info.get("scenario") == "chairless_chair" and info.get("condition") in ("low", "comfort", "high"):
             found.setdefault(str(info["condition"]), path)
