@@ -47,8 +47,10 @@ def test_every_mat_frame_gets_every_output_with_its_own_stamp(run):
     mat_stamps = {t for t, _ in _messages(recording, topics.MAT_RIGHT)}
     for topic in (*(f(s) for s in topics.SIDES for f in (topics.cop_topic, topics.pressure_topic, topics.wrench_topic)),
                   topics.EXO_SUPPORT, topics.MUSCLES):
-        stamps = [convert.header_stamp_ns(msg) for _, msg in _messages(out, topic)]
+        messages = _messages(out, topic)
+        stamps = [convert.header_stamp_ns(msg) for _, msg in messages]
         assert sorted(stamps) == sorted(mat_stamps), topic
+        assert [t for t, _ in messages] == stamps, topic  # log_time = header.stamp (CONTRACT.md)
     efforts = [msg for _, msg in _messages(out, topics.HUMAN_JOINTS) if len(msg.effort)]
     assert sorted(convert.header_stamp_ns(m) for m in efforts) == sorted(mat_stamps)
     names = list(efforts[0].name)

@@ -68,9 +68,13 @@ def test_node_publishes_every_frame_with_its_stamp_and_accurate_angles(recording
     notes = summary["notes"]["kinematic_fitter"]
     assert notes["fitted"] == str(len(stamps)) and notes["refined"] == "True"
     joints = {}
+    written = 0
     for message in BagReader(out, require_info=False).messages(topics=[topics.HUMAN_JOINTS]):
         state = convert.joint_state_from_msg(message.decode())
+        assert message.log_time_ns == state.stamp_ns  # log_time = header.stamp
         joints[state.stamp_ns] = state
+        written += 1
+    assert written == len(stamps)  # a repeated output would collapse in the dict below
     assert sorted(joints) == stamps  # one output per input frame, stamped as it
     names = joints[stamps[0]].names
     assert tuple(names) == trial.human.joint_names
