@@ -112,6 +112,16 @@ def joint_rmse(human: HumanModel, fit: OfflineFit, truth: Path, recording: Marke
     return out
 
 
+def _fit_or_exit(bag: Path, seconds: float | None):
+    """fit_recording(bag, seconds), or one clear line (exit 2) for a missing or bad file."""
+    if not bag.is_file():
+        raise _error(f"{bag}: no such recording file")
+    try:
+        return fit_recording(bag, seconds)
+    except InvalidRecording as err:
+        raise _error(str(err)) from err
+
+
 @app.command("fit-report")
 def fit_report_command(
     bag: Path = typer.Argument(..., help="MCAP recording with /mocap/markers."),
@@ -120,12 +130,7 @@ def fit_report_command(
 ) -> None:
     """Fit BAG and print seed 001 Table 1 (cluster angle and position errors per segment) and,
     with BAG.truth.npz beside it, the joint-angle RMSE per joint."""
-    if not bag.is_file():
-        raise _error(f"{bag}: no such recording file")
-    try:
-        human, recording, fit = fit_recording(bag, seconds)
-    except InvalidRecording as err:
-        raise _error(str(err)) from err
+    human, recording, fit = _fit_or_exit(bag, seconds)
     rows = cluster_table(recording, fit)
     truth = truth_path(bag)
     rmse = joint_rmse(human, fit, truth, recording) if truth.is_file() else {}
@@ -158,12 +163,7 @@ def bench_fit_command(
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
     """Per-frame fitting time over BAG (warm start, all markers) against a cold-start baseline."""
-    if not bag.is_file():
-        raise _error(f"{bag}: no such recording file")
-    try:
-        _human, recording, fit = fit_recording(bag, seconds)
-    except InvalidRecording as err:
-        raise _error(str(err)) from err
+    _human, recording, fit = _fit_or_exit(bag, seconds)
     result = bench_fit(fit.fitter, fit.calibration.q_static, [(l, p) for _s, l, p in recording.frames])
     if as_json:
         typer.echo(json.dumps(result.to_dict(), indent=2))
