@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import time
 import subprocess
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from test_graph_helpers import EXO, stamps_by_topic, use_graph_env
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 NS = 1_000_000_000
 KILL_AFTER_S = 2.5  # sim seconds into a 5 s recording, replayed in real time
+CLOCK_WAIT_S = 60.0  # bound on waiting for the graph's /clock to get there
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +52,12 @@ def _signal_recorder_mid_run(recording: Path, out: Path, env: dict[str, str], si
         launcher.start()
         launcher.wait_ready()
         recorder = launcher.processes["recorder"]
+        deadline = time.monotonic() + CLOCK_WAIT_S  # generous: a loaded machine plays slowly
         while clock_ns[0] < first_ns + KILL_AFTER_S * NS:
-            assert recorder.poll() is None
+            assert recorder.poll() is None, "the recorder exited before the signal"
+            assert time.monotonic() < deadline, (
+                f"/clock reached {(clock_ns[0] - first_ns) / NS:.2f} s of {KILL_AFTER_S} s "
+                f"after {CLOCK_WAIT_S:.0f} s: the player is not playing")
             executor.spin_once(timeout_sec=0.05)
         os.kill(recorder.pid, signum)
         signalled_at_ns = clock_ns[0]
