@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import subprocess
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -88,7 +89,15 @@ def test_a_plain_rclpy_node_hears_the_graph_live_and_its_drops_reach_the_summary
                             "--wait-for-subscriber", topics.MAT_RIGHT], env=env,
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
+        deadline = time.monotonic() + 100.0  # bounded: a stuck graph is a failure, not a hang
         while run.poll() is None:
+            if time.monotonic() > deadline:
+                run.kill()
+                pytest.fail("exo run did not finish within 100 s")
+            executor.spin_once(timeout_sec=0.05)
+        # What reached this process before the player exited may not be taken yet.
+        drained = time.monotonic() + 10.0
+        while len(heard) < len(expected) and time.monotonic() < drained:
             executor.spin_once(timeout_sec=0.05)
     finally:
         executor.shutdown()
