@@ -121,3 +121,16 @@ def test_in_process_graph_ends_when_the_player_gives_up_waiting(recording: Path,
     assert result.exit_codes["player"] == 1 and result.exit_codes["recorder"] == 0
     summary = _summary(out)
     assert summary["messages_out"] == 0 and summary["lost"] == 0
+
+
+@pytest.mark.timeout(60)
+def test_in_process_graph_honours_the_launcher_time_out(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """--timeout stops a one-process graph too: the recorder closes an interrupted bag."""
+    recording = tmp_path / "long.mcap"
+    write_recording(recording, duration_s=30.0)
+    env = use_graph_env(monkeypatch)
+    out = tmp_path / "out.mcap"
+    Launcher(default_graph(recording, out, rate=1.0), out, env=env, timeout_s=2.0).run(in_process=True)
+    summary = _summary(out)
+    assert summary["interrupted"] is True
+    assert 0 <= summary["messages_out"] < sum(1 for _ in BagReader(recording).messages())

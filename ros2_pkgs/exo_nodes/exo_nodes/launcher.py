@@ -178,7 +178,12 @@ class Launcher:
     def _run_in_process(self) -> dict[str, int]:
         with _environ(self.env):
             context = new_context()
-        stop = StopFlag()
+        flag = StopFlag()
+        deadline = None if self.timeout_s is None else time.monotonic() + self.timeout_s
+
+        def stop() -> bool:  # timeout_s holds here too: past it every node is asked to stop
+            return flag() or (deadline is not None and time.monotonic() > deadline)
+
         try:
             nodes = [import_module(s.module).make_node(context, s.name, _overrides(s))
                      for s in self.specs]
