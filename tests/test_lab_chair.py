@@ -189,23 +189,39 @@ def test_same_seed_same_streams_other_seed_other_noise():
 
 # ----------------------------------------------------------------------------- hidden effects
 
-def _channels(recording) -> dict[str, np.ndarray]:
+def _channels(recording, before: float | None = None) -> dict[str, np.ndarray]:
+    """Each channel's recorded values; with `before` (s), only the frames stamped before then."""
     s = recording.streams.streams
     markers = s["/mocap/markers"]
     human = np.array([not label.startswith("exo_") for label in markers.labels])
+    start = recording.streams.start_ns
+
+    def upto(topic: str) -> np.ndarray:
+        stamps = s[topic].stamps
+        return stamps < (start + round(before * 1e9) if before is not None else stamps.max() + 1)
+
+    mats, plates = upto("/pressure_mat/right"), upto("/force_plate/feet")
     return {
-        "mats": np.stack([s["/pressure_mat/right"].images, s["/pressure_mat/left"].images]),
-        "plates": np.concatenate([s[f"/force_plate/{n}"].force for n in ("feet", "exo")], axis=1),
-        "plate_moments": np.concatenate([s[f"/force_plate/{n}"].torque for n in ("feet", "exo")], axis=1),
-        "human_markers": np.nan_to_num(markers.positions[:, human]),
-        "exo_markers": np.nan_to_num(markers.positions[:, ~human]),
-        "encoders": s["/exo/joint_states"].position,
+        "mats": np.stack([s["/pressure_mat/right"].images[mats], s["/pressure_mat/left"].images[mats]]),
+        "plates": np.concatenate([s[f"/force_plate/{n}"].force[plates] for n in ("feet", "exo")], axis=1),
+        "plate_moments": np.concatenate([s[f"/force_plate/{n}"].torque[plates] for n in ("feet", "exo")], axis=1),
+        "human_markers": np.nan_to_num(markers.positions[upto("/mocap/markers")][:, human]),
+        "exo_markers": np.nan_to_num(markers.positions[upto("/mocap/markers")][:, ~human]),
+        "encoders": s["/exo/joint_states"].position[upto("/exo/joint_states")],
     }
 
 
+ALL_CHANNELS = {"mats", "plates", "plate_moments", "human_markers", "exo_markers", "encoders"}
+
+
 @pytest.fixture(scope="module")
-def baselines():
-    return {c: _channels(_session(c, duration=7.0)[0]) for c in ("comfort", "high")}
+def baseline_sessions():
+    return {c: _session(c, duration=7.0)[0] for c in ("comfort", "high")}
+
+
+@pytest.fixture(scope="module")
+def baselines(baseline_sessions):
+    return {c: _channels(r) for c, r in baseline_sessions.items()}
 
 
 # effect, condition, channels that must change, channels that must stay identical
@@ -221,14 +237,55 @@ EFFECTS = [
 ]
 
 
+def _loaded_ratio(now: np.ndarray, before: np.ndarray, saturation: float) -> np.ndarray:
+    """Per mat frame: sum of the readings over the sum of the baseline's, unsaturated cells."""
+    keep = (before > 2000.0) & (now < saturation) & (before < saturation)
+    denominator = np.where(keep, before, 0.0).sum(axis=(0, 2, 3))
+    ratio = np.full(denominator.shape, np.nan)  # NaN: the seat is not loaded yet
+    loaded = denominator > 0.0
+    ratio[loaded] = np.where(keep, now, 0.0).sum(axis=(0, 2, 3))[loaded] / denominator[loaded]
+    return ratio
+
+
+def _effect_size(effect: str, now: dict, before: dict, recording, base, sim) -> None:
+    """How much the effect changes its own channels, where that is known in closed form."""
+    saturation = sim.settings.sensors.mats.saturation_pa
+    if effect == "mat_gain=1.2":
+        ratio = _loaded_ratio(now["mats"], before["mats"], saturation)
+        assert np.isfinite(ratio).sum() > 100
+        np.testing.assert_allclose(ratio[np.isfinite(ratio)], 1.2, rtol=0.02)  # light first frames: noise, steps
+    elif effect == "mat_creep=0.1":
+        ratio = _loaded_ratio(now["mats"], before["mats"], saturation)
+        loaded_s = recording.truth.arrays["mat_time"] - sim.timeline.phase("sit_down").start
+        late = (loaded_s > 3.0) & np.isfinite(ratio)
+        assert late.sum() > 50
+        assert np.all(ratio[late] > 1.0) and ratio[late][-1] > ratio[late][0] and ratio[-1] < 1.0 + 0.1 * np.log10(1.0 + 7.0)
+    elif effect == "exo_friction=3":
+        # The drive compliance winds up behind the friction torque: the encoders lag the knee.
+        truth, truth_before = recording.truth.arrays, base.truth.arrays
+        lag = recording.streams.streams["/exo/joint_states"].position - truth["encoder_knee_true"]
+        lag_before = base.streams.streams["/exo/joint_states"].position - truth_before["encoder_knee_true"]
+        step = 2.0 * np.pi / sim.settings.sensors.encoder_counts
+        assert np.abs(lag_before).max() <= 0.5 * step + 1e-12 and np.abs(lag).max() > 2.0 * step
+
+
 @pytest.mark.parametrize("effect, condition, changed, same", EFFECTS, ids=[e[0] for e in EFFECTS])
-def test_hidden_effect_changes_what_it_should(baselines, effect, condition, changed, same):
-    recording, _ = _session(condition, parse_effects([effect]), duration=7.0)
+def test_hidden_effect_changes_what_it_should(baseline_sessions, baselines, effect, condition, changed, same):
+    recording, sim = _session(condition, parse_effects([effect]), duration=7.0)
     now, before = _channels(recording), baselines[condition]
     for name in changed:
         assert not np.array_equal(now[name], before[name]), f"{effect} left {name} unchanged"
     for name in same:
         np.testing.assert_array_equal(now[name], before[name], err_msg=f"{effect} changed {name}")
+    # Only the payload weighs during the static standing trial; the other physical effects act
+    # once the seat is loaded or the sway starts, and the mat effects on the unloaded mat
+    # change nothing: so every channel of the calibration window is as without the effect.
+    if not effect.startswith("payload"):
+        cal_end = recording.streams.info["calibration"]["end"]
+        now_cal, before_cal = _channels(recording, cal_end), _channels(baseline_sessions[condition], cal_end)
+        for name in ALL_CHANNELS:
+            np.testing.assert_array_equal(now_cal[name], before_cal[name], err_msg=f"{effect} changed {name} while standing")
+    _effect_size(effect, now, before, recording, baseline_sessions[condition], sim)
 
 
 def test_payload_adds_its_weight_to_the_plates(baselines):
