@@ -138,3 +138,30 @@ def test_bag_sink_counts_a_failed_write_and_refuses_to_wait_on_a_dead_writer(tmp
     with pytest.raises(RuntimeError, match="writer thread stopped"):
         dead.put(topics.INFO, "std_msgs/msg/String", good, 3_000)  # used to wait forever
     dead._writer.close()
+
+
+@pytest.mark.ros
+def test_recorder_notes_stampless_messages_written_without_a_clock(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import json
+
+    from rclpy.parameter import Parameter
+
+    from exo_nodes.graph import new_context
+    from exo_nodes.recorder import Recorder, summary_path
+
+    use_graph_env(monkeypatch)
+    out = tmp_path / "out.mcap"
+    context = new_context([])
+    node = Recorder(context, [Parameter("out", value=str(out)), Parameter("topics", value=[topics.INFO])])
+    try:
+        from exo_msgs_py.samples import INFO_YAML
+
+        node._handler(topics.INFO, "std_msgs/msg/String")(serialize_message(convert.string_to_msg(INFO_YAML)))
+        node._close_recording(interrupted=True)
+    finally:
+        node.destroy_node()
+        context.try_shutdown()
+    summary = json.loads(summary_path(out).read_text())
+    assert summary["messages_out"] == 1 and summary["interrupted"] is True
+    assert summary["notes"]["recorder"] == {"written_with_stamp_0": "1"}
+    assert [m.log_time_ns for m in BagReader(out, require_info=False).messages()] == [0]

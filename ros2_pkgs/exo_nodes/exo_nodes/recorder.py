@@ -291,6 +291,8 @@ class Recorder(SuiteNode):
         self._closed = True
         for topic, type_name, data in self._pending:  # no /clock ever came: stamp 0, noted
             self._sink.put(topic, type_name, data, 0)
+        if self._pending:
+            self._ledger.notes[self.get_name()]["written_with_stamp_0"] = str(len(self._pending))
         self._sink.close()
         summary = self._summary(interrupted)
         summary.write(summary_path(self.s.out))
