@@ -36,7 +36,8 @@ from exo_core.devices.seat_pad import pad_grid
 from exo_core.lab.chair_legs import LegMotion
 from exo_core.lab.effects import Effects
 from exo_core.lab.equilibrium import GRAVITY, MomentumRate, about_point, human_momentum_rate
-from exo_core.lab.posture import KinematicTrajectory, SagittalPosture, configuration, differentiate, hip_position
+from exo_core.lab.posture import (KinematicTrajectory, SagittalPosture, configuration, differentiate, hip_position,
+                                  rotation_y)
 from exo_core.lab.settings import ChairCondition, LabSettings
 from exo_core.lab.soft_contact import ContactField, ThighAxis, ThighSurface, contact_field, solve_sinking
 from exo_core.lab.timeline import Sway, min_jerk, sequential
@@ -90,13 +91,6 @@ class ChairFrames:
     seat_force: dict[str, np.ndarray]
     seat_moment_origin: dict[str, np.ndarray]
     plates: dict[str, tuple[np.ndarray, np.ndarray]]
-
-
-def _rot_y(angle: np.ndarray) -> np.ndarray:
-    """(T, 3, 3) rotations about +y."""
-    c, s = np.cos(angle), np.sin(angle)
-    z, o = np.zeros_like(angle), np.ones_like(angle)
-    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
 
 
 def _with_payload(model: pin.Model, mass: float, where: np.ndarray) -> pin.Model:
@@ -179,7 +173,7 @@ class ChairSimulation:
     def _thigh_frames(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Thigh rotation (T, 3, 3) (same both sides), hip centre x-z (T, 2), hip flexion (T,)."""
         post = self.posture(t)
-        return _rot_y(-post.thigh), np.column_stack(hip_position(self.human, post)), post.thigh + post.pelvis_pitch
+        return rotation_y(-post.thigh), np.column_stack(hip_position(self.human, post)), post.thigh + post.pelvis_pitch
 
     # ------------------------------------------------------------------ pad placement and load
     def _placement(self, t: np.ndarray, hip_flexion: np.ndarray, slip: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -193,7 +187,7 @@ class ChairSimulation:
     def _pad_in_thigh(self, rear: np.ndarray, pitch: np.ndarray, sink: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pad pose in the thigh frame, as models/chair.pad_pose_from_thigh places it, moved
         `sink` along its own normal into the thigh (the soft tissue gives way)."""
-        rotation = _rot_y(0.5 * np.pi + pitch)
+        rotation = rotation_y(0.5 * np.pi + pitch)
         origin = np.column_stack([np.full_like(rear, -self.human.geometry.thigh_posterior_depth), np.zeros_like(rear), -rear])
         return rotation, origin + sink[:, None] * rotation[:, :, 2]
 

@@ -45,6 +45,26 @@ class KinematicTrajectory:
     a: np.ndarray
 
 
+def rotation_y(angle: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) rotations by `angle` (T,) about +y (positive turns +x toward -z)."""
+    c, s = np.cos(angle), np.sin(angle)
+    z, o = np.zeros_like(angle), np.ones_like(angle)
+    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
+
+
+def pitch_quaternion(angle: np.ndarray) -> np.ndarray:
+    """(T, 4) unit quaternions (x, y, z, w), Pinocchio's order, of rotations about +y."""
+    half = 0.5 * np.asarray(angle, float)
+    return np.stack([np.zeros_like(half), np.sin(half), np.zeros_like(half), np.cos(half)], axis=1)
+
+
+def quaternion_pitch(quaternion: np.ndarray) -> np.ndarray:
+    """The angle (T,) about +y of (T, 4) quaternions (x, y, z, w) that rotate about +y only."""
+    if np.any(np.abs(quaternion[:, 0]) + np.abs(quaternion[:, 2]) > 1e-12):
+        raise ValueError("quaternion_pitch: the rotation is not about +y only")
+    return 2.0 * np.arctan2(quaternion[:, 1], quaternion[:, 3])
+
+
 def hip_position(human: HumanModel, posture: SagittalPosture) -> tuple[np.ndarray, np.ndarray]:
     """Hip joint centre (MIDH) x and z (T,) from the ankles (x = 0 as at neutral) up the legs."""
     lt = human.segments["r_thigh"].length
@@ -60,8 +80,7 @@ def configuration(human: HumanModel, posture: SagittalPosture) -> np.ndarray:
     n = thigh.size
     q = np.tile(human.q_neutral(), (n, 1))
     q[:, 0], q[:, 2] = hip_position(human, posture)
-    half = 0.5 * posture.pelvis_pitch  # quaternion (x, y, z, w) of a rotation about +y
-    q[:, 3:7] = np.stack([np.zeros(n), np.sin(half), np.zeros(n), np.cos(half)], axis=1)
+    q[:, 3:7] = pitch_quaternion(posture.pelvis_pitch)
     trunk = posture.pelvis_pitch + posture.lumbar + posture.thoracic
     values = {
         "lumbar_flexion": posture.lumbar,
@@ -94,13 +113,8 @@ def differentiate(q_of_t, t: np.ndarray, h: float = 1e-3) -> KinematicTrajectory
     t = np.asarray(t, float)
     q_minus, q_mid, q_plus = q_of_t(t - h), q_of_t(t), q_of_t(t + h)
 
-    def pitch(q: np.ndarray) -> np.ndarray:
-        if np.any(np.abs(q[:, 3]) + np.abs(q[:, 5]) > 1e-12):
-            raise ValueError("differentiate: the root rotates about more than world +y")
-        return 2.0 * np.arctan2(q[:, 4], q[:, 6])
-
     def coords(q: np.ndarray) -> np.ndarray:
-        return np.column_stack([q[:, :3], pitch(q), q[:, 7:]])
+        return np.column_stack([q[:, :3], quaternion_pitch(q[:, 3:7]), q[:, 7:]])
 
     c_minus, c_mid, c_plus = coords(q_minus), coords(q_mid), coords(q_plus)
     rate = (c_plus - c_minus) / (2.0 * h)
