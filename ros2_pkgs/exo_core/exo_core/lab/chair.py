@@ -118,6 +118,9 @@ class ChairSimulation:
         stretch = max(1.0, spec.subject.height / chair.exo_reference_height)
         self.lengths = LegLengths(lower=chair.lengths.lower * stretch, upper=chair.lengths.upper * stretch)
         quiet = spec.duration - sum(chair.phases.values())
+        if not quiet > 0.0:  # also catches a NaN duration
+            raise ValueError(f"chairless_chair: duration {spec.duration} s is too short: the standing trial and the "
+                             f"sit-down take {sum(chair.phases.values())} s, quiet sitting needs more")
         self.timeline = sequential({**chair.phases, "quiet": quiet})
         sit = self.timeline.phase("sit_down")
         self.sway = Sway.seeded(rng_sway, np.array([chair.sway.rms[c] for c in SWAY_CHANNELS]), chair.sway.band_hz,
