@@ -83,3 +83,15 @@ def test_effect_argument_errors_are_one_line(tmp_path):
     result = CliRunner().invoke(app, ["simulate", "chairless_chair", "--effect", "weight=3", "--out", str(tmp_path / "x.mcap")])
     assert result.exit_code == 2 and "unknown effect" in result.output
     assert not (tmp_path / "x.mcap").exists()
+
+
+@pytest.mark.parametrize("arguments, problem", [
+    (["--duration", "3"], "error: chairless_chair: duration 3.0 s is too short"),
+    (["--subject", "ZZ"], "error: unknown subject 'ZZ'"),  # no repr quotes around the message
+])
+def test_bad_trial_arguments_are_one_clear_line_and_no_file(tmp_path, arguments, problem):
+    out = tmp_path / "x.mcap"
+    result = CliRunner().invoke(app, ["simulate", "chairless_chair", *arguments, "--out", str(out)])
+    assert result.exit_code == 2 and result.output.strip().splitlines() == [result.output.strip()]
+    assert result.output.startswith(problem), result.output
+    assert not out.exists() and not out.with_name("x.truth.npz").exists()

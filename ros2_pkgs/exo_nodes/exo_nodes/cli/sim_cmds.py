@@ -165,7 +165,8 @@ def simulate_command(
                                   lab_settings().seed if seed is None else seed, duration, exo)
         bag, truth, count = run_simulation(request, out)
     except (EffectError, ScenarioError, KeyError, ValueError) as err:
-        raise _error(str(err)) from err
+        # str(KeyError) is the repr of its argument: quote marks around the whole message.
+        raise _error(str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)) from err
     typer.echo(f"{bag}: {count} messages, {bag.stat().st_size / 1e6:.1f} MB; truth {truth} "
                f"({time.perf_counter() - started:.1f} s)")
 
