@@ -9,7 +9,8 @@ import pytest
 from exo_core.devices.seat_pad import CELL_AREA_M2, pad_grid
 from exo_core.lab import sensors
 from exo_core.lab.effects import EffectError, Effects, parse_effects
-from exo_core.lab.posture import SagittalPosture, configuration, differentiate
+from exo_core.lab.posture import (SagittalPosture, configuration, differentiate, pitch_quaternion, quaternion_pitch,
+                                  rotation_y)
 from exo_core.lab.soft_contact import ThighAxis, ThighSurface, TissueLaw, contact_field, deformation, solve_sinking
 from exo_core.lab.timeline import Sway, min_jerk, sequential
 from exo_core.lab.truth import Truth
@@ -70,6 +71,23 @@ def test_shear_beyond_friction_is_not_held():
     np.testing.assert_allclose(field.unheld_shear, [0.0, 400.0 - 0.5 * total[1]], atol=1e-9)
 
 
+@pytest.mark.parametrize("side, lateral", [("right", -1.0), ("left", 1.0)])
+def test_a_thigh_moved_laterally_loads_the_lateral_columns_and_is_pushed_back(side, lateral):
+    """Column 0 is the lateral edge: at -y on the right pad, +y on the left (CONTRACT.md)."""
+    grid = pad_grid(side)
+    assert np.all(lateral * grid.centres[:, 0, 1] > 0.04) and np.all(lateral * grid.centres[:, -1, 1] < -0.04)
+    base = _axis(1)
+    origin = base.origin.copy()
+    origin[:, 1] = lateral * 0.01  # 1 cm toward the lateral edge
+    axis = ThighAxis(origin, base.direction)
+    depth = solve_sinking(grid, axis, SURFACE, LAW, np.array([200.0]))
+    field = contact_field(grid, axis, depth, SURFACE, LAW, np.zeros(1), 0.5)
+    p = field.pressure[0]
+    assert (p.sum(axis=0) * np.arange(20)).sum() / p.sum() < 8.5  # centred: 9.5
+    assert -lateral * field.force[0, 1] > 10.0  # the trough's wall pushes the thigh medially
+    np.testing.assert_allclose(field.normal_force, 200.0, rtol=1e-8)
+
+
 def test_tilting_the_thigh_moves_the_centre_of_pressure():
     rows = np.arange(40)
     cops = []
@@ -127,6 +145,18 @@ def test_feet_stay_put_and_velocities_are_those_of_the_posture():
             assert np.abs(pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector).max() < 1e-8
             assert np.abs(pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector).max() < 1e-6
         np.testing.assert_allclose(data.oMf[model.getFrameId("r_foot")].translation[[0, 2]], [0.0, human.geometry.ankle_height], atol=1e-12)
+
+
+def test_pitch_rotation_and_quaternion_agree_with_pinocchio():
+    angles = np.array([-1.0, 0.0, 0.3, 2.5])
+    rotations, quaternions = rotation_y(angles), pitch_quaternion(angles)
+    for angle, rotation, quaternion in zip(angles, rotations, quaternions):
+        np.testing.assert_allclose(rotation, pin.utils.rpyToMatrix(0.0, angle, 0.0), atol=1e-15)
+        np.testing.assert_allclose(pin.Quaternion(quaternion).toRotationMatrix(), rotation, atol=1e-15)
+    np.testing.assert_allclose(rotations[2] @ [1.0, 0.0, 0.0], [np.cos(0.3), 0.0, -np.sin(0.3)])  # +x tips down
+    np.testing.assert_allclose(quaternion_pitch(quaternions), angles, atol=1e-15)
+    with pytest.raises(ValueError):
+        quaternion_pitch(np.array([[0.1, 0.0, 0.0, np.sqrt(0.99)]]))
 
 
 def test_pad_placement_matches_the_chair_model():
