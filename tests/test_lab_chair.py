@@ -112,7 +112,8 @@ def test_recorded_plates_are_the_truth_within_their_noise_and_about_their_origin
     recording, sim = comfort
     truth, streams = recording.truth.arrays, recording.streams.streams
     noise = sim.settings.sensors.plates
-    for name in ("feet", "exo"):
+    for name in ("feet", "exo"):  # the origin the moments are about is the one the recording states
+        np.testing.assert_array_equal(recording.streams.info["force_plates"][name]["origin"], sim.plate_origins[name])
         stream = streams[f"/force_plate/{name}"]
         for measured, true, sigma in ((stream.force, truth[f"{name}_force"], noise.force_noise_n),
                                       (stream.torque, truth[f"{name}_moment"], noise.moment_noise_nm)):

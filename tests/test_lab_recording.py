@@ -51,11 +51,13 @@ def test_recording_follows_the_contract(bag):
             stamp = msg.markers[0].header.stamp if connection.topic == "/mocap/markers" else msg.header.stamp
             assert log_time == stamp.sec * 1_000_000_000 + stamp.nanosec
             stamps[connection.topic].append(log_time)
-            if connection.topic == "/pressure_mat/left":
-                assert (msg.encoding, msg.height, msg.width, msg.step, msg.header.frame_id) == ("32FC1", 40, 20, 80, "pressure_mat_left")
+            if connection.topic.startswith("/pressure_mat/"):
+                side = connection.topic.rsplit("/", 1)[1]
+                assert (msg.encoding, msg.is_bigendian, msg.height, msg.width, msg.step, msg.header.frame_id) == (
+                    "32FC1", 0, 40, 20, 80, f"pressure_mat_{side}")
                 assert np.frombuffer(msg.data, "<f4").min() >= 0.0
-            elif connection.topic == "/force_plate/exo":
-                assert msg.header.frame_id == "force_plate_exo"
+            elif connection.topic.startswith("/force_plate/"):
+                assert msg.header.frame_id == "force_plate_" + connection.topic.rsplit("/", 1)[1]
             elif connection.topic == "/exo/joint_states":
                 assert list(msg.name) == ["exo_knee_r", "exo_knee_l"]
             elif connection.topic == "/mocap/markers":
@@ -64,6 +66,9 @@ def test_recording_follows_the_contract(bag):
     assert info["subject"] == {"id": "C1", "mass": 73.8, "height": 1.63, "sex": "male"}
     assert info["calibration"] == {"start": 0.0, "end": 2.0} and info["exo"] == {"lower": 0.45, "upper": 0.42}
     assert set(info["force_plates"]) == {"feet", "exo"}
+    assert info["force_plates"]["feet"]["origin"] == [0.07, 0.0, 0.0]  # config/lab.yaml
+    exo_origin = info["force_plates"]["exo"]["origin"]
+    assert -0.4 < exo_origin[0] < -0.1 and exo_origin[1:] == [0.0, 0.0]  # under the legs, behind the ankles
     for topic, rate in RATES.items():
         t = np.array(stamps[topic])
         assert np.all(np.diff(t) > 0) and t[0] > first_time
