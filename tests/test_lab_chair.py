@@ -65,6 +65,35 @@ def test_inverse_dynamics_of_the_body_leaves_no_root_residual(comfort):
     assert np.abs(no_seat[:, :6]).max() > 100.0
 
 
+def test_knee_and_hip_moments_balance_the_loads_below_them(comfort):
+    """Independent of the inverse dynamics: in quiet sitting (sway is slow), each joint's net
+    moment balances the weight of what lies below it plus the loads on that part (half the feet
+    plate's wrench at the ankle for the knee; also the pad on the thigh for the hip)."""
+    recording, sim = comfort
+    truth = recording.truth.arrays
+    names = list(truth["joint_names"])
+    pick = np.flatnonzero(truth["time"] > QUIET_FROM)[::25]
+    frames = sim.evaluate(truth["time"][pick])
+    model, data = sim.model, sim.model.createData()
+    force, moment = frames.plates["feet"]
+    ankles = sim.human.frame_positions(sim.human.q_neutral(), ["r_foot", "l_foot"])
+    free = moment + np.cross(sim.plate_origins["feet"], force) - sum(np.cross(a, 0.5 * force) for a in ankles)
+    gravity = np.array([0.0, 0.0, -9.81])
+    for joint, with_seat in (("knee_flexion_r", False), ("hip_flexion_r", True)):
+        jid = model.getJointId(joint)
+        for n, k in enumerate(pick):
+            q = frames.traj.q[n]
+            pin.computeJointJacobians(model, data, q)
+            centre, axis = data.oMi[jid].translation, pin.getJointJacobian(model, data, jid, pin.WORLD)[3:6, model.idx_vs[jid]]
+            external = np.cross(ankles[0] - centre, 0.5 * force[n]) + 0.5 * free[n]
+            for body in model.subtrees[jid]:
+                inertia = model.inertias[body]
+                external += np.cross(data.oMi[body].act(inertia.lever) - centre, inertia.mass * gravity)
+            if with_seat:
+                external += frames.seat_moment_origin["right"][n] - np.cross(centre, frames.seat_force["right"][n])
+            assert truth["tau"][k, names.index(joint)] == pytest.approx(-external @ axis, abs=0.02), (joint, k)
+
+
 def test_quiet_sitting_weight_on_the_plates_and_the_seat_share(comfort):
     recording, sim = comfort
     truth, streams = recording.truth.arrays, recording.streams.streams
