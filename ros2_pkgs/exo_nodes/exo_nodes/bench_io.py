@@ -28,19 +28,12 @@ from exo_msgs_py import convert, topics
 from exo_msgs_py.marker_cdr import markers_to_cdr
 from exo_msgs_py.mcap_io import BagWriter
 from exo_msgs_py.protocol import PROTOCOL_LABELS, force_plate_frame, mat_frame
+from exo_msgs_py.samples import INFO_YAML
 
 from exo_nodes.graph import allocate_domain_id, isolated_env
 from exo_nodes.launcher import Launcher, default_graph
 
 START_NS = 1_700_000_000 * 1_000_000_000
-INFO_YAML = """format: exo-recording/1
-scenario: chairless_chair
-condition: comfort
-subject: {id: C1, mass: 70.0, height: 1.75, sex: male}
-calibration: {start: 0.0, end: 2.0}
-exo: {lower: 0.45, upper: 0.42}
-force_plates: {feet: {origin: [0.0, 0.0, 0.0]}, exo: {origin: [0.0, 0.6, 0.0]}}
-"""
 N_MARKERS = 40
 MARKER_LABELS = list(PROTOCOL_LABELS[:N_MARKERS])
 RATES_HZ = {
