@@ -50,6 +50,7 @@ from exo_core.muscles import Muscle, load_muscles, muscle_block
 from exo_core.qp.factored import FactoredMatrix, MatrixBlock
 from exo_core.recruitment import (
     ColumnBlock,
+    RecruitmentProblem,
     RecruitmentResult,
     SolverSettings,
     build_problem,
@@ -229,15 +230,22 @@ class InterfaceEstimator:
 
     # -- the pipeline ----------------------------------------------------------------------
     def estimate(self, frame: FrameInput) -> FrameEstimate:
-        self._check(frame)
-        tau = inverse_dynamics(self.model, self.data, KinematicState(frame.q, frame.v, frame.a))
-        self._check_pads(frame)
-        blocks = self._blocks(frame)
-        problem = build_problem(tau, blocks.columns)
+        tau, blocks, problem = self._problem(frame)
         result = solve(problem, self.settings.criterion, self.settings.backend, self._warm, self.solver)
         if result.status == "optimal":
             self._warm = result
         return self._outputs(frame, tau, problem, result, blocks)
+
+    def problem(self, frame: FrameInput) -> RecruitmentProblem:
+        """The recruitment problem of one frame, as `estimate` solves it (benchmarks, peers)."""
+        return self._problem(frame)[2]
+
+    def _problem(self, frame: FrameInput) -> tuple[np.ndarray, _Blocks, RecruitmentProblem]:
+        self._check(frame)
+        tau = inverse_dynamics(self.model, self.data, KinematicState(frame.q, frame.v, frame.a))
+        self._check_pads(frame)
+        blocks = self._blocks(frame)
+        return tau, blocks, build_problem(tau, blocks.columns)
 
     def _check_pads(self, frame: FrameInput) -> None:
         """Each loaded pad must lie under its thigh (after inverse_dynamics placed the frames).

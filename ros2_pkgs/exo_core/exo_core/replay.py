@@ -1,0 +1,74 @@
+"""Offline replay of a chairless-chair recording: the estimator's per-frame inputs, without ROS.
+
+The node graph does this live (kinematic_fitter -> interface_estimator); here the same steps
+run in one process on a decoded recording (exo_core.sweep.RecordingStreams), for benchmarks
+(`exo bench qp` solves the demo recording's frames) and for offline studies:
+
+  markers -> fit_session.fit_offline (zero-lag derivatives, plate fits of the pads)
+          -> pairing.Pairer (the node's approximate-time rule and tolerances)
+          -> estimator.FrameInput per paired mat frame.
+
+A frame whose pads were not fitted (pad markers occluded) is skipped and counted: the live
+node carries a pad on its thigh for a while, which an offline study does not need.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from exo_core.estimator import FrameInput
+from exo_core.fit_session import chair_plate_layout, fit_offline
+from exo_core.models.human import HumanModel, build_human
+from exo_core.pairing import JointSample, Pairer
+from exo_core.sweep import RecordingStreams
+
+SIDES = ("right", "left")
+
+
+@dataclass
+class ReplayFrames:
+    human: HumanModel
+    frames: list[FrameInput]
+    skipped: Counter = field(default_factory=Counter)  # reason -> mat frames not turned into inputs
+
+
+def estimator_frames(streams: RecordingStreams, human: HumanModel | None = None) -> ReplayFrames:
+    """Every mat frame of the recording that pairs with fitted kinematics and fitted pads."""
+    human = human or build_human(streams.subject)
+    fit = fit_offline(human.model, human.q_neutral(), streams.calibration_s, streams.marker_frames,
+                      chair_plate_layout())
+    pads_at: dict[int, dict[str, np.ndarray]] = {}
+    events: list[tuple[int, int, str, object]] = []  # (stamp, order, kind, payload), replayed in stamp order
+    for k, stamp in enumerate(fit.stamps_ns):
+        events.append((int(stamp), 0, "joints", JointSample(int(stamp), fit.q[k], fit.v[k])))
+        plates = fit.plates[k]
+        if plates is not None and all(f"exo_{s[0]}_seat" in plates.poses for s in SIDES):
+            pads_at[int(stamp)] = {s: plates.poses[f"exo_{s[0]}_seat"] for s in SIDES}
+    for side in SIDES:
+        for stamp, image in zip(streams.mat_stamps.get(side, ()), streams.mats.get(side, ())):
+            events.append((int(stamp), 1, side, image))
+    events.sort(key=lambda e: (e[0], e[1]))
+    pairer = Pairer()
+    released = []
+    for stamp, _order, kind, payload in events:
+        if kind == "joints":
+            pairer.push_joints(payload)
+        else:
+            pairer.push_mat(kind, stamp, payload)
+        released += pairer.pop_ready()
+    out = ReplayFrames(human, [])
+    for paired in released + pairer.flush():
+        pads = pads_at.get(paired.joints.stamp_ns)
+        if pads is None:
+            out.skipped["pads not fitted"] += 1
+            continue
+        out.frames.append(FrameInput(paired.stamp_ns, paired.joints.q, paired.joints.v, paired.qdd, pads,
+                                     {"right": paired.right, "left": paired.left}, streams.plate_origins))
+    out.skipped.update(pairer.stats.dropped)
+    return out
+
+
+__all__ = ["ReplayFrames", "estimator_frames"]
