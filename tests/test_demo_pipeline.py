@@ -51,8 +51,14 @@ def test_every_mat_frame_gets_every_output_with_its_own_stamp(run):
         stamps = [convert.header_stamp_ns(msg) for _, msg in messages]
         assert sorted(stamps) == sorted(mat_stamps), topic
         assert [t for t, _ in messages] == stamps, topic  # log_time = header.stamp (CONTRACT.md)
-    efforts = [msg for _, msg in _messages(out, topics.HUMAN_JOINTS) if len(msg.effort)]
+    # One publisher of /human/joint_states (the estimator, with the moments, per mat frame);
+    # the fitter's 100 Hz kinematics are on their own topic, one message per marker frame.
+    efforts = [msg for _, msg in _messages(out, topics.HUMAN_JOINTS)]
+    assert all(len(m.effort) for m in efforts)
     assert sorted(convert.header_stamp_ns(m) for m in efforts) == sorted(mat_stamps)
+    marker_stamps = {t for t, _ in _messages(recording, topics.MARKERS)}
+    fitted = {convert.header_stamp_ns(m) for _, m in _messages(out, topics.HUMAN_JOINTS_FITTED)}
+    assert fitted <= marker_stamps and len(fitted) >= 0.95 * len(marker_stamps)
     names = list(efforts[0].name)
     assert {"hip_flexion_r", "knee_flexion_r", "ankle_dorsiflexion_r", "lumbar_flexion"} <= set(names)
     assert all(np.all(np.isfinite(m.effort)) and len(m.position) == len(m.velocity) == len(names) for m in efforts)

@@ -85,4 +85,4 @@ def test_torque_generators_come_in_signed_pairs():
     block = torque_generator_block(("hip_adduction_r",), 80.0, {"hip_adduction_r": 4}, nv=6)
     C = block.C.dense()
     assert C[4].tolist() == [1.0, -1.0] and np.count_nonzero(C) == 2
-    assert block.labels == ("hip_adduction_r_pos_tg", "hip_adduction_r_neg_tg")
+    assert block.labels == ("hip_adduction_r_flexion_mtg", "hip_adduction_r_extension_mtg")

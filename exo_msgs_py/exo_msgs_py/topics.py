@@ -36,6 +36,9 @@ MUSCLES = "/muscles/state"
 # Beyond the contract (the output side may grow): the fitter's pelvis and exoskeleton poses,
 # packed by exo_core.fit_session.pack_pose_state, which the estimator reads.
 EXO_POSE_FITTED = "/exo/pose_fitted"
+# The fitter's joint angles and velocities at the marker rate, when an estimator downstream
+# publishes /human/joint_states with the moments (one publisher per topic; the chair graph).
+HUMAN_JOINTS_FITTED = "/human/joint_states_fitted"
 DIAGNOSTICS = "/diagnostics"
 SIDES = ("right", "left")
 
@@ -130,6 +133,7 @@ OUTPUT_TOPICS: dict[str, str] = {
     **{contact_topic(n): WRENCH_STAMPED for n in CONTACT_NAMES},
     MUSCLES: JOINT_STATE,
     EXO_POSE_FITTED: JOINT_STATE,
+    HUMAN_JOINTS_FITTED: JOINT_STATE,
     DIAGNOSTICS: DIAGNOSTIC_ARRAY,
 }
 

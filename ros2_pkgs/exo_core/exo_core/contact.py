@@ -17,7 +17,8 @@ actuator wrenches [u; (p - o) x u] about the frame origin o, the fast form for t
 """
 
 from dataclasses import dataclass
-from typing import Mapping
+from functools import lru_cache
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -81,6 +82,19 @@ def load_contact_config() -> ContactConfig:
 
 
 @dataclass(frozen=True)
+class SurfaceFrame:
+    """Where a rigid surface's grid sits: world rotation and origin of the surface frame, and
+    each actuator's wrench [u; c x u] about that origin in surface axes (constant per device).
+
+    Why: a seat pad's grid is fixed in its pad frame, so the (6, 5K) actuator wrenches about
+    any world point are one 6 x 6 transform of these instead of K cross products per frame."""
+
+    rotation: np.ndarray  # (3, 3) world from surface
+    origin: np.ndarray  # (3,) world
+    wrenches: np.ndarray  # (6, 5K), surface axes, about the surface origin
+
+
+@dataclass(frozen=True)
 class ContactPoints:
     """Active contact points of one surface, in the world frame."""
 
@@ -89,6 +103,7 @@ class ContactPoints:
     directions: np.ndarray  # (K, 5, 3) u_0..u_4 as in the module docstring
     strength: np.ndarray  # (K,)
     index: np.ndarray  # (K,) flat cell index (row-major 40 x 20) or node index
+    surface: SurfaceFrame | None = None  # for points fixed on a posed rigid surface (seat pads)
 
     def __len__(self) -> int:
         return len(self.points)
@@ -99,6 +114,19 @@ def pyramid_directions(normal: np.ndarray, along: np.ndarray, across: np.ndarray
     n = normal[:, None, :]
     signs = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=float)
     return n + mu * (signs[None, :, 0, None] * along[:, None, :] + signs[None, :, 1, None] * across[:, None, :])
+
+
+@lru_cache(maxsize=8)
+def _pad_actuators(side: Side, mu: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pad-frame cell centres (800, 3), pyramid directions (800, 5, 3) and actuator wrenches
+    about the pad origin (6, 4000): the device's constants, computed once per side."""
+    centres, normals, along, across = pad_grid(side).flat()
+    directions = pyramid_directions(normals, along, across, mu)
+    moments = np.cross(centres[:, None, :], directions)
+    wrenches = np.concatenate([directions, moments], axis=2).reshape(-1, 6).T
+    for a in (centres, directions, wrenches):
+        a.setflags(write=False)
+    return centres, directions, np.ascontiguousarray(wrenches)
 
 
 def seat_strength(pressure: np.ndarray, seat: SeatConfig) -> np.ndarray:
@@ -118,14 +146,17 @@ def seat_contacts(
     """Active VFPs of one pad, posed in the world by the pad frame's rotation and origin."""
     strength = seat_strength(pressure, config.seat).reshape(-1)
     active = np.flatnonzero(strength > 0)
-    centres, normals, along, across = (a[active] for a in pad_grid(side).flat())
+    centres, directions, wrenches = _pad_actuators(side, float(config.friction_coefficient))
     R = np.asarray(pad_rotation, dtype=float)
+    origin = np.asarray(pad_origin, dtype=float)
+    columns = (ACTUATORS_PER_POINT * active[:, None] + np.arange(ACTUATORS_PER_POINT)).reshape(-1)
     return ContactPoints(
         kind=f"seat_{side[0]}",
-        points=centres @ R.T + np.asarray(pad_origin, dtype=float),
-        directions=pyramid_directions(normals @ R.T, along @ R.T, across @ R.T, config.friction_coefficient),
+        points=centres[active] @ R.T + origin,
+        directions=directions[active] @ R.T,
         strength=strength[active],
         index=active,
+        surface=SurfaceFrame(R, origin, wrenches[:, columns]),
     )
 
 
@@ -157,10 +188,30 @@ def sole_contacts(side: Side, nodes: np.ndarray, body_mass: float, config: Conta
     )
 
 
+class ContactLabels(Sequence[str]):
+    """`<kind>_<cell or node>_<edge>` per actuator, formatted only when read (a full grid has
+    thousands, and a frame reads almost none of them)."""
+
+    def __init__(self, kind: str, index: np.ndarray) -> None:
+        self.kind = kind
+        self.index = np.asarray(index)
+
+    def __len__(self) -> int:
+        return ACTUATORS_PER_POINT * len(self.index)
+
+    def __getitem__(self, i):  # type: ignore[override]
+        if isinstance(i, slice):
+            return tuple(self[k] for k in range(*i.indices(len(self))))
+        point, edge = divmod(i if i >= 0 else i + len(self), ACTUATORS_PER_POINT)
+        if not 0 <= point < len(self.index):
+            raise IndexError(i)
+        return f"{self.kind}_{int(self.index[point])}_{EDGE_NAMES[edge]}"
+
+
 def _block(contacts: ContactPoints, C: FactoredMatrix) -> ColumnBlock:
     strength = np.repeat(contacts.strength, ACTUATORS_PER_POINT)
-    labels = tuple(f"{contacts.kind}_{i}_{e}" for i in contacts.index for e in EDGE_NAMES)
-    return ColumnBlock(contacts.kind, C, strength, np.zeros_like(strength), strength.copy(), labels)
+    return ColumnBlock(contacts.kind, C, strength, np.zeros_like(strength), strength.copy(),
+                       ContactLabels(contacts.kind, contacts.index))
 
 
 def contact_block(contacts: ContactPoints, point_jacobians: np.ndarray) -> ColumnBlock:
@@ -174,9 +225,24 @@ def contact_block(contacts: ContactPoints, point_jacobians: np.ndarray) -> Colum
 
 def actuator_wrenches(contacts: ContactPoints, origin: np.ndarray) -> np.ndarray:
     """(6, 5K) wrench [u; (p - o) x u] of each actuator about `origin`, world axes."""
+    if contacts.surface is not None:
+        return surface_to_world(contacts.surface, origin) @ contacts.surface.wrenches
     u = contacts.directions
     r = (contacts.points - np.asarray(origin, float))[:, None, :]
     return np.concatenate([u, np.cross(r, u)], axis=2).reshape(-1, 6).T
+
+
+def surface_to_world(surface: SurfaceFrame, origin: np.ndarray) -> np.ndarray:
+    """(6, 6) map of a wrench about the surface origin in surface axes to one about `origin`
+    in world axes: [F; M] -> [R F; R M + (o_s - origin) x R F]."""
+    R = surface.rotation
+    r = surface.origin - np.asarray(origin, float)
+    skew = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    X = np.zeros((6, 6))
+    X[:3, :3] = R
+    X[3:, 3:] = R
+    X[3:, :3] = skew @ R
+    return X
 
 
 def rigid_contact_block(contacts: ContactPoints, frame_jacobian: np.ndarray, frame_origin: np.ndarray) -> ColumnBlock:
@@ -186,8 +252,11 @@ def rigid_contact_block(contacts: ContactPoints, frame_jacobian: np.ndarray, fra
     J6 = np.asarray(frame_jacobian, dtype=float)
     if J6.ndim != 2 or J6.shape[0] != 6:
         raise ContactInputError("frame Jacobian", f"shape {J6.shape}, expected (6, nv)")
-    W = actuator_wrenches(contacts, frame_origin)
-    return _block(contacts, FactoredMatrix(J6.shape[1], (MatrixBlock(J6.T, W),)))
+    if contacts.surface is not None:  # C = J6^T X W_surface: keep the constant factor as it is
+        left, right = J6.T @ surface_to_world(contacts.surface, frame_origin), contacts.surface.wrenches
+    else:
+        left, right = J6.T, actuator_wrenches(contacts, frame_origin)
+    return _block(contacts, FactoredMatrix(J6.shape[1], (MatrixBlock(left, right),)))
 
 
 def point_forces(contacts: ContactPoints, forces: np.ndarray) -> np.ndarray:
@@ -198,6 +267,9 @@ def point_forces(contacts: ContactPoints, forces: np.ndarray) -> np.ndarray:
 
 def resultant_wrench(contacts: ContactPoints, forces: np.ndarray, about: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Total force and moment about `about` (world axes) of the surface on the human."""
+    if contacts.surface is not None:
+        w = surface_to_world(contacts.surface, about) @ (contacts.surface.wrenches @ np.asarray(forces, float))
+        return w[:3], w[3:]
     F = point_forces(contacts, forces)
     return F.sum(axis=0), np.cross(contacts.points - np.asarray(about, float), F).sum(axis=0)
 

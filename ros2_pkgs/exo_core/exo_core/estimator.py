@@ -31,12 +31,10 @@ import pinocchio as pin
 
 from exo_core import config
 from exo_core.contact import (
-    ACTUATORS_PER_POINT,
-    EDGE_NAMES,
     ContactConfig,
     ContactPoints,
-    actuator_wrenches,
     load_contact_config,
+    rigid_contact_block,
     resultant_wrench,
     seat_contacts,
     seat_pressure_image,
@@ -46,8 +44,7 @@ from exo_core.contact import (
 from exo_core.devices.seat_pad import MAT_COLS, MAT_ROWS, cell_centres_mat
 from exo_core.dynamics import KinematicState, inverse_dynamics
 from exo_core.models.human import HumanModel
-from exo_core.muscles import Muscle, load_muscles, muscle_block
-from exo_core.qp.factored import FactoredMatrix, MatrixBlock
+from exo_core.muscles import Muscle, load_muscles, muscle_block, torque_generator_block
 from exo_core.recruitment import (
     ColumnBlock,
     RecruitmentProblem,
@@ -219,7 +216,6 @@ class InterfaceEstimator:
         self._foot = {s: human.frame_id(f"{s[0]}_foot") for s in SIDES}
         self._pelvis = human.frame_id("pelvis")
         self._warm: RecruitmentResult | None = None
-        self._labels: dict[tuple[str, bytes], tuple[str, ...]] = {}
 
     def with_seat(self, seat: SeatStrength) -> "InterfaceEstimator":
         """The same model, configuration and warm start with other seat strengths (sweeps)."""
@@ -287,50 +283,22 @@ class InterfaceEstimator:
             seat = seat_contacts(side, frame.pressure[side], pose[:3, :3], pose[:3, 3], self.contact)
             if len(seat):
                 contacts[seat.kind] = seat
-                columns.append(self._rigid_block(seat, *self._frame_jacobian(self._thigh[side])))
+                columns.append(rigid_contact_block(seat, *self._frame_jacobian(self._thigh[side])))
         for side in SIDES:
             soles = self._soles(side)
             if soles is not None:
                 contacts[soles.kind] = soles
-                columns.append(self._rigid_block(soles, *self._frame_jacobian(self._foot[side])))
+                columns.append(rigid_contact_block(soles, *self._frame_jacobian(self._foot[side])))
         columns.append(residual_block(self._frame_jacobian(self._pelvis)[0], self.solver.residuals))
         return _Blocks(columns, contacts)
-
-    def _rigid_block(self, contacts: ContactPoints, frame_jacobian: np.ndarray, origin: np.ndarray) -> ColumnBlock:
-        """contact.rigid_contact_block with the actuator labels cached per active set.
-
-        Why not call it: it formats ~8,000 label strings per frame, 2/3 of a frame's time,
-        while the active set changes only when a mat cell loads or unloads. Same columns
-        (C = J6^T W, W from contact.actuator_wrenches), strengths and bounds as contact.py's.
-        """
-        key = (contacts.kind, contacts.index.tobytes())
-        labels = self._labels.get(key)
-        if labels is None:
-            labels = tuple(f"{contacts.kind}_{i}_{e}" for i in contacts.index for e in EDGE_NAMES)
-            if len(self._labels) > 64:  # a slowly drifting contact area: keep the recent sets
-                self._labels.clear()
-            self._labels[key] = labels
-        W = actuator_wrenches(contacts, origin)
-        C = FactoredMatrix(frame_jacobian.shape[1], (MatrixBlock(frame_jacobian.T, W),))
-        strength = np.repeat(contacts.strength, ACTUATORS_PER_POINT)
-        return ColumnBlock(contacts.kind, C, strength, np.zeros_like(strength), strength.copy(), labels)
 
     def _muscles(self, q: np.ndarray) -> ColumnBlock:
         angles = {n: float(q[self.human.idx_q[n]]) for n in self.human.joint_names}
         return muscle_block(self.muscles, angles, self.human.idx_v, self.model.nv)
 
     def _torque_generators(self) -> ColumnBlock:
-        """A +/- pair of non-negative torque actuators on each coordinate no muscle crosses."""
-        k = len(self.tg_coordinates)
-        R = np.zeros((self.model.nv, 2 * k))
-        labels: list[str] = []
-        for j, name in enumerate(self.tg_coordinates):
-            R[self.human.idx_v[name], 2 * j] = 1.0
-            R[self.human.idx_v[name], 2 * j + 1] = -1.0
-            labels += [f"{name}_flexion_mtg", f"{name}_extension_mtg"]
-        strength = np.full(2 * k, self.settings.torque_generator_strength_nm)
-        return ColumnBlock("torque_generator", FactoredMatrix(self.model.nv, (MatrixBlock(None, R),)),
-                           strength, np.zeros(2 * k), strength.copy(), tuple(labels))
+        return torque_generator_block(self.tg_coordinates, self.settings.torque_generator_strength_nm,
+                                      self.human.idx_v, self.model.nv)
 
     def _soles(self, side: str) -> ContactPoints | None:
         """Ground nodes under a foot that is on the floor (heel and toe low enough)."""

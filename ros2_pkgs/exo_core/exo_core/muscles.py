@@ -115,5 +115,5 @@ def torque_generator_block(
         if coord not in coordinate_index:
             raise UnknownCoordinateError(f"{coord}_tg", coord)
         R[coordinate_index[coord], 2 * j : 2 * j + 2] = (1.0, -1.0)
-        labels += [f"{coord}_pos_tg", f"{coord}_neg_tg"]
-    return dense_columns("torque", R, np.full(k, float(strength)), labels)
+        labels += [f"{coord}_flexion_mtg", f"{coord}_extension_mtg"]
+    return dense_columns("torque_generator", R, np.full(k, float(strength)), labels)

@@ -12,9 +12,10 @@ Back-ends: "fast" = dual semismooth Newton (exo_core.qp.dual_newton), the hot pa
 equality residual.
 """
 
+import bisect
 import time
 from dataclasses import dataclass, field
-from typing import Literal, Mapping, Sequence
+from typing import Iterator, Literal, Mapping, Sequence
 
 import numpy as np
 
@@ -57,7 +58,37 @@ class ColumnBlock:
     strength: np.ndarray  # (k,) N or N m, > 0
     lower: np.ndarray  # (k,)
     upper: np.ndarray  # (k,)
-    labels: tuple[str, ...]
+    labels: Sequence[str]  # a tuple, or a lazy sequence for the thousands of contact actuators
+
+
+class ChainedLabels(Sequence[str]):
+    """The blocks' label sequences end to end, read without copying.
+
+    Why: a full-grid frame has ~8,000 contact actuators whose labels are only ever read for a
+    few columns (the physiological muscles, a diagnostic); joining them all every frame cost
+    more than the solve."""
+
+    def __init__(self, parts: Sequence[Sequence[str]]) -> None:
+        self._parts = tuple(parts)
+        self._starts = list(np.cumsum([0] + [len(p) for p in self._parts[:-1]]).astype(int))
+        self._length = sum(len(p) for p in self._parts)
+
+    def __len__(self) -> int:
+        return self._length
+
+    def __getitem__(self, i):  # type: ignore[override]
+        if isinstance(i, slice):
+            return tuple(self[k] for k in range(*i.indices(self._length)))
+        if i < 0:
+            i += self._length
+        if not 0 <= i < self._length:
+            raise IndexError(i)
+        part = bisect.bisect_right(self._starts, i) - 1
+        return self._parts[part][i - self._starts[part]]
+
+    def __iter__(self) -> Iterator[str]:
+        for part in self._parts:
+            yield from part
 
 
 def dense_columns(kind: str, C: np.ndarray, strength: np.ndarray, labels: Sequence[str],
@@ -82,8 +113,7 @@ class RecruitmentProblem:
     strength: np.ndarray  # (n,)
     lower: np.ndarray
     upper: np.ndarray
-    kinds: np.ndarray  # (n,) str, the block kind of each column
-    labels: tuple[str, ...]
+    labels: Sequence[str]  # (n,) actuator names (ChainedLabels: read lazily)
     spans: Mapping[str, slice]  # kind -> its columns (blocks of one kind must be adjacent)
 
     @property
@@ -115,8 +145,7 @@ def build_problem(d: np.ndarray, blocks: Sequence[ColumnBlock]) -> RecruitmentPr
         strength=np.concatenate([b.strength for b in blocks]),
         lower=np.concatenate([b.lower for b in blocks]),
         upper=np.concatenate([b.upper for b in blocks]),
-        kinds=np.concatenate([np.full(b.C.shape[1], b.kind) for b in blocks]),
-        labels=tuple(label for b in blocks for label in b.labels),
+        labels=ChainedLabels([b.labels for b in blocks]),
         spans=spans,
     )
 

@@ -15,12 +15,10 @@ Outputs, each stamped with the mat frame's stamp: `/interface/<side>/cop`, `/pre
 the paired fitted state plus effort = net joint moments), and `/diagnostics` per frame (solver
 status, solve time, iterations, residual use, frames dropped and why) and once at the end.
 
-/human/joint_states has two publishers while the fitter publishes its kinematics there: the
-fitter at the marker rate with position and velocity, this node at the mat rate with all three
-columns. A consumer that wants the moments takes the messages whose effort is filled; this
-node itself ignores those (its own) on input. Cleaner, and proposed to the fitter's owner: the
-fitter publishes on an internal topic (parameter `kinematics_topic` here) and this node is the
-only publisher of /human/joint_states.
+Kinematics topic: parameter `kinematics_topic`, default /human/joint_states_fitted, where the
+chair graph has the fitter publish (kinematic_fitter's `joint_states_topic`), so this node is the
+one publisher of /human/joint_states. Pointed at /human/joint_states itself (a fitter left at its
+default), it ignores the messages whose effort is filled, which are its own.
 
 Pairing tolerance: `pairing_tolerance_ms` (config/estimator.yaml, 6 ms: just over half the
 100 Hz joint-state period). What could not be paired is counted by reason and reported as
@@ -65,7 +63,13 @@ OUTPUTS: tuple[str, ...] = (
     topics.MUSCLES,
     topics.HUMAN_JOINTS,
 )
-INPUTS: tuple[str, ...] = (topics.MAT_RIGHT, topics.MAT_LEFT, topics.HUMAN_JOINTS, EXO_POSE_TOPIC)
+
+
+def inputs(kinematics_topic: str = topics.HUMAN_JOINTS_FITTED) -> tuple[str, ...]:
+    """The topics this node consumes under flow control."""
+    return (topics.MAT_RIGHT, topics.MAT_LEFT, kinematics_topic, EXO_POSE_TOPIC)
+
+
 # Half-joined kinematic stamps kept: the fitter publishes its whole calibration window (2 s,
 # 200 frames) in one burst after calibrating, so one topic can run that far ahead of the other.
 _JOIN_LIMIT = 3000
@@ -102,7 +106,7 @@ class NodeSettings:
                 overrides[key] = value
         return cls(
             producers=tuple(p("producers", Parameter.Type.STRING_ARRAY).value or ()),
-            kinematics_topic=p("kinematics_topic", topics.HUMAN_JOINTS).value,
+            kinematics_topic=p("kinematics_topic", topics.HUMAN_JOINTS_FITTED).value,
             window=int(p("window", DEFAULT_WINDOW).value),
             estimator=EstimatorSettings.from_config(**overrides),
             tolerance_ns=int(float(p("pairing_tolerance_ms", float(pairing.get("tolerance_ms", 6.0))).value) * 1e6),
@@ -196,7 +200,7 @@ class InterfaceEstimatorNode(SuiteNode):
         self._last_stamp_ns = 0
         self._pending: Counter = Counter()  # taken, not yet acknowledged (back-pressure)
         self._ended = False
-        self._inputs = [t if t != topics.HUMAN_JOINTS else self.s.kinematics_topic for t in INPUTS]
+        self._inputs = list(inputs(self.s.kinematics_topic))
         self._in = FlowReporter(self, self._inputs, list(self.s.producers), self.s.window)
         self._out = FlowWindow(self, self.s.window, self._release)
         depth = max(self.s.window, topics.STREAM_DEPTH)

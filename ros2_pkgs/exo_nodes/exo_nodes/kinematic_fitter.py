@@ -7,7 +7,9 @@ eq. (1) fits, common-offset refinement, causal derivatives; see that module):
   (raw CDR, decoded by exo_msgs_py.marker_cdr and checked by exo_msgs_py.validate; stamps that
   go backwards or repeat are dropped by StampGuard).
 - out, every stamp equal to its input frame's:
-  `/human/joint_states` (name = the human model's joint names, position rad, velocity rad/s),
+  `/human/joint_states` (name = the human model's joint names, position rad, velocity rad/s;
+  parameter `joint_states_topic` moves it, e.g. to /human/joint_states_fitted in the chair
+  graph, where the interface_estimator publishes /human/joint_states with the moments),
   `/human/markers_fitted` (the model's markers at the fit, same labels),
   `/exo/pose_fitted` (sensor_msgs/JointState; the pelvis pose and velocity and the
   exoskeleton plate segments' poses, spelled by fit_session.pack_pose_state).
@@ -82,6 +84,7 @@ class KinematicFitter(SuiteNode):
         super().__init__(name, context=context, parameter_overrides=parameter_overrides)
         self._producers = list(self.declare_parameter("producers", ["player"]).value or [])
         window = int(self.declare_parameter("window", DEFAULT_WINDOW).value)
+        self._joints_topic = str(self.declare_parameter("joint_states_topic", topics.HUMAN_JOINTS).value)
         self._settings = SessionSettings.load()
         self._human: HumanModel | None = None
         self._session: FitSession | None = None
@@ -93,7 +96,7 @@ class KinematicFitter(SuiteNode):
         self._ended = False
         depth = max(window, topics.STREAM_DEPTH)
         self._pubs = {
-            topics.HUMAN_JOINTS: self.create_publisher(message_class(topics.JOINT_STATE), topics.HUMAN_JOINTS, data_qos(depth)),
+            self._joints_topic: self.create_publisher(message_class(topics.JOINT_STATE), self._joints_topic, data_qos(depth)),
             topics.MARKERS_FITTED: self.create_publisher(message_class(topics.MARKER_ARRAY), topics.MARKERS_FITTED, data_qos(depth)),
             EXO_POSE_TOPIC: self.create_publisher(JointState, EXO_POSE_TOPIC, data_qos(depth)),
         }
@@ -166,7 +169,7 @@ class KinematicFitter(SuiteNode):
             [v[human.idx_v[n]] for n in human.joint_names],
             stamp_ns=output.stamp_ns,
         )
-        self._send(topics.HUMAN_JOINTS, joints)
+        self._send(self._joints_topic, joints)
         result = output.result
         self._send(topics.MARKERS_FITTED, markers_to_cdr(list(result.labels), result.virtual, output.stamp_ns))
         names, values = pack_pose_state(output_poses(output), v[:6])

@@ -49,6 +49,7 @@ from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
 from exo_msgs_py.marker_cdr import CdrError, markers_from_cdr, markers_to_cdr
 from exo_msgs_py.mcap_io import BagMessage, BagReader
+from exo_msgs_py.stamped_cdr import image_from_cdr, wrench_stamped_from_cdr
 from exo_msgs_py.protocol import mat_frame
 from exo_msgs_py.validate import InvalidMessage, MarkersValue, StampGuard, Validated, validate
 
@@ -136,11 +137,18 @@ class InputCheck:
         return {**self.dropped, **self.guard.dropped}
 
 
+# Direct CDR readers (~10x cheaper than rclpy's deserialize_message) for the types that make
+# up nearly every message of a recording; the rest through rclpy.
+_DIRECT_READERS = {
+    topics.MARKER_ARRAY: markers_from_cdr,
+    topics.WRENCH_STAMPED: wrench_stamped_from_cdr,
+    topics.IMAGE: image_from_cdr,
+}
+
+
 def _decode(message: BagMessage) -> object:
-    """MarkerArrays through exo_msgs_py's direct CDR reader (~10x cheaper than rclpy's)."""
-    if message.type_name == topics.MARKER_ARRAY:
-        return markers_from_cdr(message.data)
-    return message.decode()
+    reader = _DIRECT_READERS.get(message.type_name)
+    return reader(message.data) if reader is not None else message.decode()
 
 
 def _rebuild(checked: Validated) -> bytes:

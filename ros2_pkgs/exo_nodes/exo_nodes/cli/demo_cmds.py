@@ -26,24 +26,6 @@ def _error(message: str, code: int = 2) -> typer.Exit:
     return typer.Exit(code=code)
 
 
-def pipeline_specs(recording: Path, out: Path, fast: bool = True, estimator_parameters: dict | None = None):
-    """The node specs of the chair pipeline (launcher.NodeSpec), wired by the launcher."""
-    from exo_core.fit_session import EXO_POSE_TOPIC
-    from exo_msgs_py import topics
-    from exo_nodes import interface_estimator as ie
-    from exo_nodes.launcher import NodeSpec, default_graph
-
-    fitter = NodeSpec("exo_nodes.kinematic_fitter", "kinematic_fitter", {},
-                      subscribes=(topics.MARKERS,),
-                      publishes=(topics.HUMAN_JOINTS, topics.MARKERS_FITTED, EXO_POSE_TOPIC))
-    estimator = NodeSpec("exo_nodes.interface_estimator", "interface_estimator", dict(estimator_parameters or {}),
-                         subscribes=ie.INPUTS, publishes=ie.OUTPUTS)
-    # Recorded: the contract's outputs (each once, though /human/joint_states has two
-    # publishers, see exo_nodes.interface_estimator) and /diagnostics; not the internal pose topic.
-    recorded = list(dict.fromkeys([topics.HUMAN_JOINTS, topics.MARKERS_FITTED, *ie.OUTPUTS, topics.DIAGNOSTICS]))
-    return default_graph(recording, out, recorded, fast=fast, processing=[fitter, estimator])
-
-
 def bundled_recording(bags: Path, condition: str = "comfort") -> Path:
     from exo_nodes.cli.sweep_cmds import find_recordings
 
@@ -57,7 +39,9 @@ def run_pipeline(recording: Path, out_mcap: Path, fast: bool = True, in_process:
                  estimator_parameters: dict | None = None):
     from exo_nodes.launcher import Launcher
 
-    specs = pipeline_specs(recording, out_mcap, fast, estimator_parameters)
+    from exo_nodes.launcher import chair_pipeline
+
+    specs = chair_pipeline(recording, out_mcap, fast=fast, estimator_parameters=estimator_parameters)
     return Launcher(specs, out_mcap).run(in_process=in_process)
 
 

@@ -1,0 +1,123 @@
+"""Direct CDR readers for the contract's fixed-layout stamped inputs: WrenchStamped and Image.
+
+Why: the player checks every input message, and a 1 kHz force plate is most of a recording's
+messages; rclpy's deserialize_message costs ~30 us a message, these ~3 us. They return light
+records with the same attribute paths as the rclpy classes (`msg.header.stamp.sec`,
+`msg.wrench.force.x`, `msg.data`, ...), so exo_msgs_py.validate checks either unchanged.
+
+Layout (little-endian CDR, XCDR1, offsets after the 4-byte encapsulation header):
+  std_msgs/Header: stamp (int32 sec, uint32 nanosec), string frame_id (uint32 length incl. NUL).
+  geometry_msgs/WrenchStamped: header, then 6 float64 (force xyz, torque xyz), 8-aligned.
+  sensor_msgs/Image: header, uint32 height, uint32 width, string encoding, uint8 is_bigendian,
+  uint32 step, sequence<uint8> data.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+from exo_msgs_py.marker_cdr import ENCAPSULATION_LE, CdrError
+
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+_WRENCH = struct.Struct("<6d")
+_U8 = struct.Struct("<B")
+
+
+@dataclass(frozen=True)
+class Time:
+    sec: int
+    nanosec: int
+
+
+@dataclass(frozen=True)
+class Header:
+    stamp: Time
+    frame_id: str
+
+
+@dataclass(frozen=True)
+class Vector3:
+    x: float
+    y: float
+    z: float
+
+
+@dataclass(frozen=True)
+class Wrench:
+    force: Vector3
+    torque: Vector3
+
+
+@dataclass(frozen=True)
+class WrenchStampedRecord:
+    header: Header
+    wrench: Wrench
+
+
+@dataclass(frozen=True)
+class ImageRecord:
+    header: Header
+    height: int
+    width: int
+    encoding: str
+    is_bigendian: int
+    step: int
+    data: bytes
+
+
+def _align(pos: int, size: int) -> int:
+    return pos + (-(pos - 4) % size)
+
+
+def _string(view: memoryview, pos: int) -> tuple[str, int]:
+    pos = _align(pos, 4)
+    (length,) = _U32.unpack_from(view, pos)
+    start = pos + 4
+    if length == 0 or start + length > len(view):
+        raise CdrError(pos, f"string of length {length} does not fit")
+    try:
+        return bytes(view[start:start + length - 1]).decode(), start + length
+    except UnicodeDecodeError as err:
+        raise CdrError(start + err.start, "string is not UTF-8") from err
+
+
+def _header(data: bytes) -> tuple[memoryview, Header, int]:
+    if data[:4] != ENCAPSULATION_LE:
+        raise CdrError(0, f"encapsulation {bytes(data[:4]).hex()}, expected little-endian CDR 00010000")
+    view = memoryview(data)
+    sec, nanosec = _STAMP.unpack_from(view, 4)
+    frame_id, pos = _string(view, 12)
+    return view, Header(Time(sec, nanosec), frame_id), pos
+
+
+def wrench_stamped_from_cdr(data: bytes) -> WrenchStampedRecord:
+    try:
+        view, header, pos = _header(data)
+        pos = _align(pos, 8)
+        fx, fy, fz, tx, ty, tz = _WRENCH.unpack_from(view, pos)
+    except struct.error as err:
+        raise CdrError(len(data), f"message ends early ({err})") from err
+    return WrenchStampedRecord(header, Wrench(Vector3(fx, fy, fz), Vector3(tx, ty, tz)))
+
+
+def image_from_cdr(data: bytes) -> ImageRecord:
+    try:
+        view, header, pos = _header(data)
+        pos = _align(pos, 4)
+        height, width = struct.unpack_from("<II", view, pos)
+        encoding, pos = _string(view, pos + 8)
+        (is_bigendian,) = _U8.unpack_from(view, pos)
+        pos = _align(pos + 1, 4)
+        (step,) = _U32.unpack_from(view, pos)
+        (count,) = _U32.unpack_from(view, pos + 4)
+    except struct.error as err:
+        raise CdrError(len(data), f"message ends early ({err})") from err
+    start = pos + 8
+    if start + count > len(view):
+        raise CdrError(start, f"image data of {count} bytes does not fit in {len(view) - start}")
+    return ImageRecord(header, height, width, encoding, is_bigendian, step, bytes(view[start:start + count]))
+
+
+__all__ = ["WrenchStampedRecord", "ImageRecord", "wrench_stamped_from_cdr", "image_from_cdr"]

@@ -1,0 +1,54 @@
+"""exo_msgs_py.stamped_cdr reads WrenchStamped and Image bytes as rclpy does, and validate()
+gives the same verdicts on its records as on rclpy's objects."""
+
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Image
+
+from exo_msgs_py import convert, topics
+from exo_msgs_py.marker_cdr import CdrError
+from exo_msgs_py.stamped_cdr import image_from_cdr, wrench_stamped_from_cdr
+from exo_msgs_py.validate import InvalidMessage, validate
+
+
+@pytest.mark.parametrize("frame_id", ["force_plate_feet", "", "x" * 13])  # padding before the doubles varies
+def test_wrench_record_equals_rclpy(frame_id):
+    msg = convert.wrench_to_msg([1.5, -2.0, 700.25], [0.1, 0.2, -0.3], 1_700_000_000_123_456_789, frame_id)
+    record = wrench_stamped_from_cdr(serialize_message(msg))
+    assert record.header.frame_id == frame_id
+    assert (record.header.stamp.sec, record.header.stamp.nanosec) == (msg.header.stamp.sec, msg.header.stamp.nanosec)
+    for a, b in ((record.wrench.force, msg.wrench.force), (record.wrench.torque, msg.wrench.torque)):
+        assert (a.x, a.y, a.z) == (b.x, b.y, b.z)
+
+
+def test_image_record_equals_rclpy_and_validates_alike():
+    pressure = np.random.default_rng(0).uniform(0, 3e4, (40, 20))
+    pressure[3, 4] = np.nan
+    msg = convert.image_to_msg(pressure, 42, "pressure_mat_right")
+    record = image_from_cdr(serialize_message(msg))
+    for name in ("height", "width", "encoding", "is_bigendian", "step"):
+        assert getattr(record, name) == getattr(msg, name)
+    assert record.data == bytes(msg.data)
+    a, b = validate(topics.MAT_RIGHT, record), validate(topics.MAT_RIGHT, msg)
+    np.testing.assert_array_equal(a.value, b.value)
+    assert a.stamp_ns == b.stamp_ns == 42 and [r.rule for r in a.repairs] == [r.rule for r in b.repairs]
+
+
+def test_wrong_image_size_is_refused_on_the_record_too():
+    msg = Image(height=40, width=19, encoding="32FC1", step=76, data=bytes(40 * 76))
+    msg.header.frame_id = "pressure_mat_left"
+    with pytest.raises(InvalidMessage, match="height x width"):
+        validate(topics.MAT_LEFT, image_from_cdr(serialize_message(msg)))
+
+
+@pytest.mark.parametrize("reader, msg", [
+    (wrench_stamped_from_cdr, convert.wrench_to_msg([1, 2, 3], [4, 5, 6], 7, "force_plate_exo")),
+    (image_from_cdr, convert.image_to_msg(np.ones((40, 20)), 7, "pressure_mat_left")),
+])
+def test_truncated_bytes_raise_cdr_error(reader, msg):
+    data = serialize_message(msg)
+    with pytest.raises(CdrError):
+        reader(data[: len(data) // 2])
+    with pytest.raises(CdrError):
+        reader(b"\x01\x00\x00\x00" + data[4:])  # big-endian encapsulation
