@@ -1,35 +1,108 @@
-"""`exo bench qp`: the recruitment solver's speed and accuracy on a sequence of frames.
+"""`exo bench qp`: the recruitment solver's speed and accuracy on the frames of a recording.
 
-The hot path runs every frame in order, warm-started from the previous frame as the live
-estimator does (the first frame starts cold, as a live run does; a separate cold pass over
-all frames is reported too); the references run on a subset of frames in
-the same process: Clarabel (accuracy reference: objective and forces), OSQP, and ProxSuite on
-the full problem in two formulations: naive (the QP as given to its dense back-end with
-diagonal Hessian and native box constraints, default settings) and scaled (variables
-x sqrt(h), identity Hessian, tight tolerances), its best formulation found (see qp/reference). Frames come from `bench_frames`, the one function to
-switch to the demo recording once it exists.
+Frames: every paired mat frame of a chairless-chair recording (the demo, bags/chair_comfort.mcap,
+by default), turned into the recruitment problem exactly as the live estimator builds it
+(exo_core.replay.estimator_frames -> InterfaceEstimator.problem). The fast path solves them in
+recording order, warm-started from the previous optimal frame as the estimator does (the first
+frame starts cold, as a live run does; a separate cold pass over all frames is reported too).
+Figures are given for the whole trial, for the full-grid frames (every cell of both mats
+loaded: the largest problems, the headline) and for the quiet sitting at the end of the trial
+(the last sweep.QUIET_WINDOW_S seconds, seed 000's static window).
+
+The references run in the same process on a few full-grid frames spread over the trial:
+Clarabel (accuracy reference: objective and forces), OSQP, and ProxSuite on the full problem in
+two formulations: naive (the QP as given to its dense back-end with diagonal Hessian and native
+box constraints, default settings) and scaled (variables x sqrt(h), identity Hessian, tight
+tolerances), its best formulation found (see qp/reference). `ratios` is each reference's
+median over the fast path's headline median. Synthetic frames (qp/synthetic_chair) remain
+available for a quick run without a recording.
 """
 
 import os
 import time
-from dataclasses import asdict, dataclass
-from typing import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from exo_core.contact import ACTUATORS_PER_POINT
+from exo_core.devices.seat_pad import MAT_COLS, MAT_ROWS
 from exo_core.qp.blas import limit_blas_threads
 from exo_core.qp.diagonal_qp import DiagonalQP, QPSolution
 from exo_core.qp.reference import solve_proxsuite_dense, solve_qpsolvers
-from exo_core.qp.synthetic_chair import synthetic_chair_frames
-from exo_core.recruitment import RecruitmentProblem, quadratic_qp, solve
-
+from exo_core.recruitment import (
+    RecruitmentProblem, RecruitmentResult, SolverSettings, load_settings, quadratic_qp, solve,
+)
 
 OSQP_SPEED_SETTINGS = {"eps_abs": 1e-5, "eps_rel": 1e-5, "polishing": True, "max_iter": 100000}
+FULL_GRID_COLUMNS = MAT_ROWS * MAT_COLS * ACTUATORS_PER_POINT  # one pad's contact actuators, all cells loaded
+SEAT_KINDS = ("seat_r", "seat_l")
+SYNTHETIC_PERIOD_NS = 16_666_667  # synthetic frames stand for a 60 Hz mat stream
+
+# progress(iterable, description) -> the same items; the CLI shows a bar, the library stays quiet.
+Progress = Callable[[Iterable, str], Iterable]
 
 
-def bench_frames(n_frames: int) -> list[RecruitmentProblem]:
-    """Frames of the benchmark: synthetic chair frames until the demo recording exists."""
-    return synthetic_chair_frames(n_frames)
+def _quiet(items: Iterable, _description: str) -> Iterable:
+    return items
+
+
+@dataclass(frozen=True)
+class BenchFrames:
+    """The frames of one benchmark, in recording order."""
+
+    source: str  # recording condition, or "synthetic"
+    problems: list[RecruitmentProblem]
+    stamps_ns: np.ndarray  # (n,) mat frame stamps
+    skipped: dict[str, int] = field(default_factory=dict)  # reason -> mat frames not benched
+    solver: SolverSettings = field(default_factory=SolverSettings)  # the estimator's settings
+
+    def full_grid(self) -> np.ndarray:
+        """Frames with every cell of both mats loaded (both seat blocks complete)."""
+        return np.array([all(_width(p, k) == FULL_GRID_COLUMNS for k in SEAT_KINDS) for p in self.problems],
+                        dtype=bool)
+
+    def quiet(self, window_s: float) -> np.ndarray:
+        """Frames of the last `window_s` seconds (the quiet sitting that ends a chair trial)."""
+        return self.stamps_ns >= self.stamps_ns[-1] - int(window_s * 1e9)
+
+    def last(self, n: int) -> "BenchFrames":
+        """The last n frames (the seated part of a chair trial)."""
+        return BenchFrames(self.source, self.problems[-n:], self.stamps_ns[-n:], self.skipped, self.solver)
+
+
+def _width(problem: RecruitmentProblem, kind: str) -> int:
+    span = problem.spans.get(kind)
+    return 0 if span is None else span.stop - span.start
+
+
+def recording_frames(streams, progress: Progress = _quiet) -> BenchFrames:
+    """Every paired mat frame of a decoded recording (exo_core.sweep.RecordingStreams) as the
+    live estimator's recruitment problem, with the estimator's configuration."""
+    from exo_core.estimator import EstimationError, EstimatorSettings, InterfaceEstimator
+    from exo_core.replay import estimator_frames
+
+    replay = estimator_frames(streams)
+    estimator = InterfaceEstimator(replay.human, EstimatorSettings.from_config())
+    skipped = dict(replay.skipped)
+    problems, stamps = [], []
+    for frame in progress(replay.frames, "recruitment problems"):
+        try:
+            problems.append(estimator.problem(frame))
+        except EstimationError:  # the live node reports such a frame and estimates nothing
+            skipped["rejected by the estimator"] = skipped.get("rejected by the estimator", 0) + 1
+            continue
+        stamps.append(frame.stamp_ns)
+    return BenchFrames(streams.condition, problems, np.array(stamps, dtype=np.int64), skipped, estimator.solver)
+
+
+def synthetic_frames(n_frames: int) -> BenchFrames:
+    """Synthetic chair frames (qp/synthetic_chair, ~75 % of the cells loaded), without a recording."""
+    from exo_core.qp.synthetic_chair import synthetic_chair_frames
+
+    problems = synthetic_chair_frames(n_frames)
+    return BenchFrames("synthetic", problems, SYNTHETIC_PERIOD_NS * np.arange(len(problems), dtype=np.int64),
+                       solver=load_settings())
 
 
 @dataclass(frozen=True)
@@ -42,26 +115,44 @@ class ReferenceRun:
 
 
 @dataclass(frozen=True)
-class QPBenchReport:
+class SegmentStats:
+    """The warm-started fast path on one part of the trial."""
+
     frames: int
-    n_variables: int  # of the first frame
+    median_ms: float
+    p99_ms: float
+    max_ms: float
+    median_iterations: float
+    median_variables: float
+
+
+@dataclass(frozen=True)
+class QPBenchReport:
+    source: str
+    frames: int  # solved, all paired frames in recording order
+    skipped: dict[str, int]
+    n_variables: int  # the largest frame's
     n_rows: int
+    headline: str  # which frames median_ms / p99_ms are over: "full_grid", or "all" if none is
     median_ms: float  # fast back-end, warm-started frame to frame, quadratic criterion (wall)
     p99_ms: float
     max_ms: float
     median_cpu_ms: float  # the same solves in thread CPU time: what other processes' load on
     p99_cpu_ms: float  # the shared cores cannot inflate
     load_average: float  # 1-minute load average at the start (2 cores)
-    cold_median_ms: float  # same frames, no warm start
+    segments: dict[str, SegmentStats]  # "whole_trial", "full_grid", "quiet"
+    cold_median_ms: float  # headline frames, no warm start
     median_iterations: float
     max_rel_objective_error: float  # fast vs Clarabel on the reference frames
     max_force_error_per_strength: float  # max |f - f_clarabel| / N
-    cubic_median_ms: float  # polynomial criterion p = 3 by SQP, warm-started
+    cubic_median_ms: float  # polynomial criterion p = 3 by SQP, warm-started, headline frames
     clarabel_ms: float
     osqp_ms: float
     naive_proxsuite_ms: float | None  # ProxSuite, QP as given, defaults; None if not run
     proxsuite_scaled_ms: float | None  # ProxSuite, scaled variables, tight tolerances
+    ratios: dict[str, float]  # reference median / fast headline median, same process
     references: tuple[ReferenceRun, ...]
+    reference_stamps_ns: tuple[int, ...]  # the frames the references solved
     fast_status: str = "optimal"  # worst status of the fast path's solves (warm, cold, cubic)
 
     def to_dict(self) -> dict:
@@ -89,77 +180,130 @@ def _rel(value: float, reference: float) -> float:
     return abs(value - reference) / max(abs(reference), 1e-300)
 
 
+def _worst(statuses: Iterable[str]) -> str:
+    return next((s for s in statuses if s != "optimal"), "optimal")
+
+
 def _reference(name: str, solver: Callable[[DiagonalQP], QPSolution], qps: Sequence[DiagonalQP],
-               clarabel_objectives: Sequence[float]) -> ReferenceRun:
+               clarabel_objectives: Sequence[float], progress: Progress) -> ReferenceRun:
     times, errors, statuses = [], [], []
-    for qp, ref in zip(qps, clarabel_objectives):
+    for qp, ref in progress(list(zip(qps, clarabel_objectives)), name):
         sol, ms = _timed(lambda: solver(qp))
         times.append(ms)
         statuses.append(sol.status)
         errors.append(_rel(qp.objective(sol.x), ref) if sol.status == "optimal" else float("inf"))
-    worst = next((s for s in statuses if s != "optimal"), "optimal")
-    return ReferenceRun(name, float(np.median(times)), len(qps), float(max(errors)), worst)
+    return ReferenceRun(name, float(np.median(times)), len(qps), float(max(errors)), _worst(statuses))
 
 
-def bench_qp(frames: Sequence[RecruitmentProblem], reference_frames: int = 5, proxsuite_frames: int = 1,
-             osqp_settings: dict | None = None) -> QPBenchReport:
+@dataclass(frozen=True)
+class _Pass:
+    """One pass of the fast path over the frames: results, wall and thread-CPU milliseconds."""
+
+    results: list[RecruitmentResult]
+    wall_ms: np.ndarray
+    cpu_ms: np.ndarray
+
+
+def _fast_pass(frames: BenchFrames, criterion: str, warm: bool, progress: Progress, label: str) -> _Pass:
+    """The frames in order; warm: each starts from the last optimal result, as the estimator's
+    warm start does (a failed frame does not replace it)."""
+    results, cpu, prev = [], [], None
+    for problem in progress(frames.problems, label):
+        start = time.thread_time()
+        result = solve(problem, criterion, "fast", prev if warm else None, frames.solver)
+        cpu.append(1e3 * (time.thread_time() - start))
+        results.append(result)
+        if warm and result.status == "optimal":
+            prev = result
+    return _Pass(results, np.array([1e3 * r.solve_time_s for r in results]), np.array(cpu))
+
+
+def _segment(run: _Pass, frames: BenchFrames, mask: np.ndarray) -> SegmentStats:
+    picked = np.flatnonzero(mask)
+    if picked.size == 0:
+        return SegmentStats(0, float("nan"), float("nan"), float("nan"), float("nan"), float("nan"))
+    ms = run.wall_ms[picked]
+    return SegmentStats(
+        frames=int(picked.size),
+        median_ms=float(np.median(ms)),
+        p99_ms=float(np.percentile(ms, 99)),
+        max_ms=float(ms.max()),
+        median_iterations=float(np.median([run.results[i].iterations for i in picked])),
+        median_variables=float(np.median([frames.problems[i].shape[1] for i in picked])),
+    )
+
+
+def bench_qp(frames: BenchFrames, reference_frames: int = 5, proxsuite_frames: int = 1,
+             osqp_settings: dict | None = None, quiet_window_s: float | None = None,
+             progress: Progress = _quiet) -> QPBenchReport:
     """Time the fast path on every frame; check it against Clarabel on `reference_frames`
-    frames spread over the sequence; time OSQP there and ProxSuite on the first
+    headline frames spread over the trial; time OSQP there and ProxSuite on the first
     `proxsuite_frames` of them (about a minute per full frame for the naive formulation).
     BLAS runs single-threaded, as in the estimator process (see qp/blas)."""
+    from exo_core.sweep import QUIET_WINDOW_S
+
     limit_blas_threads(1)
     load = os.getloadavg()[0]
-    warm, cpu_ms, prev = [], [], None
-    for problem in frames:
-        start = time.thread_time()
-        prev = solve(problem, "quadratic", "fast", warm_start=prev)
-        cpu_ms.append(1e3 * (time.thread_time() - start))
-        warm.append(prev)
-    cold = [solve(p, "quadratic", "fast") for p in frames]
-    cubic, prev = [], None
-    for problem in frames:
-        prev = solve(problem, "cubic", "fast", warm_start=prev)
-        cubic.append(prev)
-    picks = np.unique(np.linspace(0, len(frames) - 1, min(reference_frames, len(frames))).astype(int))
-    qps = [quadratic_qp(frames[i]) for i in picks]
-    clarabel = [_timed(lambda: solve_qpsolvers(qp, "clarabel")) for qp in qps]
+    warm = _fast_pass(frames, "quadratic", True, progress, "fast, warm")
+    full = frames.full_grid()
+    headline = "full_grid" if full.any() else "all"
+    main = full if full.any() else np.ones(len(frames.problems), dtype=bool)
+    main_idx = np.flatnonzero(main)
+    main_frames = BenchFrames(frames.source, [frames.problems[i] for i in main_idx], frames.stamps_ns[main_idx],
+                              solver=frames.solver)
+    cold = _fast_pass(main_frames, "quadratic", False, progress, "fast, cold")
+    cubic = _fast_pass(main_frames, "cubic", True, progress, "fast, cubic")
+
+    picks = main_idx[np.unique(np.linspace(0, main_idx.size - 1, min(reference_frames, main_idx.size)).astype(int))]
+    qps = [quadratic_qp(frames.problems[i]) for i in picks]
+    clarabel = [_timed(lambda: solve_qpsolvers(qp, "clarabel")) for qp in progress(qps, "clarabel")]
     ref_obj = [qp.objective(sol.x) for qp, (sol, _) in zip(qps, clarabel)]
-    obj_err = max(_rel(warm[i].objective, r) for i, r in zip(picks, ref_obj))
-    force_err = max(float(np.max(np.abs(warm[i].forces - sol.x) / frames[i].strength))
+    obj_err = max(_rel(warm.results[i].objective, r) for i, r in zip(picks, ref_obj))
+    force_err = max(float(np.max(np.abs(warm.results[i].forces - sol.x) / frames.problems[i].strength))
                     for i, (sol, _) in zip(picks, clarabel))
     # OSQP at loose tolerances (1e-5) with polishing: how it would be used for speed.
     osqp_solver = lambda qp: solve_qpsolvers(qp, "osqp", osqp_settings or OSQP_SPEED_SETTINGS)
     references = (
         ReferenceRun("clarabel", float(np.median([ms for _, ms in clarabel])), len(qps), 0.0,
-                     next((s.status for s, _ in clarabel if s.status != "optimal"), "optimal")),
-        _reference("osqp", osqp_solver, qps, ref_obj),
+                     _worst(s.status for s, _ in clarabel)),
+        _reference("osqp", osqp_solver, qps, ref_obj, progress),
     )
     if proxsuite_frames > 0:
         naive = lambda qp: solve_proxsuite_dense(qp, scale=False, tolerances=False)
         references += (
-            _reference("proxsuite_naive", naive, qps[:proxsuite_frames], ref_obj),
-            _reference("proxsuite_scaled", solve_proxsuite_dense, qps[:proxsuite_frames], ref_obj),
+            _reference("proxsuite_naive", naive, qps[:proxsuite_frames], ref_obj, progress),
+            _reference("proxsuite_scaled", solve_proxsuite_dense, qps[:proxsuite_frames], ref_obj, progress),
         )
-    warm_ms = np.array([1e3 * r.solve_time_s for r in warm])
+    by_name = {r.name: r.median_ms for r in references}
+    quiet = frames.quiet(QUIET_WINDOW_S if quiet_window_s is None else quiet_window_s)
+    segments = {name: _segment(warm, frames, mask)
+                for name, mask in (("whole_trial", np.ones_like(main)), ("full_grid", full), ("quiet", quiet))}
+    head = segments["full_grid" if headline == "full_grid" else "whole_trial"]
     return QPBenchReport(
-        frames=len(frames),
-        n_variables=frames[0].shape[1],
-        n_rows=frames[0].shape[0],
-        median_ms=float(np.median(warm_ms)),
-        p99_ms=float(np.percentile(warm_ms, 99)),
-        max_ms=float(warm_ms.max()),
-        median_cpu_ms=float(np.median(cpu_ms)),
-        p99_cpu_ms=float(np.percentile(cpu_ms, 99)),
+        source=frames.source,
+        frames=len(frames.problems),
+        skipped=dict(frames.skipped),
+        n_variables=max(p.shape[1] for p in frames.problems),
+        n_rows=frames.problems[0].shape[0],
+        headline=headline,
+        median_ms=head.median_ms,
+        p99_ms=head.p99_ms,
+        max_ms=head.max_ms,
+        median_cpu_ms=float(np.median(warm.cpu_ms[main])),
+        p99_cpu_ms=float(np.percentile(warm.cpu_ms[main], 99)),
         load_average=float(load),
-        cold_median_ms=float(np.median([1e3 * r.solve_time_s for r in cold])),
-        median_iterations=float(np.median([r.iterations for r in warm])),
+        segments=segments,
+        cold_median_ms=float(np.median(cold.wall_ms)),
+        median_iterations=head.median_iterations,
         max_rel_objective_error=float(obj_err),
         max_force_error_per_strength=force_err,
-        cubic_median_ms=float(np.median([1e3 * r.solve_time_s for r in cubic])),
-        clarabel_ms=references[0].median_ms,
-        osqp_ms=references[1].median_ms,
-        naive_proxsuite_ms=references[2].median_ms if proxsuite_frames > 0 else None,
-        proxsuite_scaled_ms=references[3].median_ms if proxsuite_frames > 0 else None,
+        cubic_median_ms=float(np.median(cubic.wall_ms)),
+        clarabel_ms=by_name["clarabel"],
+        osqp_ms=by_name["osqp"],
+        naive_proxsuite_ms=by_name.get("proxsuite_naive"),
+        proxsuite_scaled_ms=by_name.get("proxsuite_scaled"),
+        ratios={name: ms / head.median_ms for name, ms in by_name.items()},
         references=references,
-        fast_status=next((r.status for r in (*warm, *cold, *cubic) if r.status != "optimal"), "optimal"),
+        reference_stamps_ns=tuple(int(frames.stamps_ns[i]) for i in picks),
+        fast_status=_worst(r.status for p in (warm, cold, cubic) for r in p.results),
     )

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from exo_core.qp.diagonal_qp import DiagonalQP, QPSolution
-from exo_core.qp.infeasible import closest_reachable, proves_infeasible
+from exo_core.qp.infeasible import CERTIFICATE_RTOL, closest_reachable, proves_infeasible
 
 
 @dataclass(frozen=True)
@@ -31,10 +31,21 @@ class DualNewtonOptions:
     rebuild_fraction: float = 0.1  # rebuild the grams when more columns than this change
 
 
-def _primal(qp: DiagonalQP, inv_h: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """x(lam) for s = C^T lam, and the unclipped minimiser z."""
-    z = (s - qp.g) * inv_h
-    return np.clip(z, qp.lower, qp.upper), z
+class _Primal:
+    """x(lam) = clip(z, l, u), z = (s - g) / h, for s = C^T lam: the map every iterate and
+    line-search point goes through, so it avoids np.clip's dispatch and a zero g."""
+
+    def __init__(self, qp: DiagonalQP, inv_h: np.ndarray) -> None:
+        self.qp, self.inv_h = qp, inv_h
+        self.shift = qp.g * inv_h if np.any(qp.g) else None
+
+    def __call__(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        z = s * self.inv_h
+        if self.shift is not None:
+            z -= self.shift
+        x = np.maximum(z, self.qp.lower)
+        np.minimum(x, self.qp.upper, out=x)
+        return x, z
 
 
 class _Curvature:
@@ -43,20 +54,21 @@ class _Curvature:
     def __init__(self, qp: DiagonalQP, inv_h: np.ndarray, options: DualNewtonOptions) -> None:
         self.qp, self.inv_h, self.options = qp, inv_h, options
         self.sqrt_inv_h = np.sqrt(inv_h)
-        self.w: np.ndarray | None = None
+        self.free: np.ndarray | None = None
         self.grams: list[np.ndarray] = []
 
-    def matrix(self, z: np.ndarray) -> np.ndarray:
-        # Coordinates exactly on a kink count as free: that Clarke element makes the first step
-        # from lam = 0 (all x at 0) a real Newton step instead of a singular one.
-        free = (z >= self.qp.lower) & (z <= self.qp.upper)
-        w = np.where(free, self.inv_h, 0.0)
-        changed = None if self.w is None else np.flatnonzero(w != self.w)
-        if changed is None or changed.size > self.options.rebuild_fraction * w.size:
+    def matrix(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        # Free = unclipped (x == z). Coordinates exactly on a kink count as free: that Clarke
+        # element makes the first step from lam = 0 (all x at 0) a real Newton step instead of
+        # a singular one.
+        free = x == z
+        changed = None if self.free is None else np.flatnonzero(free != self.free)
+        if changed is None or changed.size > self.options.rebuild_fraction * free.size:
             self.grams = self.qp.C.block_grams(np.where(free, self.sqrt_inv_h, 0.0))
         elif changed.size:
-            self.qp.C.update_block_grams(self.grams, changed, w[changed] - self.w[changed])
-        self.w = w
+            dw = self.inv_h[changed]
+            self.qp.C.update_block_grams(self.grams, changed, np.where(free[changed], dw, -dw))
+        self.free = free
         return self.qp.C.assemble_gram(self.grams)
 
 
@@ -76,21 +88,31 @@ def solve_dual_newton(
     inv_h = 1.0 / qp.h
     tol = options.tol_rel * (1.0 + float(np.max(np.abs(qp.d), initial=0.0)))
     lam = np.zeros(qp.m) if lam0 is None else np.array(lam0, dtype=float)
+    primal = _Primal(qp, inv_h)
     s = qp.C.rmatvec(lam)
-    x, z = _primal(qp, inv_h, s)
+    x, z = primal(s)
     curvature = _Curvature(qp, inv_h, options)
     for it in range(options.max_iterations):
         r = qp.d - qp.C.matvec(x)
         r_max = float(np.abs(r).max()) if r.size else 0.0
         if r_max <= tol:
             return QPSolution(x, lam, "optimal", it, r_max)
-        delta = _newton_direction(curvature.matrix(z), r, options.ridge_rel)
+        delta = _newton_direction(curvature.matrix(x, z), r, options.ridge_rel)
         t = qp.C.rmatvec(delta)
+        d_delta = float(qp.d @ delta)
+        s_full = s + t
+        x_full, z_full = primal(s_full)
+        slope_full = d_delta - float(t @ x_full)
         # Only an infeasible d makes the dual unbounded, and then the Newton direction soon
-        # becomes a certificate; checking it costs three n-vector operations.
-        if proves_infeasible(qp, delta, t):
+        # becomes a certificate. A certificate has d . delta - t . x > CERTIFICATE_RTOL |d . delta|
+        # for every x in the box, x_full included: a smaller slope at the full step rules it out
+        # without the test's n-vector passes (most steps).
+        if slope_full > CERTIFICATE_RTOL * abs(d_delta) and proves_infeasible(qp, delta, t):
             return _infeasible(qp, lam, it + 1)
-        alpha, x, z = _line_search(qp, inv_h, s, delta, t, float(r @ delta), options)
+        if slope_full >= 0.0:  # the full step does not overshoot: take it
+            lam, s, x, z = lam + delta, s_full, x_full, z_full
+            continue
+        alpha, x, z = _line_search(primal, s, t, d_delta, float(r @ delta), slope_full, options)
         lam = lam + alpha * delta
         s = s + alpha * t
     if proves_infeasible(qp, lam):
@@ -99,26 +121,22 @@ def solve_dual_newton(
     return QPSolution(x, lam, "max_iterations", options.max_iterations, r_max)
 
 
-def _line_search(qp, inv_h, s, delta, t, slope0: float, options: DualNewtonOptions):
-    """Exact maximisation of theta along lam + alpha delta, alpha in (0, 1].
+def _line_search(primal: _Primal, s, t, d_delta: float, slope0: float, slope1: float, options: DualNewtonOptions):
+    """Exact maximisation of theta along lam + alpha delta, alpha in (0, 1), once the full step
+    overshoots (slope1 < 0 at alpha = 1).
 
     theta's slope along the ray, g(alpha) = delta . d - t . x(alpha), is non-increasing and
     piecewise linear, so the maximiser is found from slopes alone (Illinois regula falsi), free
     of the rounding that makes comparisons of theta values unreliable when the curvatures h span
-    ten decades (the cubic criterion's SQP steps). The full step is taken whenever it does not
-    overshoot.
+    ten decades (the cubic criterion's SQP steps).
     """
-    d_delta = float(qp.d @ delta)
 
     def at(alpha: float):
-        x, z = _primal(qp, inv_h, s + alpha * t)
+        x, z = primal(s + alpha * t)
         return x, z, d_delta - float(t @ x)
 
-    x, z, g = at(1.0)
-    if g >= 0.0:
-        return 1.0, x, z
-    lo, g_lo, hi, g_hi = 0.0, slope0, 1.0, g
-    alpha, kept = 1.0, 0
+    lo, g_lo, hi, g_hi = 0.0, slope0, 1.0, slope1
+    alpha, kept, x, z = 1.0, 0, None, None
     for _ in range(options.max_backtracks):
         alpha = hi - g_hi * (hi - lo) / (g_hi - g_lo)
         x, z, g = at(alpha)
@@ -134,6 +152,8 @@ def _line_search(qp, inv_h, s, delta, t, slope0: float, options: DualNewtonOptio
             kept = kept - 1 if kept <= 0 else -1
             if kept <= -2:
                 g_lo *= 0.5
+    if x is None:  # max_backtracks = 0: no step was evaluated but the full one
+        x, z = primal(s + alpha * t)
     return alpha, x, z
 
 

@@ -47,13 +47,16 @@ class FactoredMatrix:
 
     n_rows: int
     blocks: tuple[MatrixBlock, ...]
-    # (block, start, stop) per block, computed once: the products run inside the solver's loop.
+    # (block, start, stop, left_start) per block, computed once: the products run inside the
+    # solver's loop. left_start: the block's columns in `_left_stack` (None for a dense block).
     _spans: tuple = field(init=False, repr=False, compare=False)
     _left_stack: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         offsets = np.concatenate([[0], np.cumsum([b.n_cols for b in self.blocks])]).astype(int)
-        spans = tuple((b, int(lo), int(hi)) for b, lo, hi in zip(self.blocks, offsets[:-1], offsets[1:]))
+        left_starts = np.cumsum([0] + [0 if b.left is None else b.left.shape[1] for b in self.blocks])
+        spans = tuple((b, int(lo), int(hi), None if b.left is None else int(ls))
+                      for b, lo, hi, ls in zip(self.blocks, offsets[:-1], offsets[1:], left_starts))
         object.__setattr__(self, "_spans", spans)
         lefts = [b.left for b in self.blocks if b.left is not None]
         object.__setattr__(self, "_left_stack", np.hstack(lefts) if lefts else np.zeros((self.n_rows, 0)))
@@ -71,28 +74,35 @@ class FactoredMatrix:
         return self.n_rows, (self._spans[-1][2] if self._spans else 0)
 
     def offsets(self) -> np.ndarray:
-        return np.array([0] + [hi for _, _, hi in self._spans], dtype=int)
+        return np.array([0] + [hi for _, _, hi, _ in self._spans], dtype=int)
 
     def matvec(self, x: np.ndarray) -> np.ndarray:
-        """C @ x."""
+        """C @ x. The factored blocks' inner products are stacked and share one left product:
+        a handful of 25 x 6 products cost more in call overhead than in arithmetic."""
         out = np.zeros(self.n_rows)
-        for block, lo, hi in self._spans:
-            inner = block.right @ x[lo:hi]
-            out += inner if block.left is None else block.left @ inner
+        inner = np.empty(self._left_stack.shape[1])
+        for block, lo, hi, ls in self._spans:
+            if ls is None:
+                out += block.right @ x[lo:hi]
+            else:
+                np.dot(block.right, x[lo:hi], out=inner[ls : ls + block.right.shape[0]])
+        if inner.size:
+            out += self._left_stack @ inner
         return out
 
     def rmatvec(self, y: np.ndarray) -> np.ndarray:
-        """C^T @ y."""
-        parts = []
-        for block, _, _ in self._spans:
-            inner = y if block.left is None else block.left.T @ y
-            parts.append(inner @ block.right)
-        return np.concatenate(parts) if parts else np.zeros(0)
+        """C^T @ y, written block by block into one array (one left product for all blocks)."""
+        out = np.empty(self.shape[1])
+        inner = self._left_stack.T @ y
+        for block, lo, hi, ls in self._spans:
+            u = y if ls is None else inner[ls : ls + block.right.shape[0]]
+            np.dot(u, block.right, out=out[lo:hi])
+        return out
 
     def weighted_gram(self, w: np.ndarray) -> np.ndarray:
         """C diag(w) C^T, (m, m)."""
         out = np.zeros((self.n_rows, self.n_rows))
-        for block, lo, hi in self._spans:
+        for block, lo, hi, _ in self._spans:
             inner = (block.right * w[lo:hi]) @ block.right.T
             out += inner if block.left is None else block.left @ inner @ block.left.T
         return out
@@ -101,15 +111,15 @@ class FactoredMatrix:
         """R_b diag(w_b) R_b^T per block (the inner part of `weighted_gram`), from sqrt(w) >= 0:
         A A^T with A = R_b diag(sqrt w_b) runs as one symmetric rank-k update."""
         grams = []
-        for block, lo, hi in self._spans:
+        for block, lo, hi, _ in self._spans:
             A = block.right * sqrt_w[lo:hi]
             grams.append(A @ A.T)
         return grams
 
     def update_block_grams(self, grams: list[np.ndarray], changed: np.ndarray, dw: np.ndarray) -> None:
         """Add the contribution of weight changes dw at the sorted column indices `changed`."""
-        cuts = np.searchsorted(changed, [lo for _, lo, _ in self._spans] + [self.shape[1]])
-        for b, (block, lo, _) in enumerate(self._spans):
+        cuts = np.searchsorted(changed, [lo for _, lo, _, _ in self._spans] + [self.shape[1]])
+        for b, (block, lo, _, _) in enumerate(self._spans):
             idx = changed[cuts[b] : cuts[b + 1]]
             if idx.size:
                 cols = block.right[:, idx - lo]
@@ -119,7 +129,7 @@ class FactoredMatrix:
         """sum_b L_b G_b L_b^T: C diag(w) C^T from the block grams."""
         out = np.zeros((self.n_rows, self.n_rows))
         left_parts = []
-        for (block, _, _), inner in zip(self._spans, grams):
+        for (block, _, _, _), inner in zip(self._spans, grams):
             if block.left is None:
                 out += inner
             else:
