@@ -37,7 +37,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 FLOW_TOPIC = "/exo/flow"
 DEFAULT_WINDOW = 500  # messages in flight per consumer; reliable queues are at least this deep
 READY, ACK, END, DONE = "READY", "ACK", "END", "DONE"
-ACK_PERIOD_S = 0.01  # acks are cumulative, so a late or merged one loses nothing
+# Acks are cumulative, so a late or merged one loses nothing. The timer only acks the tail of
+# a burst (fewer than window/4 messages): every flow message reaches every node's flow
+# subscriptions, and at 10 ms three consumers' acks were ~30,000 deliveries per demo run.
+ACK_PERIOD_S = 0.1
 
 # Transient-local so a node that joins late still hears READY/END. KEEP_ALL, not KEEP_LAST:
 # a busy peer can fall hundreds of acks behind, and a bounded history then overwrote the one
@@ -236,7 +239,7 @@ class FlowWindow:
 
     def send_end(self, drops: Mapping[tuple[str, str], int], notes: Mapping[str, str]) -> None:
         status = FlowStatus(node=self._node.get_name(), kind=END, counts=dict(self.sent),
-                            drops=dict(drops), notes=dict(notes))
+                            drops=dict(drops), notes=notes)
         self._pub.publish(status.to_msg())
 
     def _on_flow(self, msg: DiagnosticStatus) -> None:

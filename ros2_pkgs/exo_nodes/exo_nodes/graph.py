@@ -36,6 +36,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from exo_core.qp.blas import limit_blas_threads
 from exo_msgs_py import topics
 from exo_msgs_py.definitions import message_class
 
@@ -281,6 +282,10 @@ def run_main(factory: Callable[[Context], SuiteNode], args: list[str] | None = N
     (default sys.argv). Prints READY_LINE once the node is constructed, so a launcher
     reading stdout can tell every node is up. Returns the process exit code.
     """
+    # One BLAS thread per node process: the nodes' products are small, and on two shared cores
+    # an OpenBLAS helper thread spinning for work starves the other nodes (measured: the
+    # estimator ran 2.4x slower in the graph than alone, its publishes 5x slower).
+    limit_blas_threads(1)
     context = new_context(sys.argv if args is None else args)
     stop = StopFlag()
     stop.install()

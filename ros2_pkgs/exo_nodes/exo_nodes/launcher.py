@@ -59,6 +59,8 @@ class RunResult:
     wall_time_s: float
     summary_path: Path
     logs: dict[str, Path]
+    cpu_s: dict[str, float] = field(default_factory=dict)  # node -> process CPU time (user + system)
+    cpu_at_ready_s: dict[str, float] = field(default_factory=dict)  # the same once every node was up
 
     @property
     def ok(self) -> bool:
@@ -187,13 +189,16 @@ class Launcher:
         self.ready_timeout_s = ready_timeout_s
         self.timeout_s = timeout_s
         self.processes: dict[str, subprocess.Popen] = {}
+        self.cpu_s: dict[str, float] = {}
+        self.cpu_at_ready_s: dict[str, float] = {}
 
     def run(self, in_process: bool = False) -> RunResult:
         self.out.parent.mkdir(parents=True, exist_ok=True)
         start = time.monotonic()
         codes = self._run_in_process() if in_process else self._run_processes()
         logs = {} if in_process else {s.name: self._log_path(s) for s in self.specs}
-        return RunResult(codes, time.monotonic() - start, summary_path(self.out), logs)
+        return RunResult(codes, time.monotonic() - start, summary_path(self.out), logs, dict(self.cpu_s),
+                         dict(self.cpu_at_ready_s))
 
     # --- one process, one executor ------------------------------------------------------------
     def _run_in_process(self) -> dict[str, int]:
@@ -247,12 +252,23 @@ class Launcher:
         """Wait for every process to exit; if one fails, stop the others."""
         deadline = None if self.timeout_s is None else time.monotonic() + self.timeout_s
         while any(p.poll() is None for p in self.processes.values()):
+            self._sample_cpu()
             failed = [n for n, p in self.processes.items() if p.returncode not in (None, 0)]
             if failed or (deadline is not None and time.monotonic() > deadline):
                 self.stop()
                 break
             time.sleep(POLL_S)
         return {n: p.returncode for n, p in self.processes.items()}
+
+    def _sample_cpu(self) -> None:
+        """Each running node's CPU time so far, from /proc (Linux; elsewhere none is kept).
+        The last sample before a node exits is within one poll of its total."""
+        for name, process in self.processes.items():
+            try:
+                fields = Path(f"/proc/{process.pid}/stat").read_text().rpartition(")")[2].split()
+            except OSError:
+                continue
+            self.cpu_s[name] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
     def stop(self) -> None:
         """SIGTERM every running node (they drain and close), SIGKILL what is left after a grace."""
@@ -274,6 +290,8 @@ class Launcher:
         self.start()
         try:
             self.wait_ready()
+            self._sample_cpu()
+            self.cpu_at_ready_s = dict(self.cpu_s)
             return self.wait_finished()
         except KeyboardInterrupt:
             self.signal_all(signal.SIGINT)
