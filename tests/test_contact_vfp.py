@@ -7,7 +7,7 @@ import pytest
 from exo_core.contact import (
     ContactConfig, ContactInputError, SeatConfig, contact_block, point_forces, pyramid_directions,
     resultant_wrench, rigid_contact_block, seat_contacts, seat_pressure_image, seat_strength,
-    sole_contacts, sole_nodes,
+    sole_contacts, actuator_wrenches,
 )
 from exo_core.devices.seat_pad import CELL_AREA_M2, pad_grid
 from exo_core.qp.synthetic_chair import build_body, chair_frame, seat_pressure, seated_configuration
@@ -40,6 +40,11 @@ def test_bad_pressure_is_rejected():
         seat_strength(np.full((40, 20), -1.0), CONFIG.seat)
     with pytest.raises(ContactInputError):
         seat_strength(np.zeros((20, 40)), CONFIG.seat)
+    for bad in (np.nan, np.inf):
+        image = np.ones((40, 20))
+        image[7, 3] = bad
+        with pytest.raises(ContactInputError):
+            seat_strength(image, CONFIG.seat)
 
 
 def test_seat_contacts_are_posed_by_the_pad_frame():
@@ -163,11 +168,19 @@ def test_rigid_block_equals_point_jacobian_columns():
 
 
 def test_sole_contacts_point_up_and_sit_on_the_floor():
-    nodes = sole_nodes(np.array([0.1, -0.1, 0.02]), np.pi / 6, CONFIG.feet)
-    soles = sole_contacts("right", nodes, 73.8, CONFIG)
-    assert np.all(soles.points[:, 2] == 0.0)
+    heel, heading = np.array([0.1, -0.1, 0.02]), np.pi / 6
+    soles = sole_contacts("right", heel, heading, 73.8, CONFIG)
+    nodes = soles.points
+    assert np.all(nodes[:, 2] == 0.0)
     np.testing.assert_allclose(soles.directions[:, 0], [[0, 0, 1]] * len(soles))
     assert soles.strength[0] == pytest.approx(CONFIG.feet.node_strength_body_weight * 73.8 * 9.81)
-    heading = np.array([np.cos(np.pi / 6), np.sin(np.pi / 6)])
-    extent = (nodes[:, :2] - nodes[0, :2]) @ heading
-    assert extent.max() == pytest.approx(CONFIG.feet.length * (1 - 1 / CONFIG.feet.rows))
+    forward = np.array([np.cos(heading), np.sin(heading)])
+    extent = (nodes[:, :2] - heel[:2]) @ forward
+    assert extent.max() - extent.min() == pytest.approx(CONFIG.feet.length * (1 - 1 / CONFIG.feet.rows))
+    across = (nodes[:, :2] - heel[:2]) @ np.array([-forward[1], forward[0]])
+    assert abs(across.mean()) < 1e-12  # centred across the sole
+    # The wrench columns about any point equal [u; (p - o) x u] of the world points.
+    o = np.array([0.3, 0.1, 0.5])
+    u, r = soles.directions, soles.points - o
+    expected = np.concatenate([u, np.cross(r[:, None, :], u)], axis=2).reshape(-1, 6).T
+    np.testing.assert_allclose(actuator_wrenches(soles, o), expected, atol=1e-12)

@@ -17,7 +17,7 @@ actuator wrenches [u; (p - o) x u] about the frame origin o, the fast form for t
 """
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -96,17 +96,31 @@ class SurfaceFrame:
 
 @dataclass(frozen=True)
 class ContactPoints:
-    """Active contact points of one surface, in the world frame."""
+    """Active contact points of one surface. Positions and pyramid directions are given in the
+    surface frame when `surface` is set (the world ones are then computed when first read: the
+    estimator's hot path never needs them), else directly in the world frame."""
 
     kind: str  # "seat_r", "seat_l", "sole_r", "sole_l"
-    points: np.ndarray  # (K, 3)
-    directions: np.ndarray  # (K, 5, 3) u_0..u_4 as in the module docstring
     strength: np.ndarray  # (K,)
     index: np.ndarray  # (K,) flat cell index (row-major 40 x 20) or node index
+    local_points: np.ndarray  # (K, 3)
+    local_directions: np.ndarray  # (K, 5, 3) u_0..u_4 as in the module docstring
     surface: SurfaceFrame | None = None  # for points fixed on a posed rigid surface (seat pads)
 
+    @cached_property
+    def points(self) -> np.ndarray:
+        """(K, 3) world positions."""
+        if self.surface is None:
+            return self.local_points
+        return self.local_points @ self.surface.rotation.T + self.surface.origin
+
+    @cached_property
+    def directions(self) -> np.ndarray:
+        """(K, 5, 3) world pyramid directions."""
+        return self.local_directions if self.surface is None else self.local_directions @ self.surface.rotation.T
+
     def __len__(self) -> int:
-        return len(self.points)
+        return len(self.index)
 
 
 def pyramid_directions(normal: np.ndarray, along: np.ndarray, across: np.ndarray, mu: float) -> np.ndarray:
@@ -134,7 +148,7 @@ def seat_strength(pressure: np.ndarray, seat: SeatConfig) -> np.ndarray:
     pressure = np.asarray(pressure, dtype=float)
     if pressure.shape != (MAT_ROWS, MAT_COLS):
         raise ContactInputError("pressure", f"shape {pressure.shape}, expected ({MAT_ROWS}, {MAT_COLS})")
-    if np.any(~np.isfinite(pressure)) or np.any(pressure < 0):
+    if not (pressure.min() >= 0 and pressure.max() < np.inf):  # False for NaN too (it propagates)
         raise ContactInputError("pressure", "NaN or negative cells (validate the mat image first)")
     rows = strength_gradient(seat.s0, seat.c1, seat.c2)
     return np.where(pressure > 0, rows[:, None], 0.0)
@@ -152,39 +166,47 @@ def seat_contacts(
     columns = (ACTUATORS_PER_POINT * active[:, None] + np.arange(ACTUATORS_PER_POINT)).reshape(-1)
     return ContactPoints(
         kind=f"seat_{side[0]}",
-        points=centres[active] @ R.T + origin,
-        directions=directions[active] @ R.T,
         strength=strength[active],
         index=active,
+        local_points=centres[active],
+        local_directions=directions[active],
         surface=SurfaceFrame(R, origin, wrenches[:, columns]),
     )
 
 
-def sole_nodes(heel: np.ndarray, heading: float, feet: FeetConfig) -> np.ndarray:
-    """(rows*cols, 3) node grid on the floor: from the heel point forward along `heading` (rad
-    about world z), centred across the sole."""
-    forward = np.array([np.cos(heading), np.sin(heading), 0.0])
-    left = np.array([-np.sin(heading), np.cos(heading), 0.0])
+@lru_cache(maxsize=8)
+def _sole_actuators(feet: FeetConfig, mu: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sole-frame node grid (rows*cols, 3), pyramid directions and actuator wrenches about the
+    sole origin: the frame has its origin at the heel on the floor, x along the foot, z up."""
     u = (np.arange(feet.rows) + 0.5) / feet.rows * feet.length
     v = ((np.arange(feet.cols) + 0.5) / feet.cols - 0.5) * feet.width
     uu, vv = np.meshgrid(u, v, indexing="ij")
-    nodes = np.asarray(heel, float) + uu.reshape(-1, 1) * forward + vv.reshape(-1, 1) * left
-    nodes[:, 2] = 0.0
-    return nodes
+    nodes = np.stack([uu.reshape(-1), vv.reshape(-1), np.zeros(uu.size)], axis=1)
+    z, x, y = (np.tile(e, (len(nodes), 1)) for e in np.eye(3)[[2, 0, 1]])
+    directions = pyramid_directions(z, x, y, mu)
+    wrenches = np.concatenate([directions, np.cross(nodes[:, None, :], directions)], axis=2).reshape(-1, 6).T
+    for a in (nodes, directions, wrenches):
+        a.setflags(write=False)
+    return nodes, directions, np.ascontiguousarray(wrenches)
 
 
-def sole_contacts(side: Side, nodes: np.ndarray, body_mass: float, config: ContactConfig) -> ContactPoints:
-    """Ground contact muscles under one foot: normal world z, tangents world x and y."""
-    nodes = np.asarray(nodes, dtype=float)
-    k = len(nodes)
-    z, x, y = (np.tile(e, (k, 1)) for e in np.eye(3)[[2, 0, 1]])
+def sole_contacts(side: Side, heel: np.ndarray, heading: float, body_mass: float, config: ContactConfig) -> ContactPoints:
+    """Ground contact muscles under one foot: a node grid on the floor from the heel point
+    forward along `heading` (rad about world z), centred across the sole; normal world z,
+    pyramid edges along and across the foot."""
+    nodes, directions, wrenches = _sole_actuators(config.feet, float(config.friction_coefficient))
+    c, s = np.cos(heading), np.sin(heading)
+    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    origin = np.array([heel[0], heel[1], 0.0])
     strength = config.feet.node_strength_body_weight * body_mass * GRAVITY
+    k = len(nodes)
     return ContactPoints(
         kind=f"sole_{side[0]}",
-        points=nodes,
-        directions=pyramid_directions(z, x, y, config.friction_coefficient),
         strength=np.full(k, strength),
         index=np.arange(k),
+        local_points=nodes,
+        local_directions=directions,
+        surface=SurfaceFrame(rotation, origin, wrenches),
     )
 
 

@@ -39,7 +39,6 @@ from exo_core.contact import (
     seat_contacts,
     seat_pressure_image,
     sole_contacts,
-    sole_nodes,
 )
 from exo_core.devices.seat_pad import MAT_COLS, MAT_ROWS, cell_centres_mat
 from exo_core.dynamics import KinematicState, inverse_dynamics
@@ -308,8 +307,7 @@ class InterfaceEstimator:
         if max(heel[2], toe[2]) > self.settings.foot_contact_height_m:
             return None
         heading = float(np.arctan2(toe[1] - heel[1], toe[0] - heel[0]))
-        nodes = sole_nodes(heel, heading, self.contact.feet)
-        return sole_contacts(side, nodes, self.weight / GRAVITY, self.contact)
+        return sole_contacts(side, heel, heading, self.weight / GRAVITY, self.contact)
 
     def _point(self, name: str) -> np.ndarray:
         return self.data.oMf[self.human.frame_id(name)].translation

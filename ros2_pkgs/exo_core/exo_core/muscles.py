@@ -39,7 +39,12 @@ class MomentArm:
     coefficients: tuple[float, ...]  # r(q) = sum_k c_k q^k, m
 
     def at(self, angle: float) -> float:
-        return float(np.polynomial.polynomial.polyval(angle, self.coefficients))
+        """Horner's rule on Python floats: numpy's polyval costs ~10x more for one scalar,
+        and a frame evaluates every arm of every muscle."""
+        value = 0.0
+        for c in reversed(self.coefficients):
+            value = value * angle + c
+        return float(value)
 
 
 @dataclass(frozen=True)

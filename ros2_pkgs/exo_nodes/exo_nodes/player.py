@@ -191,6 +191,7 @@ class Player(SuiteNode):
         self.s = PlayerSettings.declare(self)
         self._reader = BagReader(self.s.bag)  # raises InvalidRecording: one clear line
         self._refused: dict[tuple[str, str], int] = {}
+        self._unheard: Counter[str] = Counter()  # topic -> messages not sent: no subscriber
         self._check = None if self.s.check == "none" else InputCheck(self.s.check)
         self._flow = FlowWindow(self, self.s.window, self._pump)
         self._pubs = self._create_publishers()
@@ -300,6 +301,12 @@ class Player(SuiteNode):
 
     def _send(self, message: BagMessage) -> None:
         self._advance_clock(message.log_time_ns)
+        if self._pubs[message.topic].get_subscription_count() == 0:
+            # Nobody listens (the chair graph takes no force plates): neither checked nor sent,
+            # and counted, so the summary says which channels went unheard.
+            self._unheard[message.topic] += 1
+            self._last_progress = time.monotonic()
+            return
         data = message.data if self._check is None else self._check.admit(message)
         if data is not None:
             self._pubs[message.topic].publish(data)
@@ -362,6 +369,7 @@ class Player(SuiteNode):
 
     def _notes(self) -> dict[str, str]:
         notes = {"input_truncated": str(bool(self._reader.truncated)).lower()}
+        notes.update({f"unheard:{t}": str(n) for t, n in self._unheard.items()})
         if self._check is not None:
             notes.update({f"repair:{t}:{rule}": str(n) for (t, rule), n in self._check.repaired.items()})
         return notes

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from exo_core.contact import (
-    ContactConfig, load_contact_config, rigid_contact_block, seat_contacts, sole_contacts, sole_nodes,
+    ContactConfig, load_contact_config, rigid_contact_block, seat_contacts, sole_contacts,
 )
 from exo_core.devices.seat_pad import MAT_COLS, MAT_ROWS
 from exo_core.muscles import load_muscles, muscle_block, torque_generator_block
@@ -133,7 +133,7 @@ def chair_frame(body: SyntheticBody, q: np.ndarray, pressures: dict[str, np.ndar
     for s, side in (("r", "right"), ("l", "left")):
         pose, J6 = frame(f"{s}_foot")
         heel = pose.translation + np.array([-0.06, 0.0, 0.0])
-        soles = sole_contacts(side, sole_nodes(heel, 0.0, contact.feet), body.mass, contact)
+        soles = sole_contacts(side, heel, 0.0, body.mass, contact)
         blocks.append(rigid_contact_block(soles, J6, pose.translation))
     _, J_pelvis = frame("pelvis")
     blocks.append(residual_block(J_pelvis, residuals))
