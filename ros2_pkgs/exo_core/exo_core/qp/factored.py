@@ -126,17 +126,18 @@ class FactoredMatrix:
                 grams[b] += (cols * dw[cuts[b] : cuts[b + 1]]) @ cols.T
 
     def assemble_gram(self, grams: list[np.ndarray]) -> np.ndarray:
-        """sum_b L_b G_b L_b^T: C diag(w) C^T from the block grams."""
+        """sum_b L_b G_b L_b^T: C diag(w) C^T from the block grams. The factored blocks' grams
+        go on the diagonal of one matrix G, so that part is the single product L G L^T with
+        L = [L_1, L_2, ...] (per-block products cost more in call overhead than arithmetic)."""
         out = np.zeros((self.n_rows, self.n_rows))
-        left_parts = []
-        for (block, _, _, _), inner in zip(self._spans, grams):
-            if block.left is None:
+        G = np.zeros((self._left_stack.shape[1],) * 2)
+        for (block, _, _, ls), inner in zip(self._spans, grams):
+            if ls is None:
                 out += inner
             else:
-                left_parts.append(block.left @ inner)
-        # One product for all factored blocks: [L_1 G_1, L_2 G_2, ...] [L_1, L_2, ...]^T.
-        if left_parts:
-            out += np.hstack(left_parts) @ self._left_stack.T
+                G[ls : ls + inner.shape[0], ls : ls + inner.shape[0]] = inner
+        if G.size:
+            out += (self._left_stack @ G) @ self._left_stack.T
         return out
 
     def dense(self) -> np.ndarray:
