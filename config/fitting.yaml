@@ -49,3 +49,46 @@ filters:
   max_gap_s: 0.1               # a longer gap restarts the live filter
 
 min_markers: 6                 # fewer body markers in a frame: the frame is not fitted
+
+# Segment scaling from the static trial (exo_core.scaling), as OpenSim's scale tool does it:
+# each measurement is a distance the static trial determines, compared with the same distance
+# on the de Leva model with the clusters at their nominal places (config/marker_protocol.yaml);
+# one scale factor per group of segments, by weighted least squares over all measurements.
+# Off by default: `exo fit-report --scale` (or enabled: true) switches it on.
+scaling:
+  enabled: false
+  # factor -> segments it scales. Chosen for what the lab's clusters can resolve (+-4 cm brace
+  # placement, centroid sd 1.3 cm, config/marker_protocol.yaml): thigh and shank each span
+  # < 0.3 m between cluster centres, so separate factors would carry ~4-5 % standard errors;
+  # together (both sides) 0.9 %. The trunk (de Leva LPT + MPT + UPT) 1.9 %. Not scaled (see
+  # exo_core.scaling): head, feet, arms.
+  groups:
+    legs: [r_thigh, r_shank, l_thigh, l_shank]
+    trunk: [pelvis, trunk_mid, trunk_upper]
+  # [a, b]: the distance between the centroids of clusters a and b in the static trial;
+  # `floor` as a: the centroid's height above the floor (world z = 0 is the floor, and in the
+  # static trial the soles are on it, CONTRACT.md). Heights are used because every joint is
+  # at 0 in the static trial (the segments stand vertically, so a centroid's height spans every
+  # segment below it) and each involves one centroid's placement error, not two.
+  # The head and upper-arm heights span the whole trunk; they assume the head, the upper arms
+  # and the shoulder drop at their de Leva / stature-scaled values (not scaled). Measured on
+  # simulated S4 (trunk x 1.08, legs x 0.944) chair trials, seeds 1, 2, 3, 7, the trunk factor
+  # was off the truth by 0.7, 1.0, 0.1, 0.2 % with them and 3.5, 3.1, 2.1, 0.1 % without (the
+  # 7 shank/thigh/pelvis/trunk heights only); on the seed-7 stoop lift 3.0 % vs 6.7 % (its
+  # pelvis and trunk_upper braces sit 2.5 and 2.1 cm off their nominal heights). The standard
+  # error falls from 3.2 % to 1.9 %.
+  measurements:
+    - [floor, r_shank]
+    - [floor, l_shank]
+    - [floor, r_thigh]
+    - [floor, l_thigh]
+    - [floor, pelvis]
+    - [floor, trunk_mid]
+    - [floor, trunk_upper]
+    - [floor, head]
+    - [floor, r_upper_arm]
+    - [floor, l_upper_arm]
+  # A factor whose standard error (from the protocol's centroid tolerance) exceeds this is
+  # not applied (left at 1, and the report says why): it would add more error than it removes
+  # for a subject within a few % of de Leva's proportions. Our choice.
+  max_standard_error: 0.04

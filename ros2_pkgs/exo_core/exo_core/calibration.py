@@ -267,3 +267,25 @@ def _centroids(labels: list[str], positions: np.ndarray) -> dict[str, np.ndarray
     for label, p in zip(labels, positions):
         by_segment.setdefault(label_segment(label), []).append(p)
     return {segment: np.mean(ps, axis=0) for segment, ps in by_segment.items()}
+
+
+def static_centroids(labels: list[str], samples: np.ndarray, settings: CalibrationSettings = CalibrationSettings()
+                     ) -> dict[str, np.ndarray]:
+    """World centroid of each fully calibrated cluster in the static trial: segment -> (3,).
+
+    Only clusters whose markers 1, 2 and 3 were all seen in at least `min_fraction_seen` of the
+    frames count: the centroid of two of three markers is not the brace's centre (the scale
+    measurements of exo_core.scaling compare it with the brace centre's nominal place).
+    """
+    samples = np.asarray(samples, dtype=float)
+    if samples.ndim != 3 or samples.shape[1:] != (len(labels), 3) or samples.shape[0] == 0:
+        raise CalibrationError("samples", f"shape {samples.shape} does not hold {len(labels)} labels' frames")
+    mean, count, _spread = robust_mean(samples, settings.outlier_m)
+    seen = {label: p for label, p, n in zip(labels, mean, count)
+            if n > 0 and n >= settings.min_fraction_seen * samples.shape[0]}
+    out = {}
+    for segment in dict.fromkeys(label_segment(label) for label in labels):
+        members = [seen.get(f"{segment}_{k}") for k in range(1, MARKERS_PER_CLUSTER + 1)]
+        if all(p is not None for p in members):
+            out[segment] = np.mean(members, axis=0)
+    return out

@@ -13,6 +13,11 @@ The live order of work, shared by the kinematic_fitter node and the offline tool
    estimate it again each time the samples have doubled (deeper postures see it better).
 4. Velocities and accelerations from the causal filter (filters.LiveDerivatives).
 
+Optional (a `scaler`, config/fitting.yaml `scaling`, off by default): at step 1, before the
+markers are calibrated, the model's segment lengths are scaled from the static trial
+(exo_core.scaling); the session then fits with the scaled model (`session.model`,
+`session.scaled`).
+
 `fit_offline` runs the same steps, then refits the whole stream with the final layout and
 derives with the seed's zero-lag filter: what `exo fit-report` and the accuracy tests use.
 """
@@ -31,6 +36,7 @@ from exo_core.calibration import Calibration, CalibrationSettings, MarkerLayout,
 from exo_core.filters import FilterSettings, LiveDerivatives, offline_derivatives
 from exo_core.fitting import FitResult, FitSettings, KinematicFitter, OffsetRefinement, refine_common_offset
 from exo_core.rigid_fit import PlateFitter, PlatePoses
+from exo_core.scaling import ScaledHuman, Scaler, ScalingSettings
 
 NS_PER_S = 1_000_000_000
 TOO_FEW_MARKERS = "too few markers to fit"
@@ -53,6 +59,7 @@ class SessionSettings:
     refine: RefineSettings = RefineSettings()
     filters: FilterSettings = FilterSettings()
     min_markers: int = 6  # a frame with fewer markers of the body is not fitted
+    scaling: ScalingSettings = ScalingSettings()
 
     @staticmethod
     def from_mapping(data: Mapping[str, Any]) -> "SessionSettings":
@@ -62,6 +69,7 @@ class SessionSettings:
             refine=RefineSettings(**data.get("refine", {})),
             filters=FilterSettings(**data.get("filters", {})),
             min_markers=int(data.get("min_markers", 6)),
+            scaling=ScalingSettings.from_mapping(data.get("scaling") or {}),
         )
 
     @staticmethod
@@ -106,12 +114,15 @@ class FitSession:
         calibration_window_s: tuple[float, float],
         plate_layout: MarkerLayout | None = None,
         settings: SessionSettings = SessionSettings(),
+        scaler: Scaler | None = None,
     ) -> None:
-        self.model = model
+        self.model = model  # replaced by the scaled model at calibration when there is a scaler
         self.q_neutral = np.asarray(q_neutral, dtype=float)
         self.window = calibration_window_s
         self.settings = settings
         self.plates = PlateFitter(plate_layout) if plate_layout is not None and plate_layout.labels else None
+        self.scaler = scaler
+        self.scaled: ScaledHuman | None = None
         self.calibration: Calibration | None = None
         self.refinement: OffsetRefinement | None = None
         self.fitter: KinematicFitter | None = None
@@ -163,6 +174,9 @@ class FitSession:
             for label, p in zip(f.labels, f.positions):
                 if label in column:
                     samples[k, column[label]] = p
+        if self.scaler is not None:
+            self.scaled = self.scaler.scale(labels, samples, self.settings.calibration)
+            self.model, self.q_neutral = self.scaled.human.model, self.scaled.human.q_neutral()
         self.calibration = calibrate_static(self.model, self.q_neutral, labels, samples, self.settings.calibration)
         self.fitter = KinematicFitter(self.model, self.calibration.layout, self.calibration.q_static, self.settings.fit)
         self._cold = True
@@ -233,6 +247,7 @@ class OfflineFit:
     calibration: Calibration
     refinement: OffsetRefinement | None
     fitter: KinematicFitter  # with the final layout
+    scaled: ScaledHuman | None = None  # the scaled model and its factors, when scaling was on
 
 
 def fit_offline(
@@ -242,15 +257,18 @@ def fit_offline(
     frames: list[tuple[int, tuple[str, ...], np.ndarray]],
     plate_layout: MarkerLayout | None = None,
     settings: SessionSettings = SessionSettings(),
+    scaler: Scaler | None = None,
 ) -> OfflineFit:
     """Two passes over a recorded stream: the live steps to find the calibration and its
-    refinement, then every frame again with the final layout (zero-lag derivatives)."""
-    session = FitSession(model, q_neutral, calibration_window_s, plate_layout, settings)
+    refinement (and, with a scaler, the scaled model), then every frame again with the final
+    layout (zero-lag derivatives)."""
+    session = FitSession(model, q_neutral, calibration_window_s, plate_layout, settings, scaler)
     for stamp, labels, positions in frames:
         session.push(stamp, labels, positions)
     session.flush()
     if session.calibration is None or session.fitter is None:
         raise ValueError("fit_offline: the stream holds no frame to calibrate from")
+    model = session.model
     layout = session.refinement.layout if session.refinement is not None else session.calibration.layout
     fitter = KinematicFitter(model, layout, session.calibration.q_static, settings.fit)
     stamps, qs, results, plates = [], [], [], []
@@ -267,7 +285,7 @@ def fit_offline(
     stamps_arr = np.array(stamps, dtype=np.int64)
     d = offline_derivatives(model, stamps_arr / NS_PER_S, np.array(qs), settings.filters)
     return OfflineFit(stamps_arr, d.position, d.velocity, d.acceleration, results, plates, session.calibration,
-                      session.refinement, fitter)
+                      session.refinement, fitter, session.scaled)
 
 
 # ---- the pose message: one spelling for the node and whoever reads it ---------------------

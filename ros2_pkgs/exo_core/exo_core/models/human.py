@@ -16,6 +16,10 @@ shoulder/elbow flexion raises the arm/hand forward (-y). Hip adduction/rotation:
 adduction / internal rotation on both sides, so their axes mirror (+x/+z right, -x/-z left);
 lumbar_bending is about +x (positive tilts the trunk to the subject's right) and
 lumbar_rotation about +z (positive turns the trunk to the left).
+Per-segment length scale factors (`build_human(subject, scale={...})`, from the static trial by
+exo_core.scaling, as OpenSim's scale tool does) are optional; without them the model is the de
+Leva one above, unchanged. See `scale_segments` for what a factor changes.
+
 Three-DoF joints are chains of single-axis revolutes through massless links
 (`<joint>_link`), in the order flexion, adduction/bending, rotation.
 
@@ -30,6 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 import pinocchio as pin
@@ -145,48 +150,105 @@ def _arm(side: str, seg: dict[str, SegmentParameters], geo: BodyGeometry) -> tup
     return joints, [_link(seg[f"{side}_upper_arm"]), _link(seg[f"{side}_forearm"])]
 
 
-def model_contact_points(subject: Subject) -> dict[str, tuple[str, np.ndarray]]:
+class ScaleError(ValueError):
+    """A segment scale factor the model cannot take; says which segment and why."""
+
+    def __init__(self, segment: str, problem: str) -> None:
+        super().__init__(f"scale factor of {segment}: {problem}")
+        self.segment = segment
+        self.problem = problem
+
+
+# Segments whose length is the offset to the next joint (or, head and forearm, a free end),
+# so that a length factor is a pure stretch along the segment's long axis. The foot is not
+# scalable: its length runs heel to toe across the ankle, and its sole geometry (ankle height,
+# heel and toe) comes from the stature (config/anthropometry.yaml `geometry`).
+SCALABLE_SEGMENTS: tuple[str, ...] = ("pelvis", "trunk_mid", "trunk_upper", "head") + tuple(
+    f"{s}_{seg}" for s in SIDES for seg in ("thigh", "shank", "upper_arm", "forearm"))
+SCALE_RANGE = (0.7, 1.4)  # a factor outside this is a measurement error, not a body (our bound)
+
+
+def scale_segments(segments: Mapping[str, SegmentParameters], scale: Mapping[str, float]
+                   ) -> dict[str, SegmentParameters]:
+    """Segments with their lengths times `scale[name]` (1 where absent).
+
+    A factor s stretches the segment along its long axis: length x s, the COM's distance along
+    the axis x s, inertia about the COM x s^2 (de Leva's radii of gyration are fractions of the
+    segment length, exo_core.subject). The mass stays de Leva's fraction of the subject's mass.
+    """
+    out = dict(segments)
+    for name, factor in scale.items():
+        _check_scale(name, factor, segments)
+        seg = segments[name]
+        along = seg.com_along_axis
+        com = seg.com + (factor - 1.0) * along * seg.axis
+        out[name] = SegmentParameters(name, seg.mass, seg.length * factor, seg.axis, com, seg.inertia * factor**2)
+    return out
+
+
+def _check_scale(name: str, factor: float, segments: Mapping[str, SegmentParameters]) -> None:
+    if name not in segments:
+        raise ScaleError(name, f"no such segment (segments: {', '.join(segments)})")
+    if name not in SCALABLE_SEGMENTS:
+        raise ScaleError(name, "not scalable (scalable: " + ", ".join(SCALABLE_SEGMENTS) + ")")
+    if not SCALE_RANGE[0] <= float(factor) <= SCALE_RANGE[1]:
+        raise ScaleError(name, f"{factor} outside {SCALE_RANGE[0]}-{SCALE_RANGE[1]}")
+
+
+def model_contact_points(subject: Subject, scale: Mapping[str, float] | None = None
+                         ) -> dict[str, tuple[str, np.ndarray]]:
     """Named contact points: per foot a 2 x 5 sole grid, per thigh a posterior surface line, grips.
 
     `<s>_sole_<i>_<lat|med>`: i = 1 (heel) .. 5 (toe tip), on the sole (z = -ankle height) in the
     foot frame, lateral and medial rows. `<s>_thigh_post_<k>`: k = 1 (proximal) .. 9, on the
     posterior thigh surface in the thigh frame, from 10 % to 90 % of the thigh length.
     `<s>_grip`: the hand's grip point (box handles) in the forearm frame.
+    With `scale` (see `scale_segments`) the thigh line and the grip move with their segment's
+    length; the sole grid and the thigh's posterior depth stay the stature-scaled ones.
     """
     geo = body_geometry(subject)
-    thigh = segment_parameters(subject)["r_thigh"].length
+    scale = scale or {}
     out: dict[str, tuple[str, np.ndarray]] = {}
     for s in SIDES:
+        thigh = segment_parameters(subject)["r_thigh"].length * scale.get(f"{s}_thigh", 1.0)
+        grip = geo.grip * scale.get(f"{s}_forearm", 1.0)
         lateral = _SIGN[s]  # lateral is -y on the right, +y on the left
         for i, x in enumerate(np.linspace(geo.heel_x, geo.toe_x, _SOLE_STATIONS), start=1):
             for tag, sgn in (("lat", lateral), ("med", -lateral)):
                 out[f"{s}_sole_{i}_{tag}"] = (f"{s}_foot", np.array([x, sgn * geo.sole_half_width, -geo.ankle_height]))
         for k, f in enumerate(np.linspace(*_THIGH_RANGE, _THIGH_STATIONS), start=1):
             out[f"{s}_thigh_post_{k}"] = (f"{s}_thigh", np.array([-geo.thigh_posterior_depth, 0.0, -f * thigh]))
-        out[f"{s}_grip"] = (f"{s}_forearm", np.array([0.0, 0.0, -geo.grip]))
+        out[f"{s}_grip"] = (f"{s}_forearm", np.array([0.0, 0.0, -grip]))
     return out
 
 
-def human_tree(subject: Subject) -> TreeSpec:
-    """The kinematic tree of `subject` (shared by the Pinocchio model and the URDF)."""
-    seg = segment_parameters(subject)
+def human_tree(subject: Subject, scale: Mapping[str, float] | None = None) -> TreeSpec:
+    """The kinematic tree of `subject` (shared by the Pinocchio model and the URDF); `scale`:
+    per-segment length factors (`scale_segments`), the tree then named `human_<id>_scaled`."""
+    seg = scale_segments(segment_parameters(subject), scale or {})
     geo = body_geometry(subject)
     joints, links = _axial(seg)
     for side in SIDES:
         for part in (_leg(side, seg, geo), _arm(side, seg, geo)):
             joints += part[0]
             links += part[1]
-    points = tuple(PointSpec(n, s, tuple(p)) for n, (s, p) in model_contact_points(subject).items())
-    return TreeSpec(f"human_{subject.id}", "pelvis", "free", (_link(seg["pelvis"]), *links), tuple(joints), points)
+    points = tuple(PointSpec(n, s, tuple(p)) for n, (s, p) in model_contact_points(subject, scale).items())
+    name = f"human_{subject.id}_scaled" if scale else f"human_{subject.id}"
+    return TreeSpec(name, "pelvis", "free", (_link(seg["pelvis"]), *links), tuple(joints), points)
 
 
-def build_human(subject: Subject) -> HumanModel:
-    """The subject's floating-base Pinocchio model with contract frame and joint names."""
-    tree = human_tree(subject)
+def build_human(subject: Subject, scale: Mapping[str, float] | None = None) -> HumanModel:
+    """The subject's floating-base Pinocchio model with contract frame and joint names.
+
+    `scale` (optional): segment name -> length factor (`scale_segments`); None or {} gives the
+    de Leva model. The geometry (hip and shoulder widths, ankle height, sole) is never scaled.
+    """
+    tree = human_tree(subject, scale)
     model = build_model(tree)
     # In velocity order (depth-first), which need not be the order the tree lists them in.
     names = tuple(sorted(tree.coordinate_names(), key=lambda n: model.idx_vs[model.getJointId(n)]))
     idx_q = {n: model.idx_qs[model.getJointId(n)] for n in names}
     idx_v = {n: model.idx_vs[model.getJointId(n)] for n in names}
-    return HumanModel(subject, tree, model, body_geometry(subject), segment_parameters(subject), names, idx_q, idx_v,
-                      model_contact_points(subject))
+    segments = scale_segments(segment_parameters(subject), scale or {})
+    return HumanModel(subject, tree, model, body_geometry(subject), segments, names, idx_q, idx_v,
+                      model_contact_points(subject, scale))

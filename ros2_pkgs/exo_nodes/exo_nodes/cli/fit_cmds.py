@@ -3,6 +3,11 @@
 Both read `/mocap/markers` through exo_msgs_py (decoded and checked as the node does) and run
 exo_core.fit_session.fit_offline: calibration from the static window, refinement, fits of
 every frame with the final layout.
+
+`exo fit-report --scale` scales the model's segment lengths from the static trial first
+(exo_core.scaling; config/fitting.yaml `scaling`, off by default) and reports the factors;
+`--out-dir DIR` writes the URDF of the model it fitted with (`human_<id>.urdf`, or
+`human_<id>_scaled.urdf` when scaled) and the report as `fit_report.json`.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import typer
 from exo_core.bench_fit import bench_fit
 from exo_core.fit_session import OfflineFit, SessionSettings, fit_offline
 from exo_core.models.human import HumanModel
+from exo_core.scaling import ScalingError, scaler_for
 from exo_msgs_py import topics
 from exo_msgs_py.marker_cdr import markers_from_cdr
 from exo_msgs_py.mcap_io import BagReader, InvalidRecording
@@ -56,14 +62,29 @@ def read_markers(path: Path, seconds: float | None = None) -> MarkerRecording:
     return MarkerRecording(dict(reader.info or {}), frames)
 
 
-def fit_recording(path: Path, seconds: float | None = None, settings: SessionSettings | None = None
-                  ) -> tuple[HumanModel, MarkerRecording, OfflineFit]:
+def fit_recording(path: Path, seconds: float | None = None, settings: SessionSettings | None = None,
+                  scale: bool | None = None) -> tuple[HumanModel, MarkerRecording, OfflineFit]:
+    """Fit a recording; `scale` overrides config `scaling.enabled`. The human model returned is
+    the one fitted with (the scaled one when scaling was on)."""
     recording = read_markers(path, seconds)
+    return fit_markers(recording, settings, scale)
+
+
+def fit_markers(recording: MarkerRecording, settings: SessionSettings | None = None, scale: bool | None = None
+                ) -> tuple[HumanModel, MarkerRecording, OfflineFit]:
+    """fit_recording on frames already read (the recording's info picks model and plates)."""
     settings = settings or SessionSettings.load()
     human, session = session_for(recording.info, settings)
     fit = fit_offline(human.model, human.q_neutral(), session.window, recording.frames,
-                      session.plates.layout if session.plates is not None else None, settings)
-    return human, recording, fit
+                      session.plates.layout if session.plates is not None else None, settings,
+                      scaler_for(human.subject, settings.scaling, scale))
+    return (fit.scaled.human if fit.scaled is not None else human), recording, fit
+
+
+def marker_residual_rms_mm(fit: OfflineFit) -> float:
+    """RMS over every fitted frame and seen body marker of |model marker - recorded| (mm)."""
+    residuals = np.concatenate([r.residuals_m for r in fit.results])
+    return float(1000.0 * np.sqrt(np.nanmean(residuals**2)))
 
 
 # ---- Table 1 of seed 001 ------------------------------------------------------------------
@@ -112,13 +133,14 @@ def joint_rmse(human: HumanModel, fit: OfflineFit, truth: Path, recording: Marke
     return out
 
 
-def _fit_or_exit(bag: Path, seconds: float | None):
-    """fit_recording(bag, seconds), or one clear line (exit 2) for a missing or bad file."""
+def _fit_or_exit(bag: Path, seconds: float | None, scale: bool | None = None):
+    """fit_recording(bag, seconds, scale=scale), or one clear line (exit 2) for a missing or
+    bad file, or a scaling the configuration cannot do."""
     if not bag.is_file():
         raise _error(f"{bag}: no such recording file")
     try:
-        return fit_recording(bag, seconds)
-    except InvalidRecording as err:
+        return fit_recording(bag, seconds, scale=scale)
+    except (InvalidRecording, ScalingError) as err:
         raise _error(str(err)) from err
 
 
@@ -127,25 +149,39 @@ def fit_report_command(
     bag: Path = typer.Argument(..., help="MCAP recording with /mocap/markers."),
     seconds: Optional[float] = typer.Option(None, "--seconds", help="Only the first this many seconds."),
     as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
+    scale: Optional[bool] = typer.Option(None, "--scale/--no-scale",
+                                         help="Scale segment lengths from the static trial (default: config "
+                                              "fitting.yaml scaling.enabled)."),
+    out_dir: Optional[Path] = typer.Option(None, "--out-dir",
+                                           help="Write the fitted model's URDF and fit_report.json here."),
 ) -> None:
-    """Fit BAG and print seed 001 Table 1 (cluster angle and position errors per segment) and,
-    with BAG.truth.npz beside it, the joint-angle RMSE per joint."""
-    human, recording, fit = _fit_or_exit(bag, seconds)
+    """Fit BAG and print seed 001 Table 1 (cluster angle and position errors per segment), the
+    marker residual, the scale factors (with --scale) and, with BAG.truth.npz beside it, the
+    joint-angle RMSE per joint."""
+    human, recording, fit = _fit_or_exit(bag, seconds, scale)
     rows = cluster_table(recording, fit)
     truth = truth_path(bag)
     rmse = joint_rmse(human, fit, truth, recording) if truth.is_file() else {}
     report = {
         "frames": len(fit.results),
         "refined_offset_m": None if fit.refinement is None else fit.refinement.offset_m.round(4).tolist(),
+        "marker_residual_rms_mm": marker_residual_rms_mm(fit),
+        "scaling": None if fit.scaled is None else fit.scaled.result.to_dict(),
         "clusters": [dict(segment=r[0], angle_deg=r[1], angle_std_deg=r[2], position_cm=r[3],
                           position_std_cm=r[4], frames=r[5]) for r in rows],
         "joint_rmse_deg": rmse,
     }
+    if out_dir is not None:
+        report["model_urdf"] = str(_write_run_files(out_dir, human, report))
     if as_json:
         typer.echo(json.dumps(report, indent=2))
         return
     typer.echo(f"{bag}: {len(fit.results)} frames fitted (seed 001 eq. (1)); common offset "
-               f"{report['refined_offset_m']} m")
+               f"{report['refined_offset_m']} m; marker residual RMS {report['marker_residual_rms_mm']:.2f} mm")
+    if fit.scaled is not None:
+        _echo_scaling(fit.scaled.result)
+    if out_dir is not None:
+        typer.echo(f"model URDF: {report['model_urdf']}")
     typer.echo(f"{'segment':<14} {'avg. angle error':>17} {'[std]':>7} {'avg. position error':>20} {'[std]':>7}")
     for segment, angle, angle_std, dist, dist_std, _n in rows:
         typer.echo(f"{segment:<14} {angle:>16.2f}° {f'[{angle_std:.2f}]':>7} {dist:>17.2f} cm {f'[{dist_std:.2f}]':>7}")
@@ -154,6 +190,23 @@ def fit_report_command(
         for name, value in rmse.items():
             typer.echo(f"  {name:<22} {value:6.2f}")
         typer.echo(f"  {'max':<22} {max(rmse.values()):6.2f}")
+
+
+def _write_run_files(out_dir: Path, human: HumanModel, report: dict) -> Path:
+    """The fitted model's URDF (named as its tree) and the report, in `out_dir`."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    urdf = human.write_urdf(out_dir / f"{human.tree.name}.urdf")
+    (out_dir / "fit_report.json").write_text(json.dumps(dict(report, model_urdf=str(urdf)), indent=2), encoding="utf-8")
+    return urdf
+
+
+def _echo_scaling(result) -> None:
+    typer.echo("segment scale factors from the static trial (exo_core.scaling):")
+    for group, factor in result.factors.items():
+        segments = ", ".join(result.groups.get(group, ()))
+        typer.echo(f"  {group:<8} {factor:6.3f} +- {result.standard_errors.get(group, float('nan')):.3f}  ({segments})")
+    for group, reason in result.not_scaled.items():
+        typer.echo(f"  {group:<8} not scaled: {reason}")
 
 
 @bench_app.command("fit")
