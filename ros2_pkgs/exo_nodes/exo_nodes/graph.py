@@ -31,6 +31,7 @@ from typing import Any, Callable, Iterable, Sequence
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -201,6 +202,18 @@ class SuiteNode(Node):
         stops when the stream ends, and a node must still drain, report and finish."""
         return super().create_timer(timer_period_sec, callback, callback_group,
                                     clock if clock is not None else self._steady, **kwargs)
+
+    # Without rclpy's default event handlers (incompatible QoS / type warnings): each one is a
+    # waitable the executor adds to its wait set on every wake-up, two per publisher and per
+    # subscription, which was most of a busy node's executor overhead. A QoS or type mismatch
+    # still shows: the player waits for every consumer to be matched and names what is not.
+    def create_publisher(self, msg_type, topic, qos_profile, *, event_callbacks=None, **kwargs):
+        quiet = event_callbacks or PublisherEventCallbacks(use_default_callbacks=False)
+        return super().create_publisher(msg_type, topic, qos_profile, event_callbacks=quiet, **kwargs)
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, *, event_callbacks=None, **kwargs):
+        quiet = event_callbacks or SubscriptionEventCallbacks(use_default_callbacks=False)
+        return super().create_subscription(msg_type, topic, callback, qos_profile, event_callbacks=quiet, **kwargs)
 
     @property
     def finished(self) -> bool:

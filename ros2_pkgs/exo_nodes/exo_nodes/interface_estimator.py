@@ -48,6 +48,8 @@ from exo_core.models.human import HumanModel, build_human
 from exo_core.pairing import JointSample, PairedFrame, Pairer
 from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
+from exo_msgs_py.marker_cdr import CdrError
+from exo_msgs_py.stamped_cdr import image_from_cdr
 from exo_nodes.flow import DEFAULT_WINDOW, FlowReporter, FlowWindow, report_values
 from exo_nodes.graph import SuiteNode, data_qos, drain_subscription, run_main
 from exo_nodes.kinematic_fitter import subject_from_info
@@ -211,9 +213,10 @@ class InterfaceEstimatorNode(SuiteNode):
         handlers = {topics.MAT_RIGHT: self._on_mat("right"), topics.MAT_LEFT: self._on_mat("left"),
                     self.s.kinematics_topic: self._on_joints, EXO_POSE_TOPIC: self._on_pose}
         for topic in self._inputs:
-            type_name = topics.JOINT_STATE if topic in (self.s.kinematics_topic, EXO_POSE_TOPIC) else topics.type_of(topic)
+            mat = topic in (topics.MAT_RIGHT, topics.MAT_LEFT)  # raw: exo_msgs_py.stamped_cdr decodes
+            type_name = topics.type_of(topic) if mat else topics.JOINT_STATE
             drain_subscription(self, message_class(type_name), topic, self._taking(topic, handlers[topic]),
-                               data_qos(depth), raw=False, max_batch=MAX_BATCH)
+                               data_qos(depth), raw=mat, max_batch=MAX_BATCH)
         self._ready: deque[PairedFrame] = deque()
         self.create_timer(0.001, self._work)
         self.create_timer(0.02, self._check_end)
@@ -245,7 +248,12 @@ class InterfaceEstimatorNode(SuiteNode):
             self._dispatch(kind, msg_held)
 
     def _on_mat(self, side: str):
-        def handler(msg) -> None:
+        def handler(data: bytes) -> None:
+            try:
+                msg = image_from_cdr(bytes(data))
+            except CdrError as exc:
+                self._drops[(topics.mat_topic(side), f"undecodable ({exc.__class__.__name__})")] += 1
+                return
             self._dispatch(f"mat_{side}", msg)
         return handler
 
