@@ -123,9 +123,27 @@ sensors:
     encoders: {rate_hz: 100.0, jitter_s: 0.0002, offset_s: 0.005}
   markers:
     noise_m: 0.001            # ~1 mm (the brief; passive optical systems reach 0.5-1 mm)
-    sta_m_per_rad: 0.003      # thigh and shank clusters move a few mm with hip/knee angle
-                              # (soft-tissue artefact, Leardini et al. 2005 review: up to ~1-3 cm on
-                              # the thigh in gait; a few mm in these slow, small motions)
+    # Soft-tissue artefact (lab/marker_layout.py ClusterArtefact): each thigh and shank brace
+    # moves as one rigid body relative to its bone, linearly with its side's hip and knee
+    # angles (one random direction per joint, magnitude within +-50 %), zero in the static
+    # trial. Rigid: Andersen et al. 2012 (Gait Posture 35:606, bone pins) found the cluster
+    # artefact governed by rigid translations and rotations rather than deformation.
+    # Amplitude: Benoit et al. 2006 (Gait Posture 24:152, bone pins) report knee errors up to
+    # 4.4 deg and 13 mm in walking (~1 rad of knee motion, impacts, both segments); Leardini et
+    # al. 2005 (Gait Posture 21:212) review the artefact as largest on the thigh. These trials
+    # are slow and quasi-static; ours per brace and per rad of each joint: 2 mm and 1.5 deg,
+    # i.e. ~2-8 mm and ~2-6 deg in the deepest chair posture (hip ~1.3, knee ~1.7 rad).
+    soft_tissue_artefact:
+      m_per_rad: 0.002
+      rad_per_rad: 0.026
+      # Weights of the (anterior, left, proximal) segment-frame components of the random
+      # directions: Barre et al. 2017 (J Biomech 62:21, 40-marker sets in gait) found the
+      # main modes to be the proximal-distal translation and the rotation about the
+      # medial-lateral axis on the thigh, the proximal-distal and anterior-posterior
+      # translations on the shank (no dominant shank rotation: isotropic).
+      axes:
+        thigh: {translation: [0.5, 0.5, 1.0], rotation: [0.5, 1.0, 0.5]}
+        shank: {translation: [1.0, 0.5, 1.0], rotation: [1.0, 1.0, 1.0]}
     occlusion_rate_hz: 0.05   # per marker
     occlusion_mean_s: 0.3
     occlusion_nan_fraction: 0.3

@@ -200,7 +200,7 @@ def test_mat_threshold_saturation_gain_and_creep():
 
 
 def test_occluded_markers_are_missing_or_nan():
-    settings = sensors.MarkerSettings(noise_m=0.001, sta_m_per_rad=0.0, occlusion_rate_hz=0.5, occlusion_mean_s=0.3,
+    settings = sensors.MarkerSettings(noise_m=0.001, occlusion_rate_hz=0.5, occlusion_mean_s=0.3,
                                       occlusion_nan_fraction=0.3, occlusion_free_s=0.5, resolution_m=2.0**-17)
     truth = np.zeros((1000, 10, 3))
     measured, present = sensors.measure_markers(truth, settings, 0.01, np.random.default_rng(1))

@@ -16,7 +16,7 @@ import numpy as np
 from exo_core.lab import sensors
 from exo_core.lab.chair import SIDES, ChairFrames, ChairSimulation, ChairTrialSpec
 from exo_core.lab.equilibrium import net_joint_moments
-from exo_core.lab.marker_layout import MarkerLayout, human_layout, sta_gains
+from exo_core.lab.marker_layout import MarkerLayout, draw_artefact, human_layout, skin_markers
 from exo_core.lab.recording import ImageStream, JointStream, MarkerStream, RecordingStreams, WrenchStream
 from exo_core.lab.effects import Effects
 from exo_core.lab.scenarios import LabRecording, ScenarioRequest, register, register_demo
@@ -54,14 +54,6 @@ def _seat_wrenches(sim: ChairSimulation, frames: ChairFrames) -> list[tuple[int,
         foot = model.frames[model.getFrameId(f"{s}_foot")].parentJoint
         out.append((foot, 0.5 * force, np.cross(ankle, 0.5 * force) + 0.5 * free))
     return out
-
-
-def _human_markers(sim: ChairSimulation, frames: ChairFrames, layout: MarkerLayout, gains: np.ndarray) -> np.ndarray:
-    """Skin marker positions (T, N, 3): the cluster moved by the soft-tissue artefact."""
-    human = sim.human
-    angles = frames.traj.q[:, [human.idx_q[j] for j in human.joint_names]]
-    local = layout.local[None] + sensors.soft_tissue_artefact(angles, gains)
-    return layout.world(sim.model, frames.traj.q, local)
 
 
 def _encoders(sim: ChairSimulation, t: np.ndarray, settings: LabSettings) -> tuple[np.ndarray, np.ndarray]:
@@ -103,8 +95,10 @@ def _markers(sim: ChairSimulation, spec: ChairTrialSpec, settings: LabSettings, 
     cfg = settings.sensors
     layout = human_layout(sim.human, rng_for(spec.seed, "layout"), cfg.cluster_half_size, cfg.cluster_standoff)
     sides = {s: (f"hip_flexion_{s}", f"knee_flexion_{s}") for s in ("r", "l")}
-    gains = sta_gains(layout, sides, sim.human.joint_names, cfg.markers.sta_m_per_rad, rng_for(spec.seed, "sta"))
-    true = np.concatenate([_human_markers(sim, frames, layout, gains), sim.legs.marker_positions(t)], axis=1)
+    artefact = draw_artefact(layout, sides, sim.human.joint_names, cfg.artefact, rng_for(spec.seed, "sta"))
+    skin = skin_markers(sim.human, sim.model, frames.traj.q, layout, artefact)
+    # The exo's marker plates are rigid on the device: no skin motion, only the system's noise.
+    true = np.concatenate([skin, sim.legs.marker_positions(t)], axis=1)
     measured, present = sensors.measure_markers(true, cfg.markers, 1.0 / cfg.clocks["markers"].rate_hz,
                                                 rng_for(spec.seed, "markers"))
     return MarkerTruth(layout.labels + sim.legs.marker_labels, layout, true, measured, present)

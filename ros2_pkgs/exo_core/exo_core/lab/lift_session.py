@@ -36,7 +36,7 @@ from exo_core import config
 from exo_core.lab import sensors
 from exo_core.lab.lift import MOVING_PHASES, SCENARIO, LiftFrames, LiftSettings, LiftSimulation, LiftSpecError, \
     LiftTrialSpec, lift_settings, subject_by_id
-from exo_core.lab.marker_layout import MarkerLayout, human_layout, sta_gains
+from exo_core.lab.marker_layout import MarkerLayout, draw_artefact, human_layout, skin_markers
 from exo_core.lab.recording import JointStream, MarkerStream, RecordingStreams, WrenchStream
 from exo_core.lab.effects import Effects
 from exo_core.lab.scenarios import LabRecording, ScenarioRequest, register, register_demo
@@ -65,13 +65,6 @@ def _info(sim: LiftSimulation) -> dict:
         "box": {"mass": sim.settings.box.mass},
         "force_plates": {name: {"origin": [float(v) for v in origin]} for name, origin in sim.plate_origins.items()},
     }
-
-
-def _skin_markers(sim: LiftSimulation, frames: LiftFrames, layout: MarkerLayout, gains: np.ndarray) -> np.ndarray:
-    """Human cluster markers (T, N, 3), moved by the soft-tissue artefact of hip and knee."""
-    human = sim.human
-    angles = frames.traj.q[:, [human.idx_q[j] for j in human.joint_names]]
-    return layout.world(human.model, frames.traj.q, layout.local[None] + sensors.soft_tissue_artefact(angles, gains))
 
 
 def encoder_values(sim: LiftSimulation, frames: LiftFrames) -> np.ndarray:
@@ -135,8 +128,8 @@ def record_lift(spec: LiftTrialSpec, settings: LiftSettings | None = None,
 
     layout = human_layout(sim.human, rng_for(spec.seed, "layout"), lab.sensors.cluster_half_size, lab.sensors.cluster_standoff)
     sides = {s: (f"hip_flexion_{s}", f"knee_flexion_{s}") for s in ("r", "l")}
-    gains = sta_gains(layout, sides, sim.human.joint_names, lab.sensors.markers.sta_m_per_rad, rng_for(spec.seed, "sta"))
-    labels, true_markers = layout.labels, _skin_markers(sim, at_markers, layout, gains)
+    artefact = draw_artefact(layout, sides, sim.human.joint_names, lab.sensors.artefact, rng_for(spec.seed, "sta"))
+    labels, true_markers = layout.labels, skin_markers(sim.human, sim.human.model, at_markers.traj.q, layout, artefact)
     if sim.worn is not None:  # exo plates are rigid hardware: noise, no skin motion
         labels = labels + sim.worn.markers.labels
         true_markers = np.concatenate([true_markers, sim.worn.markers.world(sim.human.model, at_markers.traj.q)], axis=1)

@@ -5,6 +5,7 @@ given to the suite (it finds them from the static trial), so the lab draws them 
 seed: around a cluster centre that stands off the segment's COM (lateral on the limbs,
 behind the trunk, pelvis and head, on the instep of the feet), each marker within a cube of
 `half_size`. The exoskeleton's markers are the contract's plates (models/chair.py).
+The soft-tissue artefact moves each thigh and shank brace rigidly on its bone (ClusterArtefact).
 """
 
 from __future__ import annotations
@@ -66,15 +67,84 @@ def human_layout(human: HumanModel, rng: np.random.Generator, half_size: float, 
     return MarkerLayout(tuple(labels), tuple(segments), np.array(local))
 
 
-def sta_gains(layout: MarkerLayout, joints_per_side: dict[str, tuple[str, str]], joint_names: tuple[str, ...],
-              m_per_rad: float, rng: np.random.Generator) -> np.ndarray:
-    """(N, J, 3) soft-tissue-artefact gains in the segment frame: thigh and shank markers move
-    with their side's hip and knee angles along fixed random directions; others do not."""
-    gains = np.zeros((len(layout.labels), len(joint_names), 3))
-    for n, segment in enumerate(layout.segments):
-        if segment not in STA_SEGMENTS:
-            continue
+@dataclass(frozen=True)
+class ClusterArtefact:
+    """The soft-tissue artefact of the skin-mounted clusters as a rigid motion of each brace
+    relative to its bone: the skin under the brace slides and turns, the brace does not bend,
+    so the three markers keep their distances (CONTRACT.md, Markers; seed 001 sec. 2.1).
+
+    Kinematics-driven: the brace's translation and rotation vector (segment frame, rotation
+    about the cluster centre) are linear in its side's hip and knee angles, so the artefact
+    is smooth, follows the joint motion and vanishes in the static trial (every angle 0).
+    clusters (C, 3) marker indices; translation, rotation (C, J, 3) per rad of joint angle.
+    """
+
+    clusters: np.ndarray
+    translation: np.ndarray
+    rotation: np.ndarray
+
+    def local(self, rest: np.ndarray, joint_angles: np.ndarray) -> np.ndarray:
+        """(F, N, 3) marker positions in their segment frames at joint_angles (F, J), from the
+        rest positions (N, 3) of the static trial."""
+        out = np.repeat(rest[None], joint_angles.shape[0], axis=0)
+        for members, shift, turn in zip(self.clusters, self.translation, self.rotation):
+            centre = rest[members].mean(axis=0)
+            rotations = rotation_matrices(joint_angles @ turn)
+            offsets = np.einsum("fab,nb->fna", rotations, rest[members] - centre)
+            out[:, members] = centre + offsets + (joint_angles @ shift)[:, None]
+        return out
+
+
+def rotation_matrices(rotvec: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) rotation matrices of rotation vectors (F, 3) (Rodrigues)."""
+    angle = np.linalg.norm(rotvec, axis=1)
+    axis = rotvec / np.where(angle > 0.0, angle, 1.0)[:, None]
+    skew = np.zeros((rotvec.shape[0], 3, 3))
+    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    skew = skew - skew.transpose(0, 2, 1)
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * skew + (1.0 - c) * skew @ skew
+
+
+def _random_gain(magnitude: float, axis_weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A random direction, its segment-frame components scaled by `axis_weights` (the
+    artefact's dominant axes), with a magnitude within +-50 % of `magnitude` (subjects and
+    placements differ; Leardini et al. 2005: the artefact is not reproducible among subjects)."""
+    direction = rng.normal(size=3) * axis_weights
+    return magnitude * rng.uniform(0.5, 1.5) * direction / np.linalg.norm(direction)
+
+
+@dataclass(frozen=True)
+class ArtefactSettings:
+    """Brace motion per rad of hip / knee angle and, per segment kind (`thigh`, `shank`), the
+    weights of its (anterior, left, proximal) segment-frame components (config/lab.yaml)."""
+
+    m_per_rad: float
+    rad_per_rad: float
+    translation_axes: dict[str, np.ndarray]
+    rotation_axes: dict[str, np.ndarray]
+
+
+def draw_artefact(layout: MarkerLayout, joints_per_side: dict[str, tuple[str, str]], joint_names: tuple[str, ...],
+                  settings: ArtefactSettings, rng: np.random.Generator) -> ClusterArtefact:
+    """Thigh and shank braces translate and turn with their side's hip and knee angles along
+    fixed random directions; the other clusters (and the exoskeleton's plates) do not."""
+    segments = [s for s in STA_SEGMENTS if s in layout.segments]
+    clusters = np.array([[n for n, s in enumerate(layout.segments) if s == segment] for segment in segments], dtype=int)
+    translation = np.zeros((len(segments), len(joint_names), 3))
+    rotation = np.zeros_like(translation)
+    for c, segment in enumerate(segments):
+        kind = segment[2:]  # "r_thigh" -> "thigh"
         for joint in joints_per_side[segment[0]]:
-            direction = rng.normal(size=3)
-            gains[n, joint_names.index(joint)] = m_per_rad * rng.uniform(0.5, 1.5) * direction / np.linalg.norm(direction)
-    return gains
+            j = joint_names.index(joint)
+            translation[c, j] = _random_gain(settings.m_per_rad, settings.translation_axes[kind], rng)
+            rotation[c, j] = _random_gain(settings.rad_per_rad, settings.rotation_axes[kind], rng)
+    return ClusterArtefact(clusters.reshape(len(segments), -1), translation, rotation)
+
+
+def skin_markers(human: HumanModel, model: pin.Model, q: np.ndarray, layout: MarkerLayout,
+                 artefact: ClusterArtefact) -> np.ndarray:
+    """World positions (T, N, 3) of the human cluster markers at postures q (T, nq), each brace
+    moved by its soft-tissue artefact (where the marker really is, before the mocap system)."""
+    angles = q[:, [human.idx_q[j] for j in human.joint_names]]
+    return layout.world(model, q, artefact.local(layout.local, angles))

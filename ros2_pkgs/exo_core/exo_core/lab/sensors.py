@@ -47,21 +47,11 @@ def quantise(values: np.ndarray, step: float) -> np.ndarray:
 @dataclass(frozen=True)
 class MarkerSettings:
     noise_m: float
-    sta_m_per_rad: float  # soft-tissue artefact per rad of hip / knee angle (thigh, shank)
     occlusion_rate_hz: float  # per marker
     occlusion_mean_s: float
     occlusion_nan_fraction: float  # share of occluded frames sent as NaN rather than left out
     occlusion_free_s: float  # no occlusion before this time (the start of the static trial)
     resolution_m: float  # reported coordinates are multiples of this
-
-
-def soft_tissue_artefact(joint_angles: np.ndarray, gains: np.ndarray) -> np.ndarray:
-    """Smooth skin-marker displacement (F, N, 3): for each marker a fixed direction per joint,
-    scaled by that joint's angle, so the artefact follows the hip and knee motion.
-
-    joint_angles (F, J); gains (N, J, 3) metres per rad (zero for markers without artefact).
-    """
-    return np.einsum("fj,njc->fnc", joint_angles, gains)
 
 
 def occlusion_mask(n_frames: int, n_markers: int, period_s: float, settings: MarkerSettings,

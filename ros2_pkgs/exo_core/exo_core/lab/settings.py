@@ -8,6 +8,7 @@ from functools import lru_cache
 import numpy as np
 
 from exo_core import config
+from exo_core.lab.marker_layout import ArtefactSettings
 from exo_core.lab.sensors import ClockSettings, MarkerSettings, MatSettings, PlateSettings
 from exo_core.lab.soft_contact import TissueLaw
 from exo_core.models.chair import LegLengths
@@ -71,6 +72,7 @@ class ThighCone:
 class SensorSettings:
     clocks: dict[str, ClockSettings]
     markers: MarkerSettings
+    artefact: ArtefactSettings
     cluster_half_size: float
     cluster_standoff: float
     mats: MatSettings
@@ -127,12 +129,23 @@ def _chair(raw: dict) -> ChairSettings:
     )
 
 
+def _artefact(raw: dict) -> ArtefactSettings:
+    axes = raw["axes"]
+    return ArtefactSettings(
+        m_per_rad=float(raw["m_per_rad"]), rad_per_rad=float(raw["rad_per_rad"]),
+        translation_axes={kind: np.asarray(w["translation"], float) for kind, w in axes.items()},
+        rotation_axes={kind: np.asarray(w["rotation"], float) for kind, w in axes.items()},
+    )
+
+
 def _sensors(raw: dict) -> SensorSettings:
     markers = dict(raw["markers"])
     half, standoff = markers.pop("cluster_half_size_m"), markers.pop("cluster_standoff_m")
+    artefact = markers.pop("soft_tissue_artefact")
     return SensorSettings(
         clocks={name: ClockSettings(**{k: float(v) for k, v in c.items()}) for name, c in raw["clocks"].items()},
         markers=MarkerSettings(**{k: float(v) for k, v in markers.items()}),
+        artefact=_artefact(artefact),
         cluster_half_size=float(half),
         cluster_standoff=float(standoff),
         mats=MatSettings(**{k: float(v) for k, v in raw["mats"].items()}),
