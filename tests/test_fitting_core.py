@@ -276,11 +276,15 @@ def test_pose_message_round_trip_and_device_plate_layouts():
     from exo_core.fit_session import chair_plate_layout, pack_pose_state, unpack_pose_state
 
     poses = {"pelvis": pin.SE3.Random().homogeneous, "exo_r_seat": pin.SE3.Random().homogeneous}
-    names, values = pack_pose_state(poses, np.arange(6.0))
-    assert names[:7] == [f"pelvis_{f}" for f in ("x", "y", "z", "qx", "qy", "qz", "qw")]
-    back, velocity = unpack_pose_state(names, values)
-    assert set(back) == set(poses) and all(np.allclose(back[k], poses[k]) for k in poses)
-    assert np.allclose(velocity, np.arange(6.0))
+    names, values, rates = pack_pose_state(poses, np.arange(6.0), {"knee_flexion_r": (0.5, -0.2), "lumbar_flexion": (0.1, 0.3)})
+    assert names[:2] == ["knee_flexion_r", "lumbar_flexion"]
+    assert names[2:9] == [f"pelvis_{f}" for f in ("x", "y", "z", "qx", "qy", "qz", "qw")]
+    assert len(values) == len(rates) == len(names) and not np.any(rates[2:])
+    back = unpack_pose_state(names, values, rates)
+    assert set(back.poses) == set(poses) and all(np.allclose(back.poses[k], poses[k]) for k in poses)
+    assert np.allclose(back.base_velocity, np.arange(6.0))
+    assert back.joint_positions == {"knee_flexion_r": 0.5, "lumbar_flexion": 0.1}
+    assert back.joint_velocities == {"knee_flexion_r": -0.2, "lumbar_flexion": 0.3}
     layout = chair_plate_layout()  # CONTRACT.md marker plates, lateral outward
     assert len(layout.labels) == 18 and len(layout.clusters) == 6
     local = dict(zip(layout.labels, layout.local))

@@ -7,18 +7,16 @@ Inputs:
 - `/recording/info` (latched, outside flow control as for the fitter): subject (builds the
   model) and plate origins;
 - under flow control (acknowledged on /exo/flow): `/pressure_mat/right`, `/pressure_mat/left`
-  (60 Hz), the fitter's `/human/joint_states` (joint angles and velocities) and
-  `/exo/pose_fitted` (pelvis pose and velocity, pad poses; exo_core.fit_session.pack_pose_state),
-  joined by their common stamp into the model's (q, v) and the pads' poses.
+  (60 Hz) and the fitter's `/exo/pose_fitted` (joint angles and rates, pelvis pose and
+  velocity, pad poses of one fitted frame; exo_core.fit_session.pack_pose_state), which give
+  the model's (q, v) and the pads' poses.
 Outputs, each stamped with the mat frame's stamp: `/interface/<side>/cop`, `/pressure`,
 `/wrench`, `/exo/support`, `/muscles/state`, `/human/joint_states` (position and velocity of
 the paired fitted state plus effort = net joint moments), and `/diagnostics` per frame (solver
 status, solve time, iterations, residual use, frames dropped and why) and once at the end.
 
-Kinematics topic: parameter `kinematics_topic`, default /human/joint_states_fitted, where the
-chair graph has the fitter publish (kinematic_fitter's `joint_states_topic`), so this node is the
-one publisher of /human/joint_states. Pointed at /human/joint_states itself (a fitter left at its
-default), it ignores the messages whose effort is filled, which are its own.
+This node is the one publisher of /human/joint_states in the chair graph (the fitter's own
+100 Hz kinematics go to /human/joint_states_fitted there).
 
 Pairing tolerance: `pairing_tolerance_ms` (config/estimator.yaml, 6 ms: just over half the
 100 Hz joint-state period). What could not be paired is counted by reason and reported as
@@ -36,6 +34,7 @@ from collections import Counter, OrderedDict, deque
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 import yaml
 from rclpy.context import Context
 from rclpy.parameter import Parameter
@@ -43,7 +42,7 @@ from std_msgs.msg import String
 
 from exo_core import config
 from exo_core.estimator import EstimationError, EstimatorSettings, FrameEstimate, FrameInput, InterfaceEstimator
-from exo_core.fit_session import EXO_POSE_TOPIC, unpack_pose_state
+from exo_core.fit_session import BASE_FRAME, EXO_POSE_TOPIC, PoseState, unpack_pose_state
 from exo_core.models.human import HumanModel, build_human
 from exo_core.pairing import JointSample, PairedFrame, Pairer
 from exo_msgs_py import convert, topics
@@ -65,15 +64,9 @@ OUTPUTS: tuple[str, ...] = (
     topics.MUSCLES,
     topics.HUMAN_JOINTS,
 )
-
-
-def inputs(kinematics_topic: str = topics.HUMAN_JOINTS_FITTED) -> tuple[str, ...]:
-    """The topics this node consumes under flow control."""
-    return (topics.MAT_RIGHT, topics.MAT_LEFT, kinematics_topic, EXO_POSE_TOPIC)
-
-
-# Half-joined kinematic stamps kept: the fitter publishes its whole calibration window (2 s,
-# 200 frames) in one burst after calibrating, so one topic can run that far ahead of the other.
+INPUTS: tuple[str, ...] = (topics.MAT_RIGHT, topics.MAT_LEFT, EXO_POSE_TOPIC)
+# Fitted frames whose pad poses are kept for pairing: the fitter publishes its whole
+# calibration window (2 s, 200 frames) in one burst after calibrating.
 _JOIN_LIMIT = 3000
 # A frame whose pad markers were occluded carries each pad on its thigh: the pad is strapped
 # under the thigh, so the last seen pad-in-thigh placement (kept for up to PAD_HOLD_NS) is
@@ -86,7 +79,6 @@ MAX_BATCH = 64  # messages taken per subscription wake-up
 @dataclass(frozen=True)
 class NodeSettings:
     producers: tuple[str, ...]
-    kinematics_topic: str
     window: int
     estimator: EstimatorSettings
     tolerance_ns: int
@@ -108,7 +100,6 @@ class NodeSettings:
                 overrides[key] = value
         return cls(
             producers=tuple(p("producers", Parameter.Type.STRING_ARRAY).value or ()),
-            kinematics_topic=p("kinematics_topic", topics.HUMAN_JOINTS_FITTED).value,
             window=int(p("window", DEFAULT_WINDOW).value),
             estimator=EstimatorSettings.from_config(**overrides),
             tolerance_ns=int(float(p("pairing_tolerance_ms", float(pairing.get("tolerance_ms", 6.0))).value) * 1e6),
@@ -117,12 +108,11 @@ class NodeSettings:
         )
 
 
-class KinematicsJoin:
-    """Joins the fitter's joint angles and its pelvis/pad poses of one stamp into (q, v) and pads."""
+class FittedStates:
+    """The fitter's fitted-state messages as the model's (q, v), and each frame's pad poses."""
 
     def __init__(self, human: HumanModel) -> None:
         self.human = human
-        self._half: OrderedDict[int, dict] = OrderedDict()
         self.pads: OrderedDict[int, dict[str, np.ndarray]] = OrderedDict()
         self._on_thigh: dict[str, tuple[int, np.ndarray]] = {}  # side -> (stamp, pad in thigh frame)
         self._data = human.model.createData()
@@ -131,40 +121,25 @@ class KinematicsJoin:
         """Pad poses of the fitted frame at `stamp_ns` (seen, or carried on the thighs)."""
         return self.pads.get(stamp_ns)
 
-    def add(self, stamp_ns: int, kind: str, value) -> JointSample | None:
-        entry = self._half.setdefault(stamp_ns, {})
-        entry[kind] = value
-        while len(self._half) > _JOIN_LIMIT:
-            self._half.popitem(last=False)
-        if "joints" not in entry or "pose" not in entry:
-            return None
-        del self._half[stamp_ns]
-        return self._sample(stamp_ns, entry["joints"], entry["pose"])
-
-    def _sample(self, stamp_ns: int, joints, pose) -> JointSample | None:
-        poses, base_v = pose
-        if "pelvis" not in poses:
+    def add(self, stamp_ns: int, state: PoseState) -> JointSample | None:
+        if BASE_FRAME not in state.poses:
             return None
         h = self.human
         q, v = h.q_neutral(), np.zeros(h.model.nv)
-        T = poses["pelvis"]
-        import pinocchio as pin
-
+        T = state.poses[BASE_FRAME]
         q[:7] = pin.SE3ToXYZQUAT(pin.SE3(T[:3, :3], T[:3, 3]))
-        if base_v is not None:
-            v[:6] = base_v
-        for k, name in enumerate(joints.names):
+        if state.base_velocity is not None:
+            v[:6] = state.base_velocity
+        for name, angle in state.joint_positions.items():
             if name in h.idx_q:
-                q[h.idx_q[name]] = joints.position[k]
-                if len(joints.velocity) == len(joints.names):
-                    v[h.idx_v[name]] = joints.velocity[k]
-        pads = self._pads(stamp_ns, q, poses)
+                q[h.idx_q[name]] = angle
+                v[h.idx_v[name]] = state.joint_velocities[name]
+        pads = self._pads(stamp_ns, q, state.poses)
         if pads is not None:
             self.pads[stamp_ns] = pads
             while len(self.pads) > _JOIN_LIMIT:
                 self.pads.popitem(last=False)
         return JointSample(stamp_ns, q, v)
-
 
     def _pads(self, stamp_ns: int, q: np.ndarray, poses: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
         thighs = _thigh_poses(self.human, self._data, q)
@@ -180,8 +155,6 @@ class KinematicsJoin:
 
 
 def _thigh_poses(human: HumanModel, data, q: np.ndarray) -> list[np.ndarray]:
-    import pinocchio as pin
-
     pin.framesForwardKinematics(human.model, data, q)
     return [data.oMf[human.frame_id(f"{side[0]}_thigh")].homogeneous for side in SIDES]
 
@@ -191,7 +164,7 @@ class InterfaceEstimatorNode(SuiteNode):
         super().__init__(name, context=context, parameter_overrides=parameter_overrides)
         self.s = NodeSettings.declare(self)
         self._pairer = Pairer(self.s.tolerance_ns, self.s.mat_tolerance_ns, self.s.left_mat)
-        self._join: KinematicsJoin | None = None
+        self._join: FittedStates | None = None
         self._estimator: InterfaceEstimator | None = None
         self._plates: dict[str, np.ndarray] = {}
         self._held: list[tuple[str, object]] = []  # inputs before /recording/info
@@ -202,7 +175,7 @@ class InterfaceEstimatorNode(SuiteNode):
         self._last_stamp_ns = 0
         self._pending: Counter = Counter()  # taken, not yet acknowledged (back-pressure)
         self._ended = False
-        self._inputs = list(inputs(self.s.kinematics_topic))
+        self._inputs = list(INPUTS)
         self._in = FlowReporter(self, self._inputs, list(self.s.producers), self.s.window)
         self._out = FlowWindow(self, self.s.window, self._release)
         depth = max(self.s.window, topics.STREAM_DEPTH)
@@ -211,7 +184,7 @@ class InterfaceEstimatorNode(SuiteNode):
                                            topics.qos_for(topics.DIAGNOSTICS))
         self.create_subscription(String, topics.INFO, self._on_info, data_qos(1, latched=True))
         handlers = {topics.MAT_RIGHT: self._on_mat("right"), topics.MAT_LEFT: self._on_mat("left"),
-                    self.s.kinematics_topic: self._on_joints, EXO_POSE_TOPIC: self._on_pose}
+                    EXO_POSE_TOPIC: self._on_pose}
         for topic in self._inputs:
             mat = topic in (topics.MAT_RIGHT, topics.MAT_LEFT)  # raw: exo_msgs_py.stamped_cdr decodes
             type_name = topics.type_of(topic) if mat else topics.JOINT_STATE
@@ -225,8 +198,7 @@ class InterfaceEstimatorNode(SuiteNode):
     # --- inputs -------------------------------------------------------------------------------
     def _taking(self, topic: str, handler):
         def on_message(msg) -> None:
-            if handler(msg) is False:  # not ours to count (our own /human/joint_states)
-                return
+            handler(msg)
             self._pending[topic] += 1
         return on_message
 
@@ -241,7 +213,7 @@ class InterfaceEstimatorNode(SuiteNode):
             self._drops[(topics.INFO, "unusable info")] += 1
             return
         self._estimator = InterfaceEstimator(human, self.s.estimator)
-        self._join = KinematicsJoin(human)
+        self._join = FittedStates(human)
         self._plates = {n: np.asarray(p["origin"], float) for n, p in (info.get("force_plates") or {}).items()}
         held, self._held = self._held, []
         for kind, msg_held in held:
@@ -256,12 +228,6 @@ class InterfaceEstimatorNode(SuiteNode):
                 return
             self._dispatch(f"mat_{side}", msg)
         return handler
-
-    def _on_joints(self, msg):
-        if len(msg.effort):  # ours: the estimator's own output on the shared topic
-            return False
-        self._dispatch("joints", msg)
-        return True
 
     def _on_pose(self, msg) -> None:
         self._dispatch("pose", msg)
@@ -280,8 +246,8 @@ class InterfaceEstimatorNode(SuiteNode):
                 return
             self._pairer.push_mat(side, stamp, image)
             return
-        value = convert.joint_state_from_msg(msg) if kind == "joints" else unpack_pose_state(list(msg.name), np.array(msg.position))
-        sample = self._join.add(stamp, kind, value)
+        state = unpack_pose_state(list(msg.name), np.asarray(msg.position), np.asarray(msg.velocity))
+        sample = self._join.add(stamp, state)
         if sample is not None:
             self._pairer.push_joints(sample)
 
@@ -366,8 +332,7 @@ class InterfaceEstimatorNode(SuiteNode):
 
     def _drop_held(self) -> None:
         """Frames still held at the end (no usable /recording/info came) are drops, counted."""
-        kinds = {"mat_right": topics.MAT_RIGHT, "mat_left": topics.MAT_LEFT,
-                 "joints": self.s.kinematics_topic, "pose": EXO_POSE_TOPIC}
+        kinds = {"mat_right": topics.MAT_RIGHT, "mat_left": topics.MAT_LEFT, "pose": EXO_POSE_TOPIC}
         for kind, _msg in self._held:
             self._drops[(kinds[kind], "no usable /recording/info")] += 1
         self._held = []

@@ -163,17 +163,15 @@ class KinematicFitter(SuiteNode):
     def _publish(self, output) -> None:
         human = self._human
         q, v = output.q, output.v
-        joints = convert.joint_state_to_msg(
-            human.joint_names,
-            [q[human.idx_q[n]] for n in human.joint_names],
-            [v[human.idx_v[n]] for n in human.joint_names],
-            stamp_ns=output.stamp_ns,
-        )
-        self._send(self._joints_topic, joints)
+        angles = [float(q[human.idx_q[n]]) for n in human.joint_names]
+        rates = [float(v[human.idx_v[n]]) for n in human.joint_names]
+        self._send(self._joints_topic, convert.joint_state_to_msg(human.joint_names, angles, rates,
+                                                                  stamp_ns=output.stamp_ns))
         result = output.result
         self._send(topics.MARKERS_FITTED, markers_to_cdr(list(result.labels), result.virtual, output.stamp_ns))
-        names, values = pack_pose_state(output_poses(output), v[:6])
-        self._send(EXO_POSE_TOPIC, convert.joint_state_to_msg(names, values, stamp_ns=output.stamp_ns))
+        names, values, velocities = pack_pose_state(output_poses(output), v[:6],
+                                                    dict(zip(human.joint_names, zip(angles, rates))))
+        self._send(EXO_POSE_TOPIC, convert.joint_state_to_msg(names, values, velocities, stamp_ns=output.stamp_ns))
         self._iterations.append(result.iterations)
 
     def _send(self, topic: str, msg) -> None:

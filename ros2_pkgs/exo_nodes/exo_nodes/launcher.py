@@ -108,19 +108,18 @@ def default_graph(
 def chair_pipeline(recording: str | Path, out: str | Path, rate: float = 1.0, fast: bool = True,
                    check: str = "full", estimator_parameters: dict[str, Any] | None = None) -> list[NodeSpec]:
     """player -> kinematic_fitter -> interface_estimator -> recorder (`exo demo`, the launch
-    file's pipeline:=chair). The fitter's kinematics go to an internal topic; the estimator
-    joins them with the mats and is the one publisher of /human/joint_states (angles,
-    velocities and moments). Recorded: the contract's outputs, the fitter's 100 Hz kinematics
-    and /diagnostics, not the internal pose topic."""
+    file's pipeline:=chair). The estimator takes the fitter's fitted states (/exo/pose_fitted)
+    and is the one publisher of /human/joint_states (angles, velocities and moments); the
+    fitter's own 100 Hz kinematics go to /human/joint_states_fitted. Recorded: the contract's
+    outputs, the fitter's 100 Hz kinematics and /diagnostics, not the internal pose topic."""
     from exo_core.fit_session import EXO_POSE_TOPIC
     from exo_nodes import interface_estimator as ie
 
     fitted = contract.HUMAN_JOINTS_FITTED
     fitter = NodeSpec("exo_nodes.kinematic_fitter", "kinematic_fitter", {"joint_states_topic": fitted},
                       subscribes=(contract.MARKERS,), publishes=(fitted, contract.MARKERS_FITTED, EXO_POSE_TOPIC))
-    estimator = NodeSpec("exo_nodes.interface_estimator", "interface_estimator",
-                         {"kinematics_topic": fitted, **(estimator_parameters or {})},
-                         subscribes=ie.inputs(fitted), publishes=ie.OUTPUTS)
+    estimator = NodeSpec("exo_nodes.interface_estimator", "interface_estimator", dict(estimator_parameters or {}),
+                         subscribes=ie.INPUTS, publishes=ie.OUTPUTS)
     recorded = list(dict.fromkeys([fitted, contract.MARKERS_FITTED, *ie.OUTPUTS, contract.DIAGNOSTICS]))
     return default_graph(recording, out, recorded, rate=rate, fast=fast, check=check,
                          processing=[fitter, estimator])
