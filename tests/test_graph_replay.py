@@ -134,3 +134,18 @@ def test_in_process_graph_honours_the_launcher_time_out(tmp_path: Path, monkeypa
     summary = _summary(out)
     assert summary["interrupted"] is True
     assert 0 <= summary["messages_out"] < sum(1 for _ in BagReader(recording).messages())
+
+
+def test_fast_replay_reads_only_heard_channels_and_counts_the_rest(recording: Path, tmp_path: Path,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    env = use_graph_env(monkeypatch)
+    out = tmp_path / "out.mcap"
+    result = Launcher(default_graph(recording, out, topics=[topics.MARKERS], fast=True), out, env=env).run(in_process=True)
+    assert result.ok, result.exit_codes
+    summary = _summary(out)
+    counts = BagReader(recording).topics
+    assert summary["topics"][topics.MARKERS]["written"] == counts[topics.MARKERS].count
+    notes = summary["notes"]["player"]
+    unheard = {k[len("unheard:"):]: int(v) for k, v in notes.items() if k.startswith("unheard:")}
+    expected = {t: info.count for t, info in counts.items() if t != topics.MARKERS}  # /recording/info too
+    assert unheard == expected and sum(expected.values()) > 0

@@ -256,7 +256,16 @@ class Player(SuiteNode):
     def _start(self) -> None:
         # /recording/info first (CONTRACT.md), then the other channels streamed in file order.
         info = self._reader.messages([topics.INFO]) if topics.INFO in self._pubs else iter(())
-        rest = self._reader.messages([t for t in self._pubs if t != topics.INFO])
+        # In fast mode the graph is fixed once every consumer is ready: channels nobody subscribes
+        # to then (the chair graph takes no force plates; most of a recording's messages) are
+        # not read at all, and counted as unheard from the index. At real-time rates a tool may
+        # subscribe later, so every channel is read and checked message by message (_send).
+        heard = [t for t, pub in self._pubs.items()
+                 if t != topics.INFO and (not self.s.fast or pub.get_subscription_count() > 0)]
+        for topic in self._pubs:
+            if topic != topics.INFO and topic not in heard:
+                self._unheard[topic] += self._reader.topics[topic].count
+        rest = self._reader.messages(heard)
         self._stream = itertools.chain(itertools.islice(info, 1), rest)
         self._set_phase(Phase.PLAYING)
         self._start_wall_ns = time.monotonic_ns()
