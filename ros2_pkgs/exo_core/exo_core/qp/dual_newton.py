@@ -32,6 +32,11 @@ class DualNewtonOptions:
     rebuild_fraction: float = 0.1  # rebuild the grams when more columns than this change
 
 
+# A step that leaves more than this fraction of the residual counts as stalled: feasible frames
+# converge by ~50x per step, an infeasible d's residual levels off at its distance.
+STALL_RATIO = 0.5
+
+
 class _Primal:
     """x(lam) = clip(z, l, u), z = (s - g) / h, for s = C^T lam: the map every iterate and
     line-search point goes through, so it avoids np.clip's dispatch and a zero g."""
@@ -99,22 +104,25 @@ def solve_dual_newton(
     s = qp.C.rmatvec(lam)
     x, z = primal(s)
     curvature = _Curvature(qp, inv_h, options)
+    r_prev = np.inf
     for it in range(options.max_iterations):
         r = qp.d - qp.C.matvec(x)
         r_max = float(np.abs(r).max()) if r.size else 0.0
         if r_max <= tol:
             return QPSolution(x, lam, "optimal", it, r_max)
+        stalled, r_prev = r_max > STALL_RATIO * r_prev, r_max
         delta = _newton_direction(curvature.matrix(x, z), r, options.ridge_rel)
         t = qp.C.rmatvec(delta)
         d_delta = float(qp.d @ delta)
         s_full = s + t
         x_full, z_full = primal(s_full)
         slope_full = d_delta - float(t @ x_full)
-        # Only an infeasible d makes the dual unbounded, and then the Newton direction soon
-        # becomes a certificate. A certificate has d . delta - t . x > CERTIFICATE_RTOL |d . delta|
-        # for every x in the box, x_full included: a smaller slope at the full step rules it out
-        # without the test's n-vector passes (most steps).
-        if slope_full > CERTIFICATE_RTOL * abs(d_delta) and proves_infeasible(qp, delta, t):
+        # Only an infeasible d makes the dual unbounded: the residual then stalls at d's
+        # distance from the reachable set and the Newton direction soon becomes a certificate.
+        # So the test (n-vector passes) runs on stalled steps only, and only if the slope at the
+        # full step allows one: a certificate has d . delta - t . x > CERTIFICATE_RTOL |d . delta|
+        # for every x in the box, x_full included.
+        if stalled and slope_full > CERTIFICATE_RTOL * abs(d_delta) and proves_infeasible(qp, delta, t):
             return _infeasible(qp, lam, it + 1)
         if slope_full >= 0.0:  # the full step does not overshoot: take it
             lam, s, x, z = lam + delta, s_full, x_full, z_full
