@@ -6,13 +6,16 @@ fitting:
   weights:
     # a_i in 1/m^2, per segment, `default` for the rest.
     position: {default: 1.0}
-    # b_i in 1/rad^2. 0.001: 1 deg of cluster rotation costs as much as 0.55 mm at one
-    # marker. Chosen on simulated lab recordings (exo fit-report, chairless chair comfort,
-    # 12 s): clusters there are small (2-9 cm sides) and the soft-tissue artefact moves each
-    # marker its own way, so a cluster's measured orientation is noisy (1 mm over 2 cm is
-    # ~3 deg) and deforms with hip/knee angle; max joint RMSE was 0.88 deg at b = 0,
-    # 0.82 at 0.001, 1.06 at 0.003, 2.46 at 0.01. Larger b pays off for large rigid braces.
-    orientation: {default: 0.001}
+    # b_i in 1/rad^2 (b/a = 0.005: 1 deg of cluster rotation costs as much as 1.2 mm at one
+    # marker). With the lab's rigid-brace soft-tissue artefact (config/lab.yaml: thigh and
+    # shank braces translate and rotate on the bone by mm and degrees with hip and knee
+    # flexion, as bone-pin studies report, Andersen 2012, Benoit 2006) a brace's translation
+    # is what misleads a position-only fit, and its orientation is immune to it; braces on
+    # bony landmarks (pelvis, feet) move least on the bone (Leardini 2005), so their
+    # orientation is weighted 20x more. Measured (exo fit-report on 7 lab trials, worst joint
+    # RMSE, mean over trials): b = 0.001 everywhere 2.48 deg, feet 0.1 1.54, pelvis and feet
+    # 0.1 1.46, this setting 1.39 (b = 0.1 everywhere lost track of a knee on one trial).
+    orientation: {default: 0.005, pelvis: 0.1, r_foot: 0.1, l_foot: 0.1}
   solver:
     max_iterations: 3          # trials per warm-started frame, rejected LM steps included
     accepted_steps: 1          # ... which stops after one accepted Gauss-Newton step from the

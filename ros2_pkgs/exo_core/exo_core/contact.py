@@ -14,6 +14,9 @@ Columns reach the generalized coordinates through Jacobians the caller supplies:
 `contact_block` takes one (3, nv) point Jacobian per point (any model); `rigid_contact_block`
 takes the carrying body's (6, nv) world-aligned frame Jacobian and factors C = J6^T W, W the
 actuator wrenches [u; (p - o) x u] about the frame origin o, the fast form for the solver.
+Seat pads and soles are grids fixed on a posed surface (`SurfaceFrame`): their actuator
+wrenches about the surface origin are device constants, computed once, and a frame only moves
+them with one 6 x 6 transform (C = (J6^T X) W_surface), so nothing per cell is recomputed.
 """
 
 from dataclasses import dataclass
