@@ -179,8 +179,57 @@ def test_sole_contacts_point_up_and_sit_on_the_floor():
     assert extent.max() - extent.min() == pytest.approx(CONFIG.feet.length * (1 - 1 / CONFIG.feet.rows))
     across = (nodes[:, :2] - heel[:2]) @ np.array([-forward[1], forward[0]])
     assert abs(across.mean()) < 1e-12  # centred across the sole
+    edges = soles.directions[:, 1] - soles.directions[:, 0]  # the +along edge follows the foot
+    np.testing.assert_allclose(edges[:, :2] / CONFIG.friction_coefficient, [forward] * len(soles), atol=1e-12)
     # The wrench columns about any point equal [u; (p - o) x u] of the world points.
     o = np.array([0.3, 0.1, 0.5])
     u, r = soles.directions, soles.points - o
     expected = np.concatenate([u, np.cross(r[:, None, :], u)], axis=2).reshape(-1, 6).T
     np.testing.assert_allclose(actuator_wrenches(soles, o), expected, atol=1e-12)
+
+
+def test_surface_contacts_copy_the_pose_and_share_read_only_constants():
+    rotation, origin = pin.exp3(np.array([0.2, -0.1, 0.3])), np.array([0.3, 0.1, 0.5])
+    R, o = rotation.copy(), origin.copy()
+    pressure = np.zeros((40, 20))
+    pressure[5:9, 3:7] = 1e3
+    seat = seat_contacts("right", pressure, R, o, CONFIG)
+    R[:] = np.eye(3)  # the caller reuses its arrays (pinocchio Data does): the contacts keep theirs
+    o[:] = 0.0
+    np.testing.assert_allclose(seat.points, seat.local_points @ rotation.T + origin, atol=1e-15)
+    sole = sole_contacts("left", np.array([0.1, 0.2, 0.0]), 0.3, 73.8, CONFIG)
+    with pytest.raises(ValueError):
+        sole.surface.wrenches[0, 0] = 99.0
+
+
+def test_seat_block_about_the_thigh_origin_equals_the_point_form():
+    # A rotated pad whose surface origin is not the frame origin: the skew(o_s - o) R term.
+    rotation, origin = pin.exp3(np.array([0.4, 0.2, -0.3])), np.array([0.25, -0.12, 0.48])
+    pressure = np.random.default_rng(3).uniform(0, 2e4, (40, 20)) * (np.random.default_rng(4).random((40, 20)) > 0.5)
+    seat = seat_contacts("left", pressure, rotation, origin, CONFIG)
+    thigh_origin = np.array([0.1, -0.1, 0.6])
+    u, r = seat.directions, seat.points - thigh_origin
+    expected = np.concatenate([u, np.cross(r[:, None, :], u)], axis=2).reshape(-1, 6).T
+    np.testing.assert_allclose(actuator_wrenches(seat, thigh_origin), expected, atol=1e-12)
+    f = np.random.default_rng(5).uniform(0, 3, 5 * len(seat))
+    force, moment = resultant_wrench(seat, f, thigh_origin)
+    F = point_forces(seat, f)
+    np.testing.assert_allclose(force, F.sum(axis=0), atol=1e-10)
+    np.testing.assert_allclose(moment, np.cross(r, F).sum(axis=0), atol=1e-10)
+
+
+def test_contact_labels_read_lazily_like_a_tuple():
+    from exo_core.contact import ContactLabels
+    from exo_core.recruitment import ChainedLabels
+
+    labels = ContactLabels("seat_r", np.array([3, 17]))
+    eager = ("seat_r_3_n", "seat_r_3_+along", "seat_r_3_-along", "seat_r_3_+across", "seat_r_3_-across",
+             "seat_r_17_n", "seat_r_17_+along", "seat_r_17_-along", "seat_r_17_+across", "seat_r_17_-across")
+    assert len(labels) == 10 and tuple(labels) == eager and labels[-1] == eager[-1] and labels[2:4] == eager[2:4]
+    with pytest.raises(IndexError):
+        labels[10]
+    chained = ChainedLabels([("m1", "m2"), (), labels, ("res_fx",)])
+    assert len(chained) == 13 and tuple(chained) == ("m1", "m2", *eager, "res_fx")
+    assert chained[2] == "seat_r_3_n" and chained[-1] == "res_fx" and "seat_r_17_n" in chained
+    with pytest.raises(IndexError):
+        chained[13]

@@ -52,3 +52,15 @@ def test_truncated_bytes_raise_cdr_error(reader, msg):
         reader(data[: len(data) // 2])
     with pytest.raises(CdrError):
         reader(b"\x01\x00\x00\x00" + data[4:])  # big-endian encapsulation
+
+
+def test_strings_read_as_rclpy_reads_them():
+    import struct
+    from exo_msgs_py.stamped_cdr import _string
+
+    empty = b"\x00\x01\x00\x00" + struct.pack("<I", 0)
+    assert _string(memoryview(empty), 4) == ("", 8)
+    unterminated = b"\x00\x01\x00\x00" + struct.pack("<I", 3) + b"abc"
+    assert _string(memoryview(unterminated), 4) == ("abc", 11)
+    with pytest.raises(CdrError):
+        _string(memoryview(b"\x00\x01\x00\x00" + struct.pack("<I", 9) + b"abc"), 4)

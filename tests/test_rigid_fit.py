@@ -29,13 +29,18 @@ def test_plates_of_different_sizes_and_missing_markers_fit_or_are_reported_unsee
     rng = np.random.default_rng(5)
     local = {"a_1": [0, 0, 0], "a_2": [0.1, 0, 0], "a_3": [0, 0.1, 0],
              "b_1": [0, 0, 0], "b_2": [0.2, 0, 0], "b_3": [0, 0.1, 0], "b_4": [0, 0, 0.1],
-             "c_1": [0, 0, 0], "c_2": [0.1, 0, 0], "c_3": [0, 0.1, 0]}
+             "c_1": [0, 0, 0], "c_2": [0.1, 0, 0], "c_3": [0, 0.1, 0],
+             "d_1": [0, 0, 0], "d_2": [0.05, 0, 0], "d_3": [0, 0.08, 0.02]}
     layout = MarkerLayout.from_known({k: np.array(v, float) for k, v in local.items()})
-    pose = _random_pose(rng)
-    labels = ["b_4", "a_1", "a_2", "a_3", "b_1", "b_3", "c_1", "c_2"]  # b misses b_2, c misses c_3
-    measured = np.array([pose[:3, :3] @ np.array(local[l], float) + pose[:3, 3] for l in labels])
-    plates = PlateFitter(layout).fit(labels, measured)
-    assert set(plates.poses) == {"a", "b"} and plates.unseen == ("c",)
-    for segment in ("a", "b"):
-        np.testing.assert_allclose(plates.poses[segment], pose, atol=1e-9)
-        assert plates.rms_m[segment] < 1e-9
+    fitter = PlateFitter(layout)
+    # a and d complete (fitted together), b misses b_2 (fitted alone), c misses c_3 (unseen).
+    labels = ["b_4", "a_1", "a_2", "a_3", "b_1", "b_3", "c_1", "c_2", "d_3", "d_1", "d_2"]
+    for attempt in range(3):  # the label set repeats, as frames do: the cached placement is reused
+        poses = {seg: _random_pose(rng) for seg in "abcd"}
+        order = labels if attempt < 2 else labels[::-1]
+        measured = np.array([poses[l[0]][:3, :3] @ np.array(local[l], float) + poses[l[0]][:3, 3] for l in order])
+        plates = fitter.fit(order, measured)
+        assert set(plates.poses) == {"a", "b", "d"} and plates.unseen == ("c",)
+        for segment in ("a", "b", "d"):
+            np.testing.assert_allclose(plates.poses[segment], poses[segment], atol=1e-9)
+            assert plates.rms_m[segment] < 1e-9

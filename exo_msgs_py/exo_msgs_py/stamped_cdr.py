@@ -75,10 +75,13 @@ def _string(view: memoryview, pos: int) -> tuple[str, int]:
     pos = _align(pos, 4)
     (length,) = _U32.unpack_from(view, pos)
     start = pos + 4
-    if length == 0 or start + length > len(view):
+    if start + length > len(view):
         raise CdrError(pos, f"string of length {length} does not fit")
+    raw = bytes(view[start:start + length])
+    if raw.endswith(b"\0"):  # as rclpy reads it: the terminating NUL is dropped, an absent one tolerated
+        raw = raw[:-1]
     try:
-        return bytes(view[start:start + length - 1]).decode(), start + length
+        return raw.decode(), start + length
     except UnicodeDecodeError as err:
         raise CdrError(start + err.start, "string is not UTF-8") from err
 

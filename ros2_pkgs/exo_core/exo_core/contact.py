@@ -141,9 +141,10 @@ def _pad_actuators(side: Side, mu: float) -> tuple[np.ndarray, np.ndarray, np.nd
     directions = pyramid_directions(normals, along, across, mu)
     moments = np.cross(centres[:, None, :], directions)
     wrenches = np.concatenate([directions, moments], axis=2).reshape(-1, 6).T
-    for a in (centres, directions, wrenches):
+    wrenches = np.ascontiguousarray(wrenches)
+    for a in (centres, directions, wrenches):  # shared by every frame: never written
         a.setflags(write=False)
-    return centres, directions, np.ascontiguousarray(wrenches)
+    return centres, directions, wrenches
 
 
 def seat_strength(pressure: np.ndarray, seat: SeatConfig) -> np.ndarray:
@@ -152,7 +153,7 @@ def seat_strength(pressure: np.ndarray, seat: SeatConfig) -> np.ndarray:
     if pressure.shape != (MAT_ROWS, MAT_COLS):
         raise ContactInputError("pressure", f"shape {pressure.shape}, expected ({MAT_ROWS}, {MAT_COLS})")
     if not (pressure.min() >= 0 and pressure.max() < np.inf):  # False for NaN too (it propagates)
-        raise ContactInputError("pressure", "NaN or negative cells (validate the mat image first)")
+        raise ContactInputError("pressure", "NaN, infinite or negative cells (validate the mat image first)")
     rows = strength_gradient(seat.s0, seat.c1, seat.c2)
     return np.where(pressure > 0, rows[:, None], 0.0)
 
@@ -164,8 +165,10 @@ def seat_contacts(
     strength = seat_strength(pressure, config.seat).reshape(-1)
     active = np.flatnonzero(strength > 0)
     centres, directions, wrenches = _pad_actuators(side, float(config.friction_coefficient))
-    R = np.asarray(pad_rotation, dtype=float)
-    origin = np.asarray(pad_origin, dtype=float)
+    # Copies: the world points are computed later from these, and a caller's pose may be a
+    # view into pinocchio Data that the next kinematics call overwrites.
+    R = np.array(pad_rotation, dtype=float)
+    origin = np.array(pad_origin, dtype=float)
     columns = (ACTUATORS_PER_POINT * active[:, None] + np.arange(ACTUATORS_PER_POINT)).reshape(-1)
     return ContactPoints(
         kind=f"seat_{side[0]}",
@@ -188,9 +191,10 @@ def _sole_actuators(feet: FeetConfig, mu: float) -> tuple[np.ndarray, np.ndarray
     z, x, y = (np.tile(e, (len(nodes), 1)) for e in np.eye(3)[[2, 0, 1]])
     directions = pyramid_directions(z, x, y, mu)
     wrenches = np.concatenate([directions, np.cross(nodes[:, None, :], directions)], axis=2).reshape(-1, 6).T
-    for a in (nodes, directions, wrenches):
+    wrenches = np.ascontiguousarray(wrenches)
+    for a in (nodes, directions, wrenches):  # shared by every frame: never written
         a.setflags(write=False)
-    return nodes, directions, np.ascontiguousarray(wrenches)
+    return nodes, directions, wrenches
 
 
 def sole_contacts(side: Side, heel: np.ndarray, heading: float, body_mass: float, config: ContactConfig) -> ContactPoints:

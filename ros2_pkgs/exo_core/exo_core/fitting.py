@@ -218,7 +218,8 @@ class KinematicFitter:
         self._cluster_offset = np.array(
             [placement[c.segment].rotation @ c.rotation_in_segment for c in clusters]
         ).reshape(-1, 3, 3)
-        self._sqrt_b = np.sqrt([w.b(c.segment) for c in clusters]).reshape(-1, 1)
+        shape = np.array([_cluster_shape_factor(layout.local[list(c.markers)]) for c in clusters]).reshape(-1, 1)
+        self._sqrt_b = np.sqrt([w.b(c.segment) for c in clusters]).reshape(-1, 1) * shape
         self._ori_jac_weight = (masks[self._cluster_slot] * self._sqrt_b)[:, None, :]
         self._no_angles = np.zeros(len(clusters))
 
@@ -509,6 +510,22 @@ class KinematicFitter:
         return np.where(seen3, angle, np.nan), np.where(seen3, mean_dist, np.nan)
 
 
+# A cluster's orientation is as good as its triangle is wide: marker noise sigma on a triangle
+# whose narrower in-plane extent is s gives ~sigma/s rad about its long axis. b_i is meant for a
+# triangle at least this wide and is scaled by (s / CLUSTER_WIDTH_M)^2 below it (inverse
+# variance), so a nearly collinear brace (one lab subject has a pelvis triangle 3 mm wide:
+# ~20 deg of noise) cannot pull the fit about its long axis.
+CLUSTER_WIDTH_M = 0.02
+
+
+def _cluster_shape_factor(markers_local: np.ndarray) -> float:
+    """sqrt of the orientation-weight factor: min(1, s / CLUSTER_WIDTH_M), s the second
+    singular value of the centred triangle."""
+    centred = np.asarray(markers_local, float) - np.mean(markers_local, axis=0)
+    width = np.linalg.svd(centred, compute_uv=False)[1]
+    return float(min(1.0, width / CLUSTER_WIDTH_M))
+
+
 _UNIT_TRIANGLE = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
@@ -522,6 +539,12 @@ class OffsetRefinement:
     cost_after: float
     rounds: int
     frames: int
+
+
+# A larger common offset is not a calibration error (that is a few cm, see
+# calibration.estimate_base_pose) but a refinement running away along a direction the moving
+# frames barely observe (sideways in a sagittal task): such steps are refused.
+MAX_OFFSET_M = 0.1
 
 
 def refine_common_offset(
@@ -539,6 +562,9 @@ def refine_common_offset(
     once segments rotate against each other it no longer cancels. This solves eq. (1) over
     the given moving frames jointly for their postures and d (Gauss-Newton with the frames
     eliminated by a Schur complement, so the 3x3 system for d is all that couples them).
+    Each round's step is Levenberg-Marquardt damped on d and kept only if it lowers the
+    total cost and keeps |d| <= MAX_OFFSET_M; a round that finds no such step ends the search,
+    so the result is never worse than the static layout.
     """
     model = fitter.model
     static_rot = fitter.static_segment_rotations(q_static)
@@ -547,6 +573,7 @@ def refine_common_offset(
     offset = np.zeros(3)
     work = fitter
     cost_before = cost = None
+    mu = damping
     done = 0
     for done in range(1, rounds + 1):
         schur, rhs, parts, cost = np.zeros((3, 3)), np.zeros(3), [], 0.0
@@ -563,14 +590,32 @@ def refine_common_offset(
             parts.append(sol)
             cost += ev.cost
         cost_before = cost if cost_before is None else cost_before
-        step = np.linalg.solve(schur + 1e-9 * np.eye(3), -rhs)
-        qs = [work._project(pin.integrate(model, q, -(sol[:, 0] + sol[:, 1:] @ step))) for q, sol in zip(qs, parts)]
+        accepted = _offset_step(fitter, static_rot, weighted, qs, parts, offset, schur, rhs, cost, mu)
+        if accepted is None:
+            break
+        step, qs, work, cost, mu = accepted
         offset = offset + step
-        work = _with_offset(fitter, static_rot, offset)
         if np.abs(step).max() < 1e-5:
             break
     final = sum(work._evaluate(q, frame).cost for q, frame in zip(qs, weighted))
     return OffsetRefinement(work.layout, offset, float(cost_before), float(final), done, len(frames))
+
+
+def _offset_step(fitter, static_rot, weighted, qs, parts, offset, schur, rhs, cost, mu, tries: int = 6):
+    """The damped offset step of one round that lowers the cost: (step, postures, fitter,
+    cost, next damping), or None. Damping is relative to the Schur matrix's mean diagonal."""
+    scale = max(float(np.trace(schur)) / 3.0, 1e-12)
+    for _ in range(tries):
+        step = np.linalg.solve(schur + mu * scale * np.eye(3), -rhs)
+        if np.linalg.norm(offset + step) <= MAX_OFFSET_M:
+            moved = [fitter._project(pin.integrate(fitter.model, q, -(sol[:, 0] + sol[:, 1:] @ step)))
+                     for q, sol in zip(qs, parts)]
+            work = _with_offset(fitter, static_rot, offset + step)
+            trial = sum(work._evaluate(q, frame).cost for q, frame in zip(moved, weighted))
+            if trial < cost:
+                return step, moved, work, trial, max(mu * 0.3, 1e-6)
+        mu *= 10.0
+    return None
 
 
 def _with_offset(fitter: KinematicFitter, static_rot: np.ndarray, offset: np.ndarray) -> KinematicFitter:

@@ -11,8 +11,9 @@ eq. (1) fits, common-offset refinement, causal derivatives; see that module):
   parameter `joint_states_topic` moves it, e.g. to /human/joint_states_fitted in the chair
   graph, where the interface_estimator publishes /human/joint_states with the moments),
   `/human/markers_fitted` (the model's markers at the fit, same labels),
-  `/exo/pose_fitted` (sensor_msgs/JointState; the pelvis pose and velocity and the
-  exoskeleton plate segments' poses, spelled by fit_session.pack_pose_state).
+  `/exo/pose_fitted` (sensor_msgs/JointState; the fitted state for downstream nodes: joint
+  angles and rates, the pelvis pose and velocity and the exoskeleton plate segments' poses,
+  spelled by fit_session.pack_pose_state).
 - `/exo/flow`: READY, cumulative acks of /mocap/markers taken (so the player never overruns
   this node), END with what it published and dropped once its producers ended and it drained,
   then waits for its consumers' DONE.
@@ -50,7 +51,6 @@ from exo_nodes.graph import SuiteNode, data_qos, drain_subscription, run_main
 
 NODE_NAME = "kinematic_fitter"
 NS_PER_S = 1_000_000_000
-OUTPUTS = (topics.HUMAN_JOINTS, topics.MARKERS_FITTED, EXO_POSE_TOPIC)
 DIAG_PERIOD_S = 1.0
 
 

@@ -164,6 +164,16 @@ def _params_yaml(spec: NodeSpec) -> str:
 
 
 @contextlib.contextmanager
+def _node_environment(env: dict[str, str] | None) -> dict[str, str]:
+    """A node process's environment: the given one (or ours) with one BLAS thread per library
+    unless the caller set it (graph.run_main also caps what is loaded; this reaches every copy
+    of OpenBLAS before it starts its threads)."""
+    out = dict(os.environ if env is None else env)
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        out.setdefault(name, "1")
+    return out
+
+
 def _environ(env: dict[str, str] | None) -> Iterator[None]:
     """rclpy reads the domain and discovery range from os.environ at context init."""
     saved = dict(os.environ)
@@ -230,7 +240,8 @@ class Launcher:
                        "--params-file", str(params), "-r", f"__node:={spec.name}"]
             log = open(self._log_path(spec), "w")
             self.processes[spec.name] = subprocess.Popen(
-                command, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True)
+                command, stdout=log, stderr=subprocess.STDOUT, env=_node_environment(self.env),
+                start_new_session=True)
             log.close()
 
     def wait_ready(self) -> None:

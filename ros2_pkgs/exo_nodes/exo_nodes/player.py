@@ -310,9 +310,9 @@ class Player(SuiteNode):
 
     def _send(self, message: BagMessage) -> None:
         self._advance_clock(message.log_time_ns)
-        if self._pubs[message.topic].get_subscription_count() == 0:
-            # Nobody listens (the chair graph takes no force plates): neither checked nor sent,
-            # and counted, so the summary says which channels went unheard.
+        if message.topic != topics.INFO and self._pubs[message.topic].get_subscription_count() == 0:
+            # Nobody listens: neither checked nor sent, and counted, so the summary says which
+            # channels went unheard. /recording/info is latched and always sent: late joiners need it.
             self._unheard[message.topic] += 1
             self._last_progress = time.monotonic()
             return
