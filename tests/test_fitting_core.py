@@ -113,6 +113,32 @@ def test_refinement_finds_the_offset_and_the_fit_is_exact_on_clean_data(clean):
     assert 0.01 < max(joint_errors_deg(h, q1, clean.q).values()) < 0.1
 
 
+def test_refinement_never_ends_worse_than_the_static_layout(clean):
+    """Postures far from the markers (a track already lost) give no cost-lowering offset step
+    within the bound: the refinement keeps what it had instead of running away (one lab trial
+    went to a 16 m offset before this guard)."""
+    from exo_core.fitting import MAX_OFFSET_M
+
+    h = clean.human
+    cal = calibrate_static(h.model, h.q_neutral(), list(clean.labels), clean.markers[clean.time < clean.calibration_end])
+    fitter = KinematicFitter(h.model, cal.layout, cal.q_static, CONVERGED)
+    pick = np.linspace(110, len(clean.markers) - 1, 10).astype(int)
+    wrong = [cal.q_static.copy() for _ in pick]  # standing postures for seated markers
+    ref = refine_common_offset(fitter, cal.q_static, [(clean.labels, clean.markers[k]) for k in pick], wrong)
+    assert np.linalg.norm(ref.offset_m) <= MAX_OFFSET_M
+    assert ref.cost_after <= ref.cost_before
+
+
+def test_a_narrow_cluster_gets_a_smaller_orientation_weight():
+    from exo_core.fitting import CLUSTER_WIDTH_M, _cluster_shape_factor
+
+    wide = np.array([[0.0, 0.0, 0.0], [0.06, 0.0, 0.0], [0.0, 0.05, 0.0]])
+    narrow = np.array([[0.0, 0.0, 0.0], [0.06, 0.0, 0.0], [0.03, 0.003, 0.0]])
+    assert _cluster_shape_factor(wide) == 1.0
+    width = np.linalg.svd(narrow - narrow.mean(axis=0), compute_uv=False)[1]
+    assert _cluster_shape_factor(narrow) == pytest.approx(width / CLUSTER_WIDTH_M) and width < 0.003
+
+
 def _with_weights(settings: SessionSettings, weights: Weights) -> SessionSettings:
     fit = FitSettings(weights, settings.fit.solver, settings.fit.swap)
     return SessionSettings(fit, settings.calibration, settings.refine, settings.filters, settings.min_markers)

@@ -147,9 +147,6 @@ def test_thigh_and_shank_braces_slide_on_their_bones_when_seated(chair_high):
             assert off_mm < 0.05, (name, off_mm)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "issue 4 item 5, fitter side: with rigid braces the per-frame fit turns a few mm of brace "
-    "translation into foot pitch (ankle) and leg roll (hip adduction/rotation) - see the report"))
 def test_fit_of_a_seed_that_used_to_fail_is_within_one_degree(tmp_path: Path):
     bag = tmp_path / "high11.mcap"
     run_simulation(ScenarioRequest("chairless_chair", "high", None, Effects(), 11, 8.0), bag)

@@ -163,7 +163,6 @@ def _params_yaml(spec: NodeSpec) -> str:
     return yaml.safe_dump({"/**": {"ros__parameters": ros_parameters(spec)}}, sort_keys=True)
 
 
-@contextlib.contextmanager
 def _node_environment(env: dict[str, str] | None) -> dict[str, str]:
     """A node process's environment: the given one (or ours) with one BLAS thread per library
     unless the caller set it (graph.run_main also caps what is loaded; this reaches every copy
@@ -174,6 +173,7 @@ def _node_environment(env: dict[str, str] | None) -> dict[str, str]:
     return out
 
 
+@contextlib.contextmanager
 def _environ(env: dict[str, str] | None) -> Iterator[None]:
     """rclpy reads the domain and discovery range from os.environ at context init."""
     saved = dict(os.environ)
