@@ -147,5 +147,5 @@ def test_fast_replay_reads_only_heard_channels_and_counts_the_rest(recording: Pa
     assert summary["topics"][topics.MARKERS]["written"] == counts[topics.MARKERS].count
     notes = summary["notes"]["player"]
     unheard = {k[len("unheard:"):]: int(v) for k, v in notes.items() if k.startswith("unheard:")}
-    expected = {t: info.count for t, info in counts.items() if t != topics.MARKERS}  # /recording/info too
+    expected = {t: info.count for t, info in counts.items() if t not in (topics.MARKERS, topics.INFO)}  # info is latched: always sent
     assert unheard == expected and sum(expected.values()) > 0
