@@ -109,3 +109,32 @@ def test_the_report_shows_every_plot(run):
     text = html.read_text()
     for png in ("pressure_maps.png", "cop_support.png", "joint_moments.png", "activations.png"):
         assert png in text and (html.parent / png).stat().st_size > 5_000
+
+
+def test_the_estimator_repairs_nan_mat_cells_itself_when_the_player_only_checks_stamps(run, tmp_path):
+    """A graph whose player runs with check:=stamps passes bad mats through: the estimator
+    applies validate's rule (NaN cell -> 0 Pa), counts it, and still estimates every frame."""
+    from exo_msgs_py.mcap_io import BagWriter
+    from exo_msgs_py.validate import NONFINITE_PRESSURE_ZEROED
+    from exo_nodes.cli.demo_cmds import run_pipeline
+
+    recording = run[0]
+    bad = tmp_path / "nan_cells.mcap"
+    spoiled = 0
+    with BagWriter(bad) as writer:
+        for m in BagReader(recording).messages():
+            msg = m.decode()
+            if m.topic == topics.MAT_RIGHT and spoiled < 10:
+                image = convert.image_from_msg(msg)
+                image[0, :3] = np.nan
+                msg = convert.image_to_msg(image, m.log_time_ns, msg.header.frame_id)
+                spoiled += 1
+            writer.write(m.topic, msg, m.log_time_ns)
+    out = tmp_path / "out.mcap"
+    result = run_pipeline(bad, out, in_process=True, check="stamps")
+    summary = result.summary()
+    assert result.ok and summary["lost"] == 0
+    notes = summary["notes"]["interface_estimator"]
+    assert notes[f"repair:{topics.MAT_RIGHT}:{NONFINITE_PRESSURE_ZEROED}"] == str(3 * spoiled)
+    mats = len(_messages(recording, topics.MAT_RIGHT))
+    assert summary["topics"][topics.EXO_SUPPORT]["written"] == mats

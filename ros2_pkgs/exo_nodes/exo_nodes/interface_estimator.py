@@ -41,6 +41,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
 from exo_core import config
+from exo_core.contact import ContactInputError
 from exo_core.estimator import EstimationError, EstimatorSettings, FrameEstimate, FrameInput, InterfaceEstimator
 from exo_core.fit_session import BASE_FRAME, EXO_POSE_TOPIC, PoseState, unpack_pose_state
 from exo_core.models.human import HumanModel, build_human
@@ -49,6 +50,7 @@ from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
 from exo_msgs_py.marker_cdr import CdrError
 from exo_msgs_py.stamped_cdr import image_from_cdr
+from exo_msgs_py.validate import InvalidMessage, validate
 from exo_nodes.flow import DEFAULT_WINDOW, FlowReporter, FlowWindow, report_values
 from exo_nodes.graph import SuiteNode, data_qos, drain_subscription, run_main
 from exo_nodes.kinematic_fitter import subject_from_info
@@ -169,6 +171,7 @@ class InterfaceEstimatorNode(SuiteNode):
         self._plates: dict[str, np.ndarray] = {}
         self._held: list[tuple[str, object]] = []  # inputs before /recording/info
         self._drops: Counter = Counter()  # (topic, reason) -> n
+        self._repairs: Counter = Counter()  # (topic, rule) -> cells repaired (validate's rules)
         self._solves: Counter = Counter()  # solver status -> n
         self._solve_time_s = 0.0
         self._estimated = 0
@@ -220,13 +223,23 @@ class InterfaceEstimatorNode(SuiteNode):
             self._dispatch(kind, msg_held)
 
     def _on_mat(self, side: str):
+        """Mats are checked here as well as in the player: the node is the one that uses the
+        pressure, and a graph may run its player with check:=stamps. Same rules and counters
+        (exo_msgs_py.validate): a NaN cell is set to 0 and counted, a bad frame dropped."""
+        topic = topics.mat_topic(side)
+
         def handler(data: bytes) -> None:
             try:
-                msg = image_from_cdr(bytes(data))
+                checked = validate(topic, image_from_cdr(bytes(data)))
             except CdrError as exc:
-                self._drops[(topics.mat_topic(side), f"undecodable ({exc.__class__.__name__})")] += 1
+                self._drops[(topic, f"undecodable ({exc.__class__.__name__})")] += 1
                 return
-            self._dispatch(f"mat_{side}", msg)
+            except InvalidMessage as bad:
+                self._drops[(topic, f"invalid {bad.field}")] += 1
+                return
+            for repair in checked.repairs:
+                self._repairs[(topic, repair.rule)] += repair.count
+            self._dispatch(f"mat_{side}", (checked.stamp_ns, checked.value))
         return handler
 
     def _on_pose(self, msg) -> None:
@@ -236,16 +249,11 @@ class InterfaceEstimatorNode(SuiteNode):
         if self._estimator is None:
             self._held.append((kind, msg))
             return
-        stamp = convert.header_stamp_ns(msg)
         if kind.startswith("mat_"):
-            side = kind[4:]
-            try:
-                image = convert.image_from_msg(msg)
-            except convert.ConversionError as exc:
-                self._drops[(topics.mat_topic(side), f"unreadable image ({exc.__class__.__name__})")] += 1
-                return
-            self._pairer.push_mat(side, stamp, image)
+            stamp, image = msg  # checked by _on_mat
+            self._pairer.push_mat(kind[4:], stamp, image)
             return
+        stamp = convert.header_stamp_ns(msg)
         state = unpack_pose_state(list(msg.name), np.asarray(msg.position), np.asarray(msg.velocity))
         sample = self._join.add(stamp, state)
         if sample is not None:
@@ -272,6 +280,9 @@ class InterfaceEstimatorNode(SuiteNode):
             estimate = self._estimator.estimate(frame)
         except EstimationError as exc:
             self._drops[(topics.MAT_RIGHT, f"estimation failed: {exc.problem}")] += 1
+            return
+        except ContactInputError as exc:  # mats are checked on input; this is a last guard
+            self._drops[(topics.MAT_RIGHT, f"estimation failed: {exc}")] += 1
             return
         self._solve_time_s += estimate.diagnostics.solve_time_s
         self._solves[estimate.diagnostics.status] += 1
@@ -322,7 +333,8 @@ class InterfaceEstimatorNode(SuiteNode):
             self._ended = True
             self._release()
             self._in.ack()
-            self._out.send_end(self._all_drops(), {"frames_estimated": str(self._estimated)})
+            repairs = {f"repair:{t}:{rule}": str(n) for (t, rule), n in self._repairs.items()}
+            self._out.send_end(self._all_drops(), {"frames_estimated": str(self._estimated), **repairs})
             self._diag.publish(convert.diagnostics_to_msg([self._summary_status()], self._last_stamp_ns))
             self._in.announce_done()
             self.get_logger().info(f"end of stream: {self._estimated} frames estimated, "

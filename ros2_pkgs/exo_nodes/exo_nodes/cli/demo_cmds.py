@@ -36,12 +36,10 @@ def bundled_recording(bags: Path, condition: str = "comfort") -> Path:
 
 
 def run_pipeline(recording: Path, out_mcap: Path, fast: bool = True, in_process: bool = False,
-                 estimator_parameters: dict | None = None):
-    from exo_nodes.launcher import Launcher
+                 estimator_parameters: dict | None = None, check: str = "full"):
+    from exo_nodes.launcher import Launcher, chair_pipeline
 
-    from exo_nodes.launcher import chair_pipeline
-
-    specs = chair_pipeline(recording, out_mcap, fast=fast, estimator_parameters=estimator_parameters)
+    specs = chair_pipeline(recording, out_mcap, fast=fast, check=check, estimator_parameters=estimator_parameters)
     return Launcher(specs, out_mcap).run(in_process=in_process)
 
 
