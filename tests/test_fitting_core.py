@@ -299,7 +299,8 @@ def test_plate_poses_by_rigid_fit():
 
 
 def test_pose_message_round_trip_and_device_plate_layouts():
-    from exo_core.fit_session import chair_plate_layout, pack_pose_state, unpack_pose_state
+    from exo_core.fit_session import chair_plate_layout
+    from exo_core.fitted_state import pack_pose_state, unpack_pose_state
 
     poses = {"pelvis": pin.SE3.Random().homogeneous, "exo_r_seat": pin.SE3.Random().homogeneous}
     names, values, rates = pack_pose_state(poses, np.arange(6.0), {"knee_flexion_r": (0.5, -0.2), "lumbar_flexion": (0.1, 0.3)})

@@ -35,6 +35,7 @@ from exo_core import config
 from exo_core.calibration import Calibration, CalibrationSettings, MarkerLayout, calibrate_static, label_segment
 from exo_core.filters import FilterSettings, LiveDerivatives, offline_derivatives
 from exo_core.fitting import FitResult, FitSettings, KinematicFitter, OffsetRefinement, refine_common_offset
+from exo_core.fitted_state import BASE_FRAME
 from exo_core.rigid_fit import PlateFitter, PlatePoses
 from exo_core.scaling import ScaledHuman, Scaler, ScalingSettings
 
@@ -286,65 +287,6 @@ def fit_offline(
     d = offline_derivatives(model, stamps_arr / NS_PER_S, np.array(qs), settings.filters)
     return OfflineFit(stamps_arr, d.position, d.velocity, d.acceleration, results, plates, session.calibration,
                       session.refinement, fitter, session.scaled)
-
-
-# ---- the fitted-state message: one spelling for the node and whoever reads it -------------
-# EXO_POSE_TOPIC is a sensor_msgs/JointState carrying everything downstream nodes need of one
-# fitted frame, so they join nothing by stamp:
-# - first the human's joint coordinates by name: position = angle (rad), velocity = rate;
-# - then, per fitted frame F, the world-from-F pose as F_x, F_y, F_z, F_qx, F_qy, F_qz, F_qw
-#   (the human base `pelvis` first, then each exoskeleton plate segment seen in that frame);
-# - then the base velocity pelvis_vx .. pelvis_wz: pinocchio's free-flyer velocity (linear,
-#   angular; LOCAL pelvis axes).
-# Pose and base-velocity entries hold their value in `position` and 0 in `velocity`.
-EXO_POSE_TOPIC = "/exo/pose_fitted"
-POSE_FIELDS = ("x", "y", "z", "qx", "qy", "qz", "qw")
-BASE_VELOCITY_FIELDS = ("vx", "vy", "vz", "wx", "wy", "wz")
-BASE_FRAME = "pelvis"
-
-
-@dataclass(frozen=True)
-class PoseState:
-    poses: dict[str, np.ndarray]  # frame -> 4x4 world-from-frame
-    base_velocity: np.ndarray | None  # (6,)
-    joint_positions: dict[str, float]
-    joint_velocities: dict[str, float]
-
-
-def pack_pose_state(poses: Mapping[str, np.ndarray], base_velocity: np.ndarray,
-                    joints: Mapping[str, tuple[float, float]] | None = None
-                    ) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """(names, positions, velocities) for EXO_POSE_TOPIC from frame -> 4x4 (the base first),
-    the base velocity (6) and joint name -> (angle, rate)."""
-    joints = dict(joints or {})
-    names = list(joints)
-    positions = [np.array([a for a, _ in joints.values()], dtype=float)]
-    velocities = [np.array([r for _, r in joints.values()], dtype=float)]
-    for frame, pose in poses.items():
-        names += [f"{frame}_{f}" for f in POSE_FIELDS]
-        positions.append(pin.SE3ToXYZQUAT(pin.SE3(pose[:3, :3], pose[:3, 3])))
-    names += [f"{BASE_FRAME}_{f}" for f in BASE_VELOCITY_FIELDS]
-    positions.append(np.asarray(base_velocity, dtype=float)[:6])
-    position = np.concatenate(positions)
-    velocity = np.concatenate(velocities + [np.zeros(len(position) - len(joints))])
-    return names, position, velocity
-
-
-def unpack_pose_state(names: list[str], positions: np.ndarray, velocities: np.ndarray | None = None) -> PoseState:
-    """Inverse of pack_pose_state."""
-    at = {name: i for i, name in enumerate(names)}
-    frames = [n[: -len("_x")] for n in names if n.endswith("_x") and f"{n[:-2]}_qw" in at]
-    pose_keys = {f"{frame}_{f}" for frame in frames for f in POSE_FIELDS}
-    poses = {}
-    for frame in frames:
-        xyzquat = np.array([positions[at[f"{frame}_{f}"]] for f in POSE_FIELDS])
-        poses[frame] = pin.XYZQUATToSE3(xyzquat).homogeneous
-    keys = [f"{BASE_FRAME}_{f}" for f in BASE_VELOCITY_FIELDS]
-    base_velocity = np.array([positions[at[k]] for k in keys]) if all(k in at for k in keys) else None
-    joint_names = [n for n in names if n not in pose_keys and n not in keys]
-    rates = velocities if velocities is not None and len(velocities) == len(names) else np.zeros(len(names))
-    return PoseState(poses, base_velocity, {n: float(positions[at[n]]) for n in joint_names},
-                     {n: float(rates[at[n]]) for n in joint_names})
 
 
 def output_poses(output: FrameOutput) -> dict[str, np.ndarray]:

@@ -275,3 +275,13 @@ def segment_parameters(subject: Subject) -> dict[str, SegmentParameters]:
 
 
 BUILTIN_SUBJECTS: dict[str, Subject] = load_subjects()
+
+
+def subject_from_info(info: Mapping) -> Subject:
+    """The subject of a recording's /recording/info; a built-in one of the same id, mass and
+    height keeps its extra parameters (segment proportions)."""
+    s = info["subject"]
+    known = BUILTIN_SUBJECTS.get(str(s["id"]))
+    if known is not None and np.isclose(known.mass, float(s["mass"])) and np.isclose(known.height, float(s["height"])):
+        return known
+    return Subject(str(s["id"]), float(s["mass"]), float(s["height"]), str(s.get("sex", "male")))

@@ -8,7 +8,7 @@ Inputs:
   model) and plate origins;
 - under flow control (acknowledged on /exo/flow): `/pressure_mat/right`, `/pressure_mat/left`
   (60 Hz) and the fitter's `/exo/pose_fitted` (joint angles and rates, pelvis pose and
-  velocity, pad poses of one fitted frame; exo_core.fit_session.pack_pose_state), which give
+  velocity, pad poses of one fitted frame; exo_core.fitted_state.pack_pose_state), which give
   the model's (q, v) and the pads' poses.
 Outputs, each stamped with the mat frame's stamp: `/interface/<side>/cop`, `/pressure`,
 `/wrench`, `/exo/support`, `/muscles/state`, `/human/joint_states` (position and velocity of
@@ -29,7 +29,6 @@ window toward the recorder, so a slow recorder slows the player instead of filli
 from __future__ import annotations
 
 import sys
-import time
 from collections import Counter, OrderedDict, deque
 from dataclasses import dataclass
 
@@ -43,8 +42,9 @@ from std_msgs.msg import String
 from exo_core import config
 from exo_core.contact import ContactInputError
 from exo_core.estimator import EstimationError, EstimatorSettings, FrameEstimate, FrameInput, InterfaceEstimator
-from exo_core.fit_session import BASE_FRAME, EXO_POSE_TOPIC, PoseState, unpack_pose_state
+from exo_core.fitted_state import BASE_FRAME, EXO_POSE_TOPIC, PoseState, unpack_pose_state
 from exo_core.models.human import HumanModel, build_human
+from exo_core.subject import subject_from_info
 from exo_core.pairing import JointSample, PairedFrame, Pairer
 from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
@@ -53,7 +53,6 @@ from exo_msgs_py.stamped_cdr import image_from_cdr
 from exo_msgs_py.validate import InvalidMessage, validate
 from exo_nodes.flow import DEFAULT_WINDOW, FlowReporter, FlowWindow, report_values
 from exo_nodes.graph import SuiteNode, data_qos, drain_subscription, run_main
-from exo_nodes.kinematic_fitter import subject_from_info
 
 NODE_NAME = "interface_estimator"
 SIDES = ("right", "left")

@@ -13,7 +13,7 @@ eq. (1) fits, common-offset refinement, causal derivatives; see that module):
   `/human/markers_fitted` (the model's markers at the fit, same labels),
   `/exo/pose_fitted` (sensor_msgs/JointState; the fitted state for downstream nodes: joint
   angles and rates, the pelvis pose and velocity and the exoskeleton plate segments' poses,
-  spelled by fit_session.pack_pose_state).
+  spelled by exo_core.fitted_state.pack_pose_state).
 - `/exo/flow`: READY, cumulative acks of /mocap/markers taken (so the player never overruns
   this node), END with what it published and dropped once its producers ended and it drained,
   then waits for its consumers' DONE.
@@ -35,12 +35,10 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from exo_core.fit_session import (
-    EXO_POSE_TOPIC, FitSession, SessionSettings, chair_plate_layout, model_plate_layout, output_poses,
-    pack_pose_state,
-)
+from exo_core.fit_session import FitSession, SessionSettings, chair_plate_layout, model_plate_layout, output_poses
+from exo_core.fitted_state import EXO_POSE_TOPIC, pack_pose_state
 from exo_core.models.human import HumanModel, build_human
-from exo_core.subject import BUILTIN_SUBJECTS, Subject
+from exo_core.subject import subject_from_info
 from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
 from exo_msgs_py.marker_cdr import CdrError, markers_from_cdr, markers_to_cdr
@@ -52,15 +50,6 @@ from exo_nodes.graph import SuiteNode, data_qos, drain_subscription, run_main
 NODE_NAME = "kinematic_fitter"
 NS_PER_S = 1_000_000_000
 DIAG_PERIOD_S = 1.0
-
-
-def subject_from_info(info: dict) -> Subject:
-    """The recording's subject; a built-in one of the same id keeps its extra parameters."""
-    s = info["subject"]
-    known = BUILTIN_SUBJECTS.get(str(s["id"]))
-    if known is not None and np.isclose(known.mass, float(s["mass"])) and np.isclose(known.height, float(s["height"])):
-        return known
-    return Subject(str(s["id"]), float(s["mass"]), float(s["height"]), str(s.get("sex", "male")))
 
 
 def session_for(info: dict, settings: SessionSettings) -> tuple[HumanModel, FitSession]:

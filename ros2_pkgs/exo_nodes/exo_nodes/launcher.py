@@ -112,7 +112,7 @@ def chair_pipeline(recording: str | Path, out: str | Path, rate: float = 1.0, fa
     and is the one publisher of /human/joint_states (angles, velocities and moments); the
     fitter's own 100 Hz kinematics go to /human/joint_states_fitted. Recorded: the contract's
     outputs, the fitter's 100 Hz kinematics and /diagnostics, not the internal pose topic."""
-    from exo_core.fit_session import EXO_POSE_TOPIC
+    from exo_core.fitted_state import EXO_POSE_TOPIC
     from exo_nodes import interface_estimator as ie
 
     fitted = contract.HUMAN_JOINTS_FITTED
