@@ -601,12 +601,15 @@ def refine_common_offset(
     return OffsetRefinement(work.layout, offset, float(cost_before), float(final), done, len(frames))
 
 
-def _offset_step(fitter, static_rot, weighted, qs, parts, offset, schur, rhs, cost, mu, tries: int = 6):
+def _offset_step(fitter, static_rot, weighted, qs, parts, offset, schur, rhs, cost, mu, tries: int = 4):
     """The damped offset step of one round that lowers the cost: (step, postures, fitter,
-    cost, next damping), or None. Damping is relative to the Schur matrix's mean diagonal."""
+    cost, next damping), or None when converged or no such step was found. Damping is
+    relative to the Schur matrix's mean diagonal."""
     scale = max(float(np.trace(schur)) / 3.0, 1e-12)
     for _ in range(tries):
         step = np.linalg.solve(schur + mu * scale * np.eye(3), -rhs)
+        if np.abs(step).max() < 1e-5:  # converged: nothing left worth an evaluation of every frame
+            return None
         if np.linalg.norm(offset + step) <= MAX_OFFSET_M:
             moved = [fitter._project(pin.integrate(fitter.model, q, -(sol[:, 0] + sol[:, 1:] @ step)))
                      for q, sol in zip(qs, parts)]
