@@ -42,7 +42,6 @@ def test_joint_rmse_within_one_degree_on_the_lab_recording(lab_bag):
 def test_seat_pad_poses_from_the_plate_markers(lab_bag):
     _human, recording, fit = fit_recording(lab_bag)
     truth = np.load(lab_bag.with_name(lab_bag.stem + ".truth.npz"))
-    t0 = recording.frames[0][0]
     errors_mm, errors_deg = [], []
     times = truth["time"]  # s after the trial start; markers are stamped at these instants
     start_ns = recording.frames[0][0] - int(round(times[0] * 1e9))

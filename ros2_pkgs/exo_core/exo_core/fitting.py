@@ -566,7 +566,6 @@ def refine_common_offset(
     total cost and keeps |d| <= MAX_OFFSET_M; a round that finds no such step ends the search,
     so the result is never worse than the static layout.
     """
-    model = fitter.model
     static_rot = fitter.static_segment_rotations(q_static)
     weighted = [fitter._frame(labels, positions)[0] for labels, positions in frames]
     qs = [np.asarray(q, dtype=float).copy() for q in q_start]

@@ -20,7 +20,7 @@ from typing import Iterator, Literal, Mapping, Sequence
 import numpy as np
 
 from exo_core import config
-from exo_core.qp.diagonal_qp import DiagonalQP, QPSolution
+from exo_core.qp.diagonal_qp import DiagonalQP
 from exo_core.qp.dual_newton import DualNewtonOptions, solve_dual_newton
 from exo_core.qp.factored import FactoredMatrix, MatrixBlock, concatenate
 from exo_core.qp.reference import REFERENCE_BACKENDS
