@@ -17,7 +17,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
-from exo_msgs_py.marker_cdr import ENCAPSULATION_LE, CdrError
+from exo_msgs_py.marker_cdr import ENCAPSULATION_LE, CdrError, _align
 
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
@@ -65,10 +65,6 @@ class ImageRecord:
     is_bigendian: int
     step: int
     data: bytes
-
-
-def _align(pos: int, size: int) -> int:
-    return pos + (-(pos - 4) % size)
 
 
 def _string(view: memoryview, pos: int) -> tuple[str, int]:

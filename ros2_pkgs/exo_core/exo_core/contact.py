@@ -133,18 +133,29 @@ def pyramid_directions(normal: np.ndarray, along: np.ndarray, across: np.ndarray
     return n + mu * (signs[None, :, 0, None] * along[:, None, :] + signs[None, :, 1, None] * across[:, None, :])
 
 
+def _wrenches_about(points: np.ndarray, directions: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """(6, 5K) wrench [u; (p - o) x u] of each actuator of points (K, 3) with directions (K, 5, 3)."""
+    r = (points - np.asarray(origin, float))[:, None, :]
+    return np.concatenate([directions, np.cross(r, directions)], axis=2).reshape(-1, 6).T
+
+
+def _surface_constants(points: np.ndarray, normals: np.ndarray, along: np.ndarray, across: np.ndarray,
+                       mu: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A surface grid's points, pyramid directions and actuator wrenches about the surface
+    origin, in surface axes: constants shared by every frame, so made read-only."""
+    directions = pyramid_directions(normals, along, across, mu)
+    wrenches = np.ascontiguousarray(_wrenches_about(points, directions, np.zeros(3)))
+    points = np.array(points, dtype=float)
+    for a in (points, directions, wrenches):
+        a.setflags(write=False)
+    return points, directions, wrenches
+
+
 @lru_cache(maxsize=8)
 def _pad_actuators(side: Side, mu: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pad-frame cell centres (800, 3), pyramid directions (800, 5, 3) and actuator wrenches
     about the pad origin (6, 4000): the device's constants, computed once per side."""
-    centres, normals, along, across = pad_grid(side).flat()
-    directions = pyramid_directions(normals, along, across, mu)
-    moments = np.cross(centres[:, None, :], directions)
-    wrenches = np.concatenate([directions, moments], axis=2).reshape(-1, 6).T
-    wrenches = np.ascontiguousarray(wrenches)
-    for a in (centres, directions, wrenches):  # shared by every frame: never written
-        a.setflags(write=False)
-    return centres, directions, wrenches
+    return _surface_constants(*pad_grid(side).flat(), mu)
 
 
 def seat_strength(pressure: np.ndarray, seat: SeatConfig) -> np.ndarray:
@@ -189,12 +200,7 @@ def _sole_actuators(feet: FeetConfig, mu: float) -> tuple[np.ndarray, np.ndarray
     uu, vv = np.meshgrid(u, v, indexing="ij")
     nodes = np.stack([uu.reshape(-1), vv.reshape(-1), np.zeros(uu.size)], axis=1)
     z, x, y = (np.tile(e, (len(nodes), 1)) for e in np.eye(3)[[2, 0, 1]])
-    directions = pyramid_directions(z, x, y, mu)
-    wrenches = np.concatenate([directions, np.cross(nodes[:, None, :], directions)], axis=2).reshape(-1, 6).T
-    wrenches = np.ascontiguousarray(wrenches)
-    for a in (nodes, directions, wrenches):  # shared by every frame: never written
-        a.setflags(write=False)
-    return nodes, directions, wrenches
+    return _surface_constants(nodes, z, x, y, mu)
 
 
 def sole_contacts(side: Side, heel: np.ndarray, heading: float, body_mass: float, config: ContactConfig) -> ContactPoints:
@@ -256,9 +262,7 @@ def actuator_wrenches(contacts: ContactPoints, origin: np.ndarray) -> np.ndarray
     """(6, 5K) wrench [u; (p - o) x u] of each actuator about `origin`, world axes."""
     if contacts.surface is not None:
         return surface_to_world(contacts.surface, origin) @ contacts.surface.wrenches
-    u = contacts.directions
-    r = (contacts.points - np.asarray(origin, float))[:, None, :]
-    return np.concatenate([u, np.cross(r, u)], axis=2).reshape(-1, 6).T
+    return _wrenches_about(contacts.points, contacts.directions, origin)
 
 
 def surface_to_world(surface: SurfaceFrame, origin: np.ndarray) -> np.ndarray:
