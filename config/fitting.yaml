@@ -4,18 +4,35 @@
 # chosen on simulated lab recordings (1 mm noise, soft-tissue artefact), see the README.
 fitting:
   weights:
-    # a_i in 1/m^2, per segment, `default` for the rest.
-    position: {default: 1.0}
-    # b_i in 1/rad^2 (b/a = 0.005: 1 deg of cluster rotation costs as much as 1.2 mm at one
-    # marker). With the lab's rigid-brace soft-tissue artefact (config/lab.yaml: thigh and
-    # shank braces translate and rotate on the bone by mm and degrees with hip and knee
-    # flexion, as bone-pin studies report, Andersen 2012, Benoit 2006) a brace's translation
-    # is what misleads a position-only fit, and its orientation is immune to it; braces on
-    # bony landmarks (pelvis, feet) move least on the bone (Leardini 2005), so their
-    # orientation is weighted 20x more. Measured (exo fit-report on 7 lab trials, worst joint
-    # RMSE, mean over trials): b = 0.001 everywhere 2.48 deg, feet 0.1 1.54, pelvis and feet
-    # 0.1 1.46, this setting 1.39 (b = 0.1 everywhere lost track of a knee on one trial).
-    orientation: {default: 0.005, pelvis: 0.1, r_foot: 0.1, l_foot: 0.1}
+    # a_i in 1/m^2, per segment, `default` for the rest. Thigh and shank braces ride on soft
+    # tissue (config/lab.yaml: they translate and turn on the bone by mm and degrees with hip
+    # and knee flexion, as bone-pin studies report, Andersen 2012, Benoit 2006), so their
+    # markers count less: the leg chain between the pelvis and the foot, whose braces sit on
+    # bony landmarks (Leardini 2005), then carries more of the thigh and shank angles. Their
+    # artefact is a bias the 5 Hz filter keeps, the chain's extra noise it mostly removes.
+    position: {default: 1.0, r_thigh: 0.2, l_thigh: 0.2, r_shank: 0.2, l_shank: 0.2}
+    # b_i in 1/rad^2 (b/a = 0.01: 1 deg of cluster rotation costs as much as 1.7 mm at one
+    # marker). A brace's orientation is immune to its translation on the skin; on the pelvis
+    # and feet it also carries no artefact, so it counts more, the more so on the feet (their
+    # orientation sets the ankle, and the hip rotation about the hip-ankle line). On the pelvis
+    # a larger weight passes the cluster's own noise (1 mm on a ~3 cm triangle, ~2 deg a frame)
+    # into the hip and lumbar angles, a smaller one lets the pelvis tilt with the thigh braces.
+    # The thigh brace's main artefact is a turn about the medial-lateral axis (Barre 2017), which
+    # its orientation would pass into hip flexion: it counts least.
+    # Measured (exo fit-report on 45 lab trials: chair seeds 0-12 x 3 seats, 6 lifts; worst
+    # joint RMSE per trial, mean / max / trials within 1.0 deg; gap fill on, its end offsets
+    # from one frame in the first three rows, from 10 / 25 frames in the others):
+    #   pelvis, feet 0.1, default 0.005, positions all 1 (the previous setting): 0.97 / 1.25 / 34
+    #   pelvis 0.03, feet 0.3, default 0.01:                                      0.87 / 1.39 / 39
+    #   pelvis 0.01, feet 0.1:                                                    1.06 / 2.20 / 20
+    #   pelvis 0.04, feet 0.3, default 0.01, thigh/shank positions 0.5:           0.76 / 1.06 / 43
+    #   ... and thigh orientation 0.003:                                          0.74 / 1.02 / 44
+    #   ... pelvis 0.05 instead:                                                  0.75 / 1.05 / 42
+    #   ... with the filter's edge padding (exo_core.filters):                    0.74 / 1.00 / 45
+    # Then on those 45 and 36 more (chair seeds 13-22 x 3 seats, lifts free/stoop/squat of S1-S5,
+    # seeds 11-16), thigh/shank position weights 0.5: 0.76 / 1.23 / 77 of 81; 0.3 and 0.5
+    # (shank/thigh either way): 77; 0.3: 0.75 / 1.08 / 78; 0.2 (this setting): 0.75 / 1.07 / 79.
+    orientation: {default: 0.01, pelvis: 0.04, r_foot: 0.3, l_foot: 0.3, r_thigh: 0.003, l_thigh: 0.003}
   solver:
     max_iterations: 3          # trials per warm-started frame, rejected LM steps included
     accepted_steps: 1          # ... which stops after one accepted Gauss-Newton step from the
@@ -50,6 +67,16 @@ filters:
   live_cutoff_hz: 6.0          # causal 2nd-order Butterworth (lag ~37 ms)
   order: 2
   max_gap_s: 0.1               # a longer gap restarts the live filter
+
+# Offline (exo fit-report, replay): a marker's gap of at most max_gap_s, with a marker of its
+# cluster seen throughout, is filled by interpolating its offset from that marker across the gap
+# (exo_core.gap_fill, "pattern fill"). Measured on lab chair trials (exo fit-report, worst joint
+# RMSE; lab occlusions 0.05/s per marker, mean 0.3 s; braces as drawn before they were made
+# triangles, config/lab.yaml): seed 10 low 2.07 -> 0.85 deg, seed 8 1.19 -> 0.94, seed 11
+# 1.31 -> 0.99. Live fitting does not fill (the gap's end is not known yet).
+gap_fill:
+  enabled: true
+  max_gap_s: 1.0
 
 min_markers: 6                 # fewer body markers in a frame: the frame is not fitted
 

@@ -149,8 +149,18 @@ sensors:
     occlusion_nan_fraction: 0.3
     occlusion_free_s: 0.5
     resolution_m: 7.62939453125e-06   # 2^-17 m (~8 um): the system's fixed-point output (our assumption)
-    cluster_half_size_m: 0.04 # random marker positions within +-this of the cluster centre
-    cluster_standoff_m: 0.06  # cluster centre this far outside the segment axis (lateral / posterior)
+    # Rigid braces of three markers (seed 001 sec. 2.1: "clusters of three on rigid braces",
+    # "the distance between the markers on the cluster was small"). Our assumption of a small
+    # brace plate: markers 3.5-6 cm apart, spread as a triangle (a maker does not mount them
+    # in a line, which would hide the rotation about it), on posts of slightly different
+    # heights. Each brace is strapped where it fits, within +-2.3 cm per axis of its nominal
+    # place (centroid sd 2.3/sqrt(3) = 1.33 cm, config/marker_protocol.yaml).
+    brace:
+      standoff_m: 0.06          # brace centre this far outside the segment axis (lateral / posterior)
+      placement_m: 0.023
+      radius_m: [0.02, 0.035]   # marker distance from the brace centre
+      angle_jitter_deg: 25.0    # bearings 120 deg apart, +- this
+      height_m: 0.005
   mats:
     # XSensor PX100-class mats (seed 000 used a PX200:20.40.05): our assumption of a calibrated
     # range up to 200 mmHg = 26.7 kPa (saturation), a 0.5 kPa display threshold (the brief),

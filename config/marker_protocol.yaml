@@ -5,10 +5,11 @@
 # marker sits on a human segment is not given" by the recording -- so it comes from here).
 #
 # This file describes the simulated lab's protocol (exo_core/lab/marker_layout.py human_layout
-# and config/lab.yaml sensors.markers): each brace is centred `cluster_standoff_m` = 0.06 m off
+# and config/lab.yaml sensors.markers.brace): each brace is centred `standoff_m` = 0.06 m off
 # the segment's centre of mass -- lateral on the limbs, posterior on the pelvis, trunk and head,
-# on the instep of the feet (0.06 m along (0, +-0.5, 1)/|.|) -- and each of its three markers
-# lies anywhere within +-`cluster_half_size_m` = 0.04 m of that centre (uniform per axis).
+# on the instep of the feet (0.06 m along (0, +-0.5, 1)/|.|) -- strapped within
+# +-`placement_m` = 0.023 m per axis of that place (uniform), its three markers a triangle
+# around the brace centre.
 # Another lab replaces these numbers with its own protocol's.
 #
 # Per cluster (named as its segment, CONTRACT.md):
@@ -26,9 +27,9 @@
 #           0.020 below the ankle (half the ankle height of a 1.79 m male, anthropometry.yaml).
 #
 # centroid_tolerance_m: standard deviation, per axis, of a brace's centroid (mean of its three
-# markers) about its nominal place. The lab's markers are uniform within +-0.04 m per axis
-# (standard deviation 0.04 / sqrt(3)), and the centroid averages three: 0.04 / sqrt(3) / sqrt(3)
-# = 0.0133 m. exo_core.scaling propagates it into each scale factor's standard error.
+# markers) about its nominal place. The lab's brace centres are uniform within +-0.023 m per
+# axis: 0.023 / sqrt(3) = 0.0133 m (the triangle's own centroid is within a few mm of the brace
+# centre). exo_core.scaling propagates it into each scale factor's standard error.
 protocol:
   name: simulated lab clusters (lab/marker_layout.py)
   centroid_tolerance_m: 0.0133

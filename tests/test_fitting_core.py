@@ -257,6 +257,19 @@ def test_zero_lag_filter_keeps_slow_motion_without_lag_and_removes_noise():
     assert np.abs(out - slow).max() < 0.05
 
 
+def test_zero_lag_filter_smooths_the_recording_edges_too():
+    """White noise on 400 channels: the first and last filtered samples are as quiet as the
+    middle ones (within 2x), not the raw sample (odd reflection through x[0] keeps its noise),
+    and a ramp's edges keep their value and slope."""
+    noise = np.random.default_rng(0).normal(size=(1000, 400))
+    out = zero_lag_lowpass(noise, FilterSettings())
+    interior = out[400:600].std()
+    assert interior < 0.4  # the pair's noise bandwidth is ~4 Hz of the 50 Hz band
+    assert out[0].std() < 2.0 * interior and out[-1].std() < 2.0 * interior, (out[0].std(), out[-1].std(), interior)
+    ramp = np.linspace(0.0, 1.0, 300)[:, None]
+    np.testing.assert_allclose(zero_lag_lowpass(ramp, FilterSettings()), ramp, atol=1e-6)
+
+
 def test_live_derivatives_of_a_ramp_and_restart_on_gap(clean):
     model = clean.human.model
     live = LiveDerivatives(model)

@@ -1,8 +1,10 @@
 """Fitting on the simulated lab (exo_core.lab via `exo simulate`): 1 mm noise, soft-tissue
-artefact on thigh and shank, occlusions, random cluster shapes; the truth file beside the bag."""
+artefact on thigh and shank, occlusions, braces of random shape and placement; the truth file
+beside the bag."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -14,7 +16,9 @@ import pytest
 
 from exo_msgs_py import convert, topics
 from exo_msgs_py.mcap_io import BagReader
-from exo_nodes.cli.fit_cmds import fit_recording
+from exo_core.fit_session import SessionSettings
+from exo_core.gap_fill import GapFillSettings
+from exo_nodes.cli.fit_cmds import MarkerRecording, fit_markers, fit_recording, joint_rmse, read_markers
 
 EXO = str(Path(sys.executable).with_name("exo"))
 
@@ -37,6 +41,35 @@ def test_joint_rmse_within_one_degree_on_the_lab_recording(lab_bag):
     assert max(rmse.values()) <= 1.0, rmse
     assert len(report["clusters"]) == 14  # every cluster calibrated, rarely seen markers too
     assert all(row["position_cm"] < 1.0 for row in report["clusters"])
+
+
+def test_a_foot_marker_gap_is_bridged_by_its_brace(lab_bag):
+    """A foot marker hidden for 0.6 s while seated: without the fill the foot cluster loses its
+    orientation term and the ankle follows the shank brace, which slides on the bone; with the
+    fill (exo_core.gap_fill) the ankle is as good as with the marker seen."""
+    recording = read_markers(lab_bag)
+    start = recording.frames[0][0]
+
+    def in_gap(stamp: int) -> bool:
+        return 6.0 <= (stamp - start) / 1e9 < 6.6
+
+    hidden = []
+    for stamp, labels, positions in recording.frames:
+        keep = [i for i, label in enumerate(labels) if not (in_gap(stamp) and label == "l_foot_2")]
+        hidden.append((stamp, tuple(labels[i] for i in keep), positions[keep]))
+    truth = lab_bag.with_name(lab_bag.stem + ".truth.npz")
+    base = SessionSettings.load()
+
+    def ankle_error_in_gap(frames, fill: bool) -> float:
+        settings = dataclasses.replace(base, gap_fill=GapFillSettings(enabled=fill))
+        human, _rec, fit = fit_markers(MarkerRecording(recording.info, frames), settings)
+        keep = [i for i, stamp in enumerate(fit.stamps_ns) if in_gap(int(stamp))]
+        window = dataclasses.replace(fit, stamps_ns=fit.stamps_ns[keep], q=fit.q[keep])
+        return joint_rmse(human, window, truth, recording)["ankle_dorsiflexion_l"]
+
+    seen = ankle_error_in_gap(recording.frames, True)
+    with_fill, without = ankle_error_in_gap(hidden, True), ankle_error_in_gap(hidden, False)
+    assert with_fill <= seen + 0.3 and without > with_fill + 1.0, (seen, with_fill, without)
 
 
 def test_seat_pad_poses_from_the_plate_markers(lab_bag):

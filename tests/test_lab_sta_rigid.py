@@ -48,7 +48,7 @@ def _clusters(labels) -> dict[str, list[int]]:
 def artefact_case():
     lab = lab_settings()
     human = build_human(BUILTIN_SUBJECTS[lab.chair.default_subject])
-    layout = human_layout(human, np.random.default_rng(3), lab.sensors.cluster_half_size, lab.sensors.cluster_standoff)
+    layout = human_layout(human, np.random.default_rng(3), lab.sensors.brace)
     artefact = draw_artefact(layout, SIDES, human.joint_names, lab.sensors.artefact, np.random.default_rng(4))
     seated = np.zeros((1, len(human.joint_names)))  # the low seat's deepest posture
     for s in ("r", "l"):

@@ -71,9 +71,24 @@ def zero_lag_lowpass(x: np.ndarray, settings: FilterSettings = FilterSettings())
     if x.shape[0] < 2:
         raise FilterError("zero_lag_lowpass", f"needs at least 2 samples, got {x.shape[0]}")
     sos = butterworth_sos(settings.offline_cutoff_hz, settings.sample_rate_hz, settings.order)
-    # sosfiltfilt pads by reflection; the pad must be shorter than the signal.
-    padlen = min(3 * (2 * len(sos) + 1), x.shape[0] - 1)
-    return signal.sosfiltfilt(sos, x, axis=0, padlen=padlen)
+    # One cut-off period of samples: the filter's memory, and the span of each edge's line fit.
+    period = max(2, int(round(settings.sample_rate_hz / settings.offline_cutoff_hz)))
+    padlen = min(3 * period, x.shape[0] - 1)
+    padded = np.concatenate([_edge_pad(x, padlen, period), x, _edge_pad(x[::-1], padlen, period)[::-1]])
+    return signal.sosfiltfilt(sos, padded, axis=0, padtype=None)[padlen:padlen + x.shape[0]]
+
+
+def _edge_pad(x: np.ndarray, padlen: int, window: int) -> np.ndarray:
+    """padlen samples to put before x: x reflected through the value at x[0] of a straight line
+    fitted to its first `window` samples. Scipy's odd reflection goes through x[0] itself, which
+    pins the filtered edge to that one noisy sample (raw noise over the first ~10 frames, ~3 deg
+    on the lab's lumbar angle); the line keeps the edge's slope without its noise."""
+    n = min(window, x.shape[0])
+    if n < 2 or padlen < 1:
+        return np.repeat(x[:1], padlen, axis=0)
+    k = np.arange(n, dtype=float)
+    anchor = np.polyfit(k, x[:n].reshape(n, -1), 1)[1].reshape(x.shape[1:])
+    return 2.0 * anchor - x[padlen:0:-1]
 
 
 def tangent_velocities(model: pin.Model, time_s: np.ndarray, q: np.ndarray) -> np.ndarray:

@@ -36,6 +36,7 @@ from exo_core.calibration import Calibration, CalibrationSettings, MarkerLayout,
 from exo_core.filters import FilterSettings, LiveDerivatives, offline_derivatives
 from exo_core.fitting import FitResult, FitSettings, KinematicFitter, OffsetRefinement, refine_common_offset
 from exo_core.fitted_state import BASE_FRAME
+from exo_core.gap_fill import GapFillReport, GapFillSettings, fill_cluster_gaps
 from exo_core.rigid_fit import PlateFitter, PlatePoses
 from exo_core.scaling import ScaledHuman, Scaler, ScalingSettings
 
@@ -61,6 +62,7 @@ class SessionSettings:
     filters: FilterSettings = FilterSettings()
     min_markers: int = 6  # a frame with fewer markers of the body is not fitted
     scaling: ScalingSettings = ScalingSettings()
+    gap_fill: GapFillSettings = GapFillSettings()  # offline only
 
     @staticmethod
     def from_mapping(data: Mapping[str, Any]) -> "SessionSettings":
@@ -71,6 +73,7 @@ class SessionSettings:
             filters=FilterSettings(**data.get("filters", {})),
             min_markers=int(data.get("min_markers", 6)),
             scaling=ScalingSettings.from_mapping(data.get("scaling") or {}),
+            gap_fill=GapFillSettings.from_mapping(data.get("gap_fill")),
         )
 
     @staticmethod
@@ -249,6 +252,7 @@ class OfflineFit:
     refinement: OffsetRefinement | None
     fitter: KinematicFitter  # with the final layout
     scaled: ScaledHuman | None = None  # the scaled model and its factors, when scaling was on
+    gap_fill: GapFillReport = GapFillReport()
 
 
 def fit_offline(
@@ -260,9 +264,11 @@ def fit_offline(
     settings: SessionSettings = SessionSettings(),
     scaler: Scaler | None = None,
 ) -> OfflineFit:
-    """Two passes over a recorded stream: the live steps to find the calibration and its
-    refinement (and, with a scaler, the scaled model), then every frame again with the final
-    layout (zero-lag derivatives)."""
+    """Two passes over a recorded stream, its short marker gaps filled from their clusters
+    (exo_core.gap_fill): the live steps to find the calibration and its refinement (and, with a
+    scaler, the scaled model), then every frame again with the final layout (zero-lag
+    derivatives)."""
+    frames, gap_fill = fill_cluster_gaps(frames, settings.gap_fill)
     session = FitSession(model, q_neutral, calibration_window_s, plate_layout, settings, scaler)
     for stamp, labels, positions in frames:
         session.push(stamp, labels, positions)
@@ -286,7 +292,7 @@ def fit_offline(
     stamps_arr = np.array(stamps, dtype=np.int64)
     d = offline_derivatives(model, stamps_arr / NS_PER_S, np.array(qs), settings.filters)
     return OfflineFit(stamps_arr, d.position, d.velocity, d.acceleration, results, plates, session.calibration,
-                      session.refinement, fitter, session.scaled)
+                      session.refinement, fitter, session.scaled, gap_fill)
 
 
 def output_poses(output: FrameOutput) -> dict[str, np.ndarray]:

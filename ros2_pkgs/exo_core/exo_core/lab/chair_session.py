@@ -93,7 +93,7 @@ class MarkerTruth:
 def _markers(sim: ChairSimulation, spec: ChairTrialSpec, settings: LabSettings, t: np.ndarray,
              frames: ChairFrames) -> MarkerTruth:
     cfg = settings.sensors
-    layout = human_layout(sim.human, rng_for(spec.seed, "layout"), cfg.cluster_half_size, cfg.cluster_standoff)
+    layout = human_layout(sim.human, rng_for(spec.seed, "layout"), cfg.brace)
     sides = {s: (f"hip_flexion_{s}", f"knee_flexion_{s}") for s in ("r", "l")}
     artefact = draw_artefact(layout, sides, sim.human.joint_names, cfg.artefact, rng_for(spec.seed, "sta"))
     skin = skin_markers(sim.human, sim.model, frames.traj.q, layout, artefact)

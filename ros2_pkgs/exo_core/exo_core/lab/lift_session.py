@@ -126,7 +126,7 @@ def record_lift(spec: LiftTrialSpec, settings: LiftSettings | None = None,
              for name in ("markers", "plates", "encoders")}
     at_plates, at_markers = sim.evaluate(times["plates"]), sim.evaluate(times["markers"])
 
-    layout = human_layout(sim.human, rng_for(spec.seed, "layout"), lab.sensors.cluster_half_size, lab.sensors.cluster_standoff)
+    layout = human_layout(sim.human, rng_for(spec.seed, "layout"), lab.sensors.brace)
     sides = {s: (f"hip_flexion_{s}", f"knee_flexion_{s}") for s in ("r", "l")}
     artefact = draw_artefact(layout, sides, sim.human.joint_names, lab.sensors.artefact, rng_for(spec.seed, "sta"))
     labels, true_markers = layout.labels, skin_markers(sim.human, sim.human.model, at_markers.traj.q, layout, artefact)

@@ -2,9 +2,10 @@
 
 Three markers per segment on a rigid brace, labels `<segment>_<k>`. Their places are not
 given to the suite (it finds them from the static trial), so the lab draws them once per
-seed: around a cluster centre that stands off the segment's COM (lateral on the limbs,
-behind the trunk, pelvis and head, on the instep of the feet), each marker within a cube of
-`half_size`. The exoskeleton's markers are the contract's plates (models/chair.py).
+seed: the brace stands off the segment's COM (lateral on the limbs, behind the trunk, pelvis
+and head, on the instep of the feet), placed within a few cm of that spot, and carries its
+markers as a triangle on its plate (BraceSettings). The exoskeleton's markers are the
+contract's plates (models/chair.py).
 The soft-tissue artefact moves each thigh and shank brace rigidly on its bone (ClusterArtefact).
 """
 
@@ -56,14 +57,55 @@ def _standoff(segment: str) -> np.ndarray:
     return np.array([-1.0, 0.0, 0.0])
 
 
-def human_layout(human: HumanModel, rng: np.random.Generator, half_size: float, standoff: float) -> MarkerLayout:
+@dataclass(frozen=True)
+class BraceSettings:
+    """How the lab's marker braces are built and placed (config/lab.yaml sensors.markers.brace).
+
+    standoff_m: brace centre's distance from the segment's COM (along _standoff);
+    placement_m: the centre lands uniformly within +-this per axis of that spot;
+    radius_m: (lo, hi) range of each marker's distance from the centre on the plate;
+    angle_jitter_rad: each marker's bearing on the plate is 120 deg from the last, +-this;
+    height_m: markers stand off the plate by up to +-this (mounting posts differ).
+    """
+
+    standoff_m: float
+    placement_m: float
+    radius_m: tuple[float, float]
+    angle_jitter_rad: float
+    height_m: float
+
+
+def _plate_axes(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors spanning the plate whose normal is `normal`."""
+    helper = np.array([0.0, 0.0, 1.0]) if abs(normal[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = np.cross(normal, helper)
+    u /= np.linalg.norm(u)
+    return u, np.cross(normal, u)
+
+
+def brace_markers(centre: np.ndarray, normal: np.ndarray, brace: BraceSettings, rng: np.random.Generator) -> np.ndarray:
+    """(3, 3) marker positions of one brace: a triangle on the plate through `centre` with
+    normal `normal`, its bearings 120 deg apart (+- jitter) from a random start. A brace maker
+    spreads the markers over the plate so the cluster resolves its orientation; three markers
+    in a line would leave the rotation about that line unseen."""
+    u, v = _plate_axes(normal)
+    bearings = rng.uniform(0.0, 2.0 * np.pi) + np.radians(120.0) * np.arange(3)
+    bearings += rng.uniform(-brace.angle_jitter_rad, brace.angle_jitter_rad, 3)
+    radii = rng.uniform(*brace.radius_m, 3)
+    heights = rng.uniform(-brace.height_m, brace.height_m, 3)
+    return centre + radii[:, None] * (np.cos(bearings)[:, None] * u + np.sin(bearings)[:, None] * v) + heights[:, None] * normal
+
+
+def human_layout(human: HumanModel, rng: np.random.Generator, brace: BraceSettings) -> MarkerLayout:
     labels, segments, local = [], [], []
     for segment in HUMAN_SEGMENTS:
-        centre = human.segments[segment].com + standoff * _standoff(segment)
-        for k in range(1, 4):
+        normal = _standoff(segment)
+        centre = human.segments[segment].com + brace.standoff_m * normal
+        centre = centre + rng.uniform(-brace.placement_m, brace.placement_m, 3)
+        for k, marker in enumerate(brace_markers(centre, normal, brace, rng), start=1):
             labels.append(f"{segment}_{k}")
             segments.append(segment)
-            local.append(centre + rng.uniform(-half_size, half_size, 3))
+            local.append(marker)
     return MarkerLayout(tuple(labels), tuple(segments), np.array(local))
 
 

@@ -8,7 +8,7 @@ from functools import lru_cache
 import numpy as np
 
 from exo_core import config
-from exo_core.lab.marker_layout import ArtefactSettings
+from exo_core.lab.marker_layout import ArtefactSettings, BraceSettings
 from exo_core.lab.sensors import ClockSettings, MarkerSettings, MatSettings, PlateSettings
 from exo_core.lab.soft_contact import TissueLaw
 from exo_core.models.chair import LegLengths
@@ -73,8 +73,7 @@ class SensorSettings:
     clocks: dict[str, ClockSettings]
     markers: MarkerSettings
     artefact: ArtefactSettings
-    cluster_half_size: float
-    cluster_standoff: float
+    brace: BraceSettings
     mats: MatSettings
     plates: PlateSettings
     encoder_counts: int
@@ -140,14 +139,17 @@ def _artefact(raw: dict) -> ArtefactSettings:
 
 def _sensors(raw: dict) -> SensorSettings:
     markers = dict(raw["markers"])
-    half, standoff = markers.pop("cluster_half_size_m"), markers.pop("cluster_standoff_m")
+    brace = markers.pop("brace")
     artefact = markers.pop("soft_tissue_artefact")
     return SensorSettings(
         clocks={name: ClockSettings(**{k: float(v) for k, v in c.items()}) for name, c in raw["clocks"].items()},
         markers=MarkerSettings(**{k: float(v) for k, v in markers.items()}),
         artefact=_artefact(artefact),
-        cluster_half_size=float(half),
-        cluster_standoff=float(standoff),
+        brace=BraceSettings(
+            standoff_m=float(brace["standoff_m"]), placement_m=float(brace["placement_m"]),
+            radius_m=(float(brace["radius_m"][0]), float(brace["radius_m"][1])),
+            angle_jitter_rad=float(np.radians(brace["angle_jitter_deg"])), height_m=float(brace["height_m"]),
+        ),
         mats=MatSettings(**{k: float(v) for k, v in raw["mats"].items()}),
         plates=PlateSettings(**{k: float(v) for k, v in raw["plates"].items()}),
         encoder_counts=int(raw["encoders"]["counts_per_turn"]),

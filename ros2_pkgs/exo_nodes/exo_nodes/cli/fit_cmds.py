@@ -12,6 +12,7 @@ every frame with the final layout.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -166,6 +167,7 @@ def fit_report_command(
         "frames": len(fit.results),
         "refined_offset_m": None if fit.refinement is None else fit.refinement.offset_m.round(4).tolist(),
         "marker_residual_rms_mm": marker_residual_rms_mm(fit),
+        "gap_fill": dataclasses.asdict(fit.gap_fill),
         "scaling": None if fit.scaled is None else fit.scaled.result.to_dict(),
         "clusters": [dict(segment=r[0], angle_deg=r[1], angle_std_deg=r[2], position_cm=r[3],
                           position_std_cm=r[4], frames=r[5]) for r in rows],
@@ -178,6 +180,7 @@ def fit_report_command(
         return
     typer.echo(f"{bag}: {len(fit.results)} frames fitted (seed 001 eq. (1)); common offset "
                f"{report['refined_offset_m']} m; marker residual RMS {report['marker_residual_rms_mm']:.2f} mm")
+    typer.echo(f"gap fill: {fit.gap_fill.summary()}")
     if fit.scaled is not None:
         _echo_scaling(fit.scaled.result)
     if out_dir is not None:

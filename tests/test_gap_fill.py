@@ -1,0 +1,93 @@
+"""Pattern fill of marker gaps from the marker's own rigid cluster (exo_core.gap_fill)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from exo_core.gap_fill import GapFillSettings, fill_cluster_gaps
+from exo_core.lab.marker_layout import rotation_matrices
+
+RATE_HZ = 100.0
+NS = 1_000_000_000
+LOCAL = np.array([[0.03, 0.0, 0.0], [-0.015, 0.026, 0.0], [-0.015, -0.026, 0.004]])  # one brace (m)
+LABELS = ("r_shank_1", "r_shank_2", "r_shank_3", "r_foot_1", "r_foot_2", "r_foot_3")
+
+
+def _moving_clusters(n: int, turn_rad_s: float) -> np.ndarray:
+    """(n, 6, 3): two braces translating at 0.2 m/s and turning about a tilted axis."""
+    t = np.arange(n) / RATE_HZ
+    axis = np.array([0.3, 1.0, 0.2]) / np.linalg.norm([0.3, 1.0, 0.2])
+    turns = rotation_matrices(np.outer(turn_rad_s * t, axis))
+    centre = np.outer(t, [0.2, 0.0, 0.05])
+    shank = centre[:, None] + np.einsum("tab,nb->tna", turns, LOCAL)
+    foot = centre[:, None] + [0.0, 0.0, -0.4] + np.einsum("tab,nb->tna", turns, LOCAL[::-1])
+    return np.concatenate([shank, foot], axis=1)
+
+
+def _frames(truth: np.ndarray, hidden: np.ndarray, nan_rows: bool = False):
+    """Recorded frames: hidden markers left out (or, with nan_rows, sent as NaN)."""
+    frames = []
+    for t in range(truth.shape[0]):
+        keep = [k for k in range(len(LABELS)) if nan_rows or not hidden[t, k]]
+        pos = truth[t, keep].copy()
+        if nan_rows:
+            pos[hidden[t, keep]] = np.nan
+        frames.append((int(t * NS / RATE_HZ), tuple(LABELS[k] for k in keep), pos))
+    return frames
+
+
+def _position(frame, label: str) -> np.ndarray:
+    labels = list(frame[1])
+    assert labels.count(label) == 1, f"{label} appears {labels.count(label)} times"
+    return frame[2][labels.index(label)]
+
+
+@pytest.mark.parametrize("nan_rows", [False, True])
+def test_a_gap_in_a_translating_brace_is_filled_exactly(nan_rows):
+    truth = _moving_clusters(100, turn_rad_s=0.0)
+    hidden = np.zeros(truth.shape[:2], bool)
+    hidden[30:60, 1] = True
+    filled, report = fill_cluster_gaps(_frames(truth, hidden, nan_rows))
+    assert (report.filled_gaps, report.filled_samples, report.unfilled_gaps) == (1, 30, 0)
+    for t in range(30, 60):
+        np.testing.assert_allclose(_position(filled[t], "r_shank_2"), truth[t, 1], atol=1e-12)
+
+
+def test_a_turning_brace_is_filled_to_the_chord_of_its_turn():
+    """0.5 rad/s (a fast sit-down's shank) over a 0.3 s gap: the offset from the other two
+    markers turns by 0.15 rad, 0.28 rad between the centres of the 0.25 s windows its ends are
+    averaged over; interpolating it costs at most r (1 - cos(0.14)) ~ 0.35 mm, where dropping
+    the marker would leave the brace's rotation about the other two unseen."""
+    truth = _moving_clusters(100, turn_rad_s=0.5)
+    hidden = np.zeros(truth.shape[:2], bool)
+    hidden[40:70, 4] = True
+    filled, report = fill_cluster_gaps(_frames(truth, hidden))
+    assert report.filled_gaps == 1
+    worst = max(np.linalg.norm(_position(filled[t], "r_foot_2") - truth[t, 4]) for t in range(40, 70))
+    assert worst < 5e-4
+    # the other markers are untouched and in their frames once
+    for t in (0, 50, 99):
+        np.testing.assert_array_equal(_position(filled[t], "r_shank_1"), truth[t, 0])
+
+
+def test_gaps_that_cannot_be_interpolated_are_left_open_and_counted():
+    truth = _moving_clusters(300, turn_rad_s=0.2)
+    hidden = np.zeros(truth.shape[:2], bool)
+    hidden[:10, 0] = True  # at the start: no frame before it
+    hidden[50:200, 1] = True  # 1.5 s: longer than max_gap_s
+    hidden[250:260, 3:6] = True  # the whole foot cluster: no marker of it to follow
+    frames = _frames(truth, hidden)
+    filled, report = fill_cluster_gaps(frames, GapFillSettings(max_gap_s=1.0))
+    assert (report.filled_gaps, report.unfilled_gaps) == (0, 5)
+    assert filled is frames
+    assert "r_shank_2" not in filled[100][1]
+
+
+def test_disabled_fill_returns_the_frames_as_recorded():
+    truth = _moving_clusters(50, turn_rad_s=0.0)
+    hidden = np.zeros(truth.shape[:2], bool)
+    hidden[10:20, 2] = True
+    frames = _frames(truth, hidden)
+    out, report = fill_cluster_gaps(frames, GapFillSettings(enabled=False))
+    assert out is frames and report.filled_gaps == 0
