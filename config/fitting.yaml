@@ -69,11 +69,15 @@ filters:
   max_gap_s: 0.1               # a longer gap restarts the live filter
 
 # Offline (exo fit-report, replay): a marker's gap of at most max_gap_s, with a marker of its
-# cluster seen throughout, is filled by interpolating its offset from that marker across the gap
-# (exo_core.gap_fill, "pattern fill"). Measured on lab chair trials (exo fit-report, worst joint
-# RMSE; lab occlusions 0.05/s per marker, mean 0.3 s; braces as drawn before they were made
-# triangles, config/lab.yaml): seed 10 low 2.07 -> 0.85 deg, seed 8 1.19 -> 0.94, seed 11
-# 1.31 -> 0.99. Live fitting does not fill (the gap's end is not known yet).
+# cluster seen throughout, is filled from its offset to that marker, read off a smoothing
+# spline through the offsets of 0.6 s each side of the gap (exo_core.gap_fill, "pattern
+# fill"). Measured on lab chair trials (exo fit-report, worst joint RMSE; lab occlusions
+# 0.05/s per marker, mean 0.3 s; braces as drawn before they were made triangles,
+# config/lab.yaml): seed 10 low 2.07 -> 0.85 deg, seed 8 1.19 -> 0.94, seed 11 1.31 -> 0.99.
+# The spline in place of a line between the gap's ends, on the 81 lab trials named above
+# (worst joint RMSE per trial, mean / max / within 1.0 deg): 0.762 / 1.204 / 78 -> 0.754 /
+# 1.034 / 80 (the stoop-5 and free-16 lifts, whose pelvis markers hid while it turned).
+# Live fitting does not fill (the gap's end is not known yet).
 gap_fill:
   enabled: true
   max_gap_s: 1.0

@@ -54,21 +54,35 @@ def test_a_gap_in_a_translating_brace_is_filled_exactly(nan_rows):
         np.testing.assert_allclose(_position(filled[t], "r_shank_2"), truth[t, 1], atol=1e-12)
 
 
-def test_a_turning_brace_is_filled_to_the_chord_of_its_turn():
+def test_a_turning_brace_is_filled_along_its_turn_not_its_chord():
     """0.5 rad/s (a fast sit-down's shank) over a 0.3 s gap: the offset from the other two
-    markers turns by 0.15 rad, 0.28 rad between the centres of the 0.25 s windows its ends are
-    averaged over; interpolating it costs at most r (1 - cos(0.14)) ~ 0.35 mm, where dropping
-    the marker would leave the brace's rotation about the other two unseen."""
+    markers turns by 0.15 rad. A line between the ends' 0.25 s averages (0.28 rad apart) would
+    cut the arc by r (1 - cos(0.14)) ~ 0.34 mm; the spline through both sides follows it."""
     truth = _moving_clusters(100, turn_rad_s=0.5)
     hidden = np.zeros(truth.shape[:2], bool)
     hidden[40:70, 4] = True
     filled, report = fill_cluster_gaps(_frames(truth, hidden))
     assert report.filled_gaps == 1
     worst = max(np.linalg.norm(_position(filled[t], "r_foot_2") - truth[t, 4]) for t in range(40, 70))
-    assert worst < 5e-4
+    assert worst < 5e-5
     # the other markers are untouched and in their frames once
     for t in (0, 50, 99):
         np.testing.assert_array_equal(_position(filled[t], "r_shank_1"), truth[t, 0])
+
+
+def test_a_brace_that_speeds_up_in_its_gap_is_followed():
+    """A lift's pelvis: at rest, then 0.7 rad turned in a 1 s half-cosine, one marker hidden for
+    0.3 s while the turn gathers speed. A line between the ends' averages missed by 1.5 mm and
+    a quadratic over both sides by 1.9 mm (its windows reach the turn's start)."""
+    t = np.arange(200) / RATE_HZ
+    turned = 0.35 * (1.0 - np.cos(np.pi * np.clip(t - 0.5, 0.0, 1.0)))
+    foot = np.einsum("tab,nb->tna", rotation_matrices(np.outer(turned, [0.0, 1.0, 0.0])), LOCAL)
+    truth = np.concatenate([foot + [0.0, 0.0, 0.4], foot], axis=1)
+    hidden = np.zeros(truth.shape[:2], bool)
+    hidden[70:100, 4] = True
+    filled, _ = fill_cluster_gaps(_frames(truth, hidden))
+    worst = max(np.linalg.norm(_position(filled[k], "r_foot_2") - truth[k, 4]) for k in range(70, 100))
+    assert worst < 2e-4
 
 
 def test_gaps_that_cannot_be_interpolated_are_left_open_and_counted():

@@ -2,11 +2,11 @@
 
 A cluster's three markers sit on one rigid brace (CONTRACT.md, Markers), so while one is
 occluded its offset from the cluster's visible markers changes only as the brace turns. Over a
-gap we interpolate that offset, by time, between the last frame before the gap and the first
-after it, and add it to the visible markers' mean: the brace's translation is measured, only
-its slow turning is interpolated. Without the fill a cluster seen in part loses its orientation
-term in the fit (exo_core.fitting) and the segment's angle leans on its neighbours' markers,
-which carry the soft-tissue artefact; on lab trials a 0.5 s foot-marker gap had tilted the
+gap we interpolate that offset in time, from the frames before the gap and after it (a
+smoothing spline through both sides), and add it to the visible markers' mean: the brace's
+translation is measured, only its turning is interpolated. Without the fill a cluster seen in
+part loses its orientation term in the fit (exo_core.fitting) and the segment's angle leans on
+its neighbours' markers, which carry the soft-tissue artefact; on lab trials a 0.5 s foot-marker gap had tilted the
 ankle by 7 deg.
 
 Only gaps with both ends recorded, no longer than `max_gap_s`, and with at least one marker of
@@ -20,9 +20,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.interpolate import make_smoothing_spline
 
 NS_PER_S = 1_000_000_000
-ENDPOINT_FRAMES = 25  # frames each side of a gap whose offsets are averaged (0.25 s at 100 Hz)
+ENDPOINT_FRAMES = 60  # frames each side of a gap its offset is fitted to (0.6 s at 100 Hz)
 
 Frame = tuple[int, tuple[str, ...], np.ndarray]  # (stamp ns, labels, (K, 3) positions)
 
@@ -96,20 +97,29 @@ def _with_filled(frame: Frame, labels: list[str], positions: np.ndarray) -> Fram
 
 def _interpolate_offset(positions: np.ndarray, seen: np.ndarray, stamps_s: np.ndarray, marker: int,
                         donors: list[int], start: int, stop: int) -> None:
-    """positions[start:stop, marker] = donors' mean + the offset interpolated by time between
-    its averages over the ENDPOINT_FRAMES seen frames on each side (one frame's offset would
-    carry that frame's noise, ~2 mm here, into the whole gap as a bias)."""
+    """positions[start:stop, marker] = donors' mean + the offset from it, read off a smoothing
+    cubic spline through the offsets of the ENDPOINT_FRAMES seen frames on each side (its
+    smoothing chosen by generalised cross-validation, scipy's make_smoothing_spline).
+
+    Not a straight line between the gap's two ends: an end's offset from one frame carries that
+    frame's ~1 mm noise into the whole gap as a bias, and one averaged over frames is the
+    offset at the frames' mean time, away from the gap, so a line between two averages cuts
+    across a turn, the more so one that speeds up or slows down (a lift's pelvis turns 20 deg
+    in 0.3 s). Measured against the lab's truth over 3,179 gaps of 81 trials, the fill's bias
+    (|mean error| per gap) is 0.53 mm on average, 9.0 mm at worst; a line between 0.25 s
+    averages gave 0.65 and 17 mm, a least-squares quadratic over both sides 0.56 and 8.9 mm."""
     anchor = positions[:, donors].mean(axis=1)
     usable = seen[:, marker] & seen[:, donors].all(axis=1)
-
-    def mean_offset(frames: range) -> tuple[np.ndarray, float]:
-        picked = [k for k in frames if usable[k]]
-        return (positions[picked, marker] - anchor[picked]).mean(axis=0), float(stamps_s[picked].mean())
-
-    before, t_before = mean_offset(range(max(0, start - ENDPOINT_FRAMES), start))
-    after, t_after = mean_offset(range(stop, min(len(stamps_s), stop + ENDPOINT_FRAMES)))
-    w = ((stamps_s[start:stop] - t_before) / (t_after - t_before))[:, None]
-    positions[start:stop, marker] = anchor[start:stop] + (1.0 - w) * before + w * after
+    before = [k for k in range(max(0, start - ENDPOINT_FRAMES), start) if usable[k]]
+    after = [k for k in range(stop, min(len(stamps_s), stop + ENDPOINT_FRAMES)) if usable[k]]
+    picked = before + after
+    offsets = positions[picked, marker] - anchor[picked]
+    if min(len(before), len(after)) >= 3:
+        offset = make_smoothing_spline(stamps_s[picked], offsets)(stamps_s[start:stop])
+    else:  # a side of 1-2 frames (another gap, or the recording's end, next to it): a line
+        slope, intercept = np.polyfit(stamps_s[picked] - stamps_s[start], offsets, 1)
+        offset = intercept + np.outer(stamps_s[start:stop] - stamps_s[start], slope)
+    positions[start:stop, marker] = anchor[start:stop] + offset
 
 
 def _dense(frames: list[Frame]) -> tuple[list[str], np.ndarray]:
