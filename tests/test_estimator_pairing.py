@@ -124,3 +124,32 @@ def test_node_counts_frames_held_for_an_unusable_info_as_drops(monkeypatch: pyte
     finally:
         node.destroy_node()
         context.try_shutdown()
+
+
+@pytest.mark.ros
+def test_node_drops_and_counts_a_pose_with_nan_angles_or_wrong_rates(monkeypatch: pytest.MonkeyPatch):
+    """The fitter's pose frames are checked on arrival: a rate per name or none, finite
+    angles. A wrong-length rate column used to be read as zero rates, a NaN angle passed."""
+    from exo_core.fitted_state import EXO_POSE_TOPIC, pack_pose_state
+    from exo_msgs_py import convert
+    from exo_nodes.graph import new_context
+    from exo_nodes.interface_estimator import InterfaceEstimatorNode
+    from test_graph_helpers import use_graph_env
+
+    use_graph_env(monkeypatch)
+    context = new_context([])
+    node = InterfaceEstimatorNode(context)
+    try:
+        names, values, rates = pack_pose_state({"pelvis": np.eye(4)}, np.zeros(6), {"knee_flexion_r": (0.5, -0.2)})
+        good = convert.joint_state_to_msg(names, values, rates, stamp_ns=MS)
+        short = convert.joint_state_to_msg(names, values, rates, stamp_ns=2 * MS)
+        short.velocity = [float(r) for r in rates[:3]]  # as a faulty publisher would send it
+        nan = convert.joint_state_to_msg(names, values, stamp_ns=3 * MS)
+        nan.position[0] = float("nan")
+        for msg in (good, short, nan):
+            node._on_pose(msg)
+        assert node._all_drops() == {(EXO_POSE_TOPIC, "invalid velocity"): 1, (EXO_POSE_TOPIC, "invalid position"): 1}
+        assert [kind for kind, _ in node._held] == ["pose"]  # the good one waits for /recording/info
+    finally:
+        node.destroy_node()
+        context.try_shutdown()

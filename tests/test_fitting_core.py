@@ -325,6 +325,9 @@ def test_pose_message_round_trip_and_device_plate_layouts():
     assert np.allclose(back.base_velocity, np.arange(6.0))
     assert back.joint_positions == {"knee_flexion_r": 0.5, "lumbar_flexion": 0.1}
     assert back.joint_velocities == {"knee_flexion_r": -0.2, "lumbar_flexion": 0.3}
+    assert unpack_pose_state(names, values, np.array([])).joint_velocities == {"knee_flexion_r": 0.0, "lumbar_flexion": 0.0}
+    with pytest.raises(ValueError, match=f"8 rates for {len(names)} names"):  # once read as all zero
+        unpack_pose_state(names, values, rates[:8])
     layout = chair_plate_layout()  # CONTRACT.md marker plates, lateral outward
     assert len(layout.labels) == 18 and len(layout.clusters) == 6
     local = dict(zip(layout.labels, layout.local))

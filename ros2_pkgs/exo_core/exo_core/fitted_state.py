@@ -65,7 +65,12 @@ def unpack_pose_state(names: list[str], positions: np.ndarray, velocities: np.nd
     keys = [f"{BASE_FRAME}_{f}" for f in BASE_VELOCITY_FIELDS]
     base_velocity = np.array([positions[at[k]] for k in keys]) if all(k in at for k in keys) else None
     joint_names = [n for n in names if n not in pose_keys and n not in keys]
-    rates = velocities if velocities is not None and len(velocities) == len(names) else np.zeros(len(names))
+    if velocities is None or len(velocities) == 0:
+        rates = np.zeros(len(names))  # a message without rates: at rest
+    elif len(velocities) == len(names):
+        rates = velocities
+    else:
+        raise ValueError(f"unpack_pose_state: {len(velocities)} rates for {len(names)} names")
     return PoseState(poses, base_velocity, {n: float(positions[at[n]]) for n in joint_names},
                      {n: float(rates[at[n]]) for n in joint_names})
 

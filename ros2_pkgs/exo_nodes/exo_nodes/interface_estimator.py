@@ -50,7 +50,7 @@ from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
 from exo_msgs_py.marker_cdr import CdrError
 from exo_msgs_py.stamped_cdr import image_from_cdr
-from exo_msgs_py.validate import InvalidMessage, validate
+from exo_msgs_py.validate import InvalidMessage, validate, validate_joint_state
 from exo_nodes.flow import DEFAULT_WINDOW, FlowReporter, FlowWindow, report_values
 from exo_nodes.graph import SuiteNode, data_qos, drain_subscription, run_main
 
@@ -242,6 +242,14 @@ class InterfaceEstimatorNode(SuiteNode):
         return handler
 
     def _on_pose(self, msg) -> None:
+        """The fitter's frames are checked like any joint state (a name per value, finite
+        positions, rates one per name or none): a bad one is dropped and counted, not read as
+        zero rates or NaN angles."""
+        try:
+            validate_joint_state(EXO_POSE_TOPIC, msg)
+        except InvalidMessage as bad:
+            self._drops[(EXO_POSE_TOPIC, f"invalid {bad.field}")] += 1
+            return
         self._dispatch("pose", msg)
 
     def _dispatch(self, kind: str, msg) -> None:
