@@ -48,6 +48,12 @@ fitting:
   swap:
     min_error_m: 0.015         # a fully seen cluster this far off its prediction is checked
     improvement: 0.2           # relabelling must cut the cluster's cost below this fraction
+    # After the fit, a marker farther than this from the model is left out and the frame refitted
+    # without it, the worst first, at most max_outliers a frame; reported per label (a label from
+    # another cluster, a ghost). The lab's largest honest residuals are ~1 cm (1 mm noise, thigh
+    # and shank braces up to ~8 mm off their bone).
+    outlier_m: 0.03
+    max_outliers: 4
 
 calibration:
   min_fraction_seen: 0.1       # of the calibration window's frames (a static average needs few)
@@ -66,7 +72,18 @@ filters:
   offline_cutoff_hz: 5.0       # seed 001 section 2.1: bidirectional 2nd-order Butterworth, 5 Hz
   live_cutoff_hz: 6.0          # causal 2nd-order Butterworth (lag ~37 ms)
   order: 2
-  max_gap_s: 0.1               # a longer gap restarts the live filter
+  max_gap_s: 0.1               # a longer gap restarts the live filters
+  # Live positions (filters.LivePositions): each frame's fit tracked by an alpha-beta filter,
+  # alpha this, beta = alpha^2/(2 - alpha); 1 publishes each frame's own fit. Measured on 17
+  # lab trials (bundled chair_low, chair_high, lift_stoop_no_exo; 12 lifts of S1-S5; chair
+  # seeds 3 and 14; worst live joint RMSE per trial, mean / max): per-frame fits 2.44 / 2.90
+  # deg, a causal 2nd-order Butterworth at 6 / 10 Hz 1.76 / 2.98 and 1.45 / 2.63 (it lags a
+  # moving joint), alpha 0.16: 1.13 / 2.67, 0.2: 1.18 / 2.54, 0.25: 1.26 / 2.47, 0.3: 1.36 /
+  # 2.44. The max is a fast reach for the box (S1 stoop, seed 1: shoulder, 2.4 in the fits
+  # themselves). A smaller alpha follows a joint that speeds up worse (error ~ acceleration x
+  # dt^2 / beta): on the synthetic trial of tests/test_fitting_core.py (0.7 Hz arm sway) the
+  # worst joint is 1.20 deg in the fits, 1.53 at alpha 0.16, 1.22 at 0.25. Our choice: 0.25.
+  live_position_gain: 0.25
 
 # Offline (exo fit-report, replay): a marker's gap of at most max_gap_s, with a marker of its
 # cluster seen throughout, is filled from its offset to that marker, read off a smoothing
@@ -88,7 +105,9 @@ min_markers: 6                 # fewer body markers in a frame: the frame is not
 # each measurement is a distance the static trial determines, compared with the same distance
 # on the de Leva model with the clusters at their nominal places (config/marker_protocol.yaml);
 # one scale factor per group of segments, by weighted least squares over all measurements.
-# Off by default: `exo fit-report --scale` (or enabled: true) switches it on.
+# Off by default: `exo fit-report --scale` (or enabled: true) switches it on for fit-report.
+# The live graph always fits the unscaled model (kinematic_fitter warns when enabled): its
+# interface_estimator builds its model from /recording/info alone, and both must be one model.
 scaling:
   enabled: false
   # factor -> segments it scales. Chosen for what the lab's clusters can resolve (+-4 cm brace

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
+from scipy import signal
 
 from exo_core.calibration import MarkerLayout, calibrate_static, cluster_frames, skew_batch
-from exo_core.filters import FilterSettings, LiveDerivatives, offline_derivatives, zero_lag_lowpass
+from exo_core.filters import FilterError, FilterSettings, LiveDerivatives, LivePositions, offline_derivatives, zero_lag_lowpass
 from exo_core.fit_session import FitSession, SessionSettings, fit_offline
 from exo_core.fitting import FitSettings, KinematicFitter, SolverSettings, Weights, log3_batch, refine_common_offset
 from exo_core.rigid_fit import PlateFitter, rigid_transform
@@ -178,6 +181,25 @@ def test_live_session_gives_every_frame_with_its_stamp(noisy):
     assert max(errors.values()) <= 1.5, errors
 
 
+def test_the_first_frames_after_an_outage_are_fitted_as_if_there_had_been_none(clean):
+    """Markers lost for 1.5 s while the body moved on: the first frame back starts from the last
+    pose with the cold budget (fit_session.restart_after_gap) and predicts no velocity from
+    that jump, so it and the next fit as well as in a session that saw every frame (one warm
+    step from a stale prediction had left them 17 and 23 deg further off). Refinement off:
+    both sessions then fit with the same layout."""
+    h = clean.human
+    settings = SessionSettings.load()
+    settings = dataclasses.replace(settings, refine=dataclasses.replace(settings.refine, enabled=False))
+    frames = _frames(clean)
+
+    def errors(kept):
+        session = FitSession(h.model, h.q_neutral(), (0.0, 0.9), None, settings)
+        out = {o.stamp_ns: o for f in kept for o in session.push(*f)}
+        return [max(joint_errors_deg(h, out[frames[k][0]].result.q[None], clean.q[k][None]).values()) for k in (260, 261)]
+
+    assert errors(frames[:110] + frames[260:]) == pytest.approx(errors(frames), abs=0.2)
+
+
 def _tracking_fitter(trial, k):
     cal = _true_pose_calibration(trial)
     fitter = KinematicFitter(trial.human.model, cal.layout, cal.q_static, SessionSettings.load().fit)
@@ -220,30 +242,67 @@ def test_swapped_cluster_markers_are_detected_and_repaired(clean):
     result = _tracking_fitter(clean, k).fit(swapped, clean.markers[k])
     assert sorted(result.swapped) == [("r_shank_1", "r_shank_3"), ("r_shank_3", "r_shank_1")]
     assert max(joint_errors_deg(clean.human, result.q[None], clean.q[k][None]).values()) < 0.05
-    # Without the repair the same frame is fitted badly: the check is what saves it.
+    # Without the repair the outlier check drops the pair (the fit goes on without them)...
     fitter = _tracking_fitter(clean, k)
     fitter.settings = FitSettings(fitter.settings.weights, fitter.settings.solver,
                                   type(fitter.settings.swap)(min_error_m=10.0))
+    dropped = fitter.fit(swapped, clean.markers[k])
+    assert dropped.swapped == () and sorted(dropped.outliers) == ["r_shank_1", "r_shank_3"]
+    assert max(joint_errors_deg(clean.human, dropped.q[None], clean.q[k][None]).values()) < 0.05
+    # ... and without either the same frame is fitted badly: the checks are what save it.
+    fitter = _tracking_fitter(clean, k)
+    fitter.settings = FitSettings(fitter.settings.weights, fitter.settings.solver,
+                                  type(fitter.settings.swap)(min_error_m=10.0, outlier_m=10.0))
     bad = fitter.fit(swapped, clean.markers[k])
-    assert bad.swapped == () and max(joint_errors_deg(clean.human, bad.q[None], clean.q[k][None]).values()) > 1.0
+    assert bad.swapped == () and bad.outliers == ()
+    assert max(joint_errors_deg(clean.human, bad.q[None], clean.q[k][None]).values()) > 1.0
 
 
-def test_joint_limits_are_respected(clean):
-    """Markers of a forearm bent past straight (elbow < 0, its lower limit) give elbow = 0."""
-    k = 20  # static trial: elbow at 0
+def test_a_marker_from_another_cluster_or_a_ghost_is_left_out_and_reported(clean):
+    """Labels swapped between the shank and thigh clusters (the in-cluster swap check cannot
+    see it), and a marker 30 cm off: each is left out of the fit, named in the result, and the
+    angles are as if they had not been sent."""
+    k = 250
+    labels = list(clean.labels)
+    a, b = labels.index("r_shank_2"), labels.index("r_thigh_2")
+    swapped = labels.copy()
+    swapped[a], swapped[b] = swapped[b], swapped[a]
+    result = _tracking_fitter(clean, k).fit(swapped, clean.markers[k])
+    assert sorted(result.outliers) == ["r_shank_2", "r_thigh_2"]
+    assert max(joint_errors_deg(clean.human, result.q[None], clean.q[k][None]).values()) < 0.05
+    ghost = clean.markers[k].copy()
+    ghost[labels.index("r_shank_1")] += [0.3, 0.0, 0.0]
+    result = _tracking_fitter(clean, k).fit(labels, ghost)
+    assert result.outliers == ("r_shank_1",)
+    assert max(joint_errors_deg(clean.human, result.q[None], clean.q[k][None]).values()) < 0.05
+    honest = _tracking_fitter(clean, k).fit(labels, clean.markers[k])
+    assert honest.outliers == ()
+
+
+@pytest.mark.parametrize("joint, segments, bent_deg, limit_deg", [
+    ("elbow_flexion_r", ("r_forearm",), -17.0, 0.0),  # a forearm bent past straight
+    ("knee_flexion_r", ("r_shank", "r_foot"), -40.0, -25.0),  # a knee bent backwards
+])
+def test_joint_limits_are_respected(clean, joint, segments, bent_deg, limit_deg):
+    """Markers placed as if the joint were bent beyond its anatomical range (models/human.py,
+    AAOS ranges widened by 15 deg) give the angle at the limit, not beyond."""
+    k = 20  # static trial: every angle at 0
     h = clean.human
+    assert np.degrees(h.model.lowerPositionLimit[h.idx_q[joint]]) == pytest.approx(limit_deg)
     fitter = _tracking_fitter(clean, k)
     q_bad = clean.q[k].copy()
-    q_bad[h.idx_q["elbow_flexion_r"]] = -0.3
+    q_bad[h.idx_q[joint]] = np.radians(bent_deg)
     data = h.model.createData()
     pin.framesForwardKinematics(h.model, data, q_bad)
     positions = clean.markers[k].copy()
     local = brace_markers()
     for i, label in enumerate(clean.labels):
-        if label.startswith("r_forearm"):
-            positions[i] = data.oMf[h.model.getFrameId("r_forearm")].act(local[label])
-    result = fitter.fit(clean.labels, positions)
-    assert result.q[h.idx_q["elbow_flexion_r"]] == pytest.approx(0.0, abs=1e-12)
+        segment = label.rsplit("_", 1)[0]
+        if segment in segments:
+            positions[i] = data.oMf[h.model.getFrameId(segment)].act(local[label])
+    for _ in range(5):  # a few frames: the warm start moves one step a frame
+        result = fitter.fit(clean.labels, positions)
+    assert np.degrees(result.q[h.idx_q[joint]]) == pytest.approx(limit_deg, abs=1e-9)
 
 
 def test_zero_lag_filter_keeps_slow_motion_without_lag_and_removes_noise():
@@ -283,6 +342,33 @@ def test_live_derivatives_of_a_ramp_and_restart_on_gap(clean):
     assert d.velocity[idx] == pytest.approx(rate, rel=1e-3)
     assert abs(d.acceleration[idx]) < 1e-2
     assert np.allclose(live.update(5.0, q).velocity, 0.0)  # 4 s gap: restart at rest
+
+
+def test_live_positions_follow_a_ramp_without_lag_and_cut_white_noise_as_designed():
+    """The alpha-beta tracker: a joint turning at a constant rate is followed with no lag (a
+    6 Hz Butterworth trails it by its 37 ms group delay), white noise passes at the design
+    ratio (0.44 of its std at alpha 0.25), a gap restarts it on the new sample, and gain 1 is
+    the raw stream."""
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelRY(), pin.SE3.Identity(), "j")
+    model.lowerPositionLimit[:] = -10.0
+    model.upperPositionLimit[:] = 10.0
+    t = np.arange(0, 3, 0.01)
+    rate = 0.5  # rad/s
+    live = LivePositions(model)
+    tracked = np.array([live.update(tk, np.array([rate * tk]))[0] for tk in t])
+    assert abs(tracked[-1] - rate * t[-1]) < 1e-4
+    lagged = signal.sosfilt(signal.butter(2, 6.0, fs=100.0, output="sos"), rate * t)
+    assert abs(lagged[-1] - rate * t[-1]) > 0.015  # ~0.037 s x 0.5 rad/s
+    noise = np.random.default_rng(3).normal(0.0, 1.0, 20000)
+    live = LivePositions(model)
+    out = np.array([live.update(k / 100.0, noise[k:k + 1])[0] for k in range(len(noise))])
+    assert out[100:].std() == pytest.approx(0.443, rel=0.05)
+    assert live.update(1000.0, np.array([2.0]))[0] == 2.0  # a gap: restart on the sample
+    raw = LivePositions(model, FilterSettings(live_position_gain=1.0))
+    assert [raw.update(k / 100.0, noise[k:k + 1])[0] for k in range(5)] == pytest.approx(noise[:5])
+    with pytest.raises(FilterError, match="live_position_gain"):
+        FilterSettings(live_position_gain=0.0)
 
 
 def test_offline_derivatives_of_a_sine():

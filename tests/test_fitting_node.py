@@ -21,19 +21,37 @@ START_NS = 1_700_000_000 * 1_000_000_000
 EXO = str(Path(sys.executable).with_name("exo"))
 
 
+SWAP = ("r_shank_2", "r_thigh_2")  # labels swapped between clusters in some frames
+
+
+def _seen(trial, k: int) -> np.ndarray:
+    return np.isfinite(trial.markers[k]).all(axis=1) | (np.arange(len(trial.labels)) % 2 == 0)
+
+
+def swapped_frames(trial) -> list[int]:
+    """The frames whose SWAP labels are exchanged (every 40th, both markers seen)."""
+    both = [trial.labels.index(label) for label in SWAP]
+    return [k for k in range(len(trial.time)) if k % 40 == 11 and np.isfinite(trial.markers[k][both]).all()]
+
+
 def write_recording(path: Path, trial) -> list[int]:
-    """info + markers (occluded ones left out or NaN, one stray label); truth beside it."""
+    """info + markers (occluded ones left out or NaN, one stray label, two labels swapped
+    between clusters in some frames); truth beside it."""
     info = dict(format="exo-recording/1", scenario="chairless_chair", condition="comfort",
                 subject=dict(id="S1", mass=72.0, height=1.76, sex="male"),
                 calibration=dict(start=0.0, end=0.9), exo=dict(lower=0.45, upper=0.42))
     stamps = []
+    swap_at = set(swapped_frames(trial))
     with BagWriter(path) as writer:
         writer.write(topics.INFO, convert.string_to_msg(yaml.safe_dump(info)), START_NS)
         for k, t in enumerate(trial.time):
             stamp = START_NS + 3_000_000 + int(round(t * 1e9))
-            seen = np.isfinite(trial.markers[k]).all(axis=1) | (np.arange(len(trial.labels)) % 2 == 0)
+            seen = _seen(trial, k)
             labels = [label for label, s in zip(trial.labels, seen) if s]
             positions = trial.markers[k][seen]
+            if k in swap_at:
+                a, b = (labels.index(label) for label in SWAP)
+                labels[a], labels[b] = labels[b], labels[a]
             if k % 50 == 7:  # a label outside the protocol: validation drops it, counted
                 labels, positions = labels + ["pelvis_4"], np.vstack([positions, [[0.0, 0.0, 1.0]]])
             writer.write_raw(topics.MARKERS, topics.MARKER_ARRAY, markers_to_cdr(labels, positions, stamp), stamp)
@@ -67,6 +85,9 @@ def test_node_publishes_every_frame_with_its_stamp_and_accurate_angles(recording
     assert summary["lost"] == 0
     notes = summary["notes"]["kinematic_fitter"]
     assert notes["fitted"] == str(len(stamps)) and notes["refined"] == "True"
+    # the swapped pair is caught as two outliers in each such frame, and nothing else is
+    outliers = {k: v for k, v in notes.items() if k.startswith("outlier:")}
+    assert outliers == {f"outlier:{label}": str(len(swapped_frames(trial))) for label in SWAP}
     joints = {}
     written = 0
     for message in BagReader(out, require_info=False).messages(topics=[topics.HUMAN_JOINTS]):

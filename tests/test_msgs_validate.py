@@ -134,3 +134,19 @@ def test_stamp_guard_drops_backwards_and_repeats_per_topic():
     assert guard.check("/a", 30 + 3600 * 10**9).accepted  # a forward jump (acquisition paused) is kept
     assert guard.dropped_count("/a") == 2 and guard.dropped_count("/b") == 0
     assert guard.summary() == {"/a: stamp repeated": 1, "/a: stamp went backwards": 1}
+
+
+def test_one_stray_future_stamp_costs_a_few_frames_not_the_rest_of_the_stream():
+    """A frame stamped an hour ahead, then the stream goes on at 10 ms: the next four are
+    dropped as backwards, the fifth resyncs the guard and every later frame is accepted. A
+    scattered old frame (not a run going on) never resyncs it."""
+    guard = v.StampGuard()
+    stream = [10, 20, 30 + 3600 * 10**9] + [40 + 10 * k for k in range(20)]
+    verdicts = [guard.check("/a", t) for t in stream]
+    assert [c.accepted for c in verdicts] == [True, True, True] + [False] * 4 + [True] * 16
+    assert verdicts[7].reason == v.STAMP_RESYNCED and guard.resynced["/a"] == 1
+    assert guard.dropped == {("/a", v.STAMP_BACKWARDS): 4}
+    scattered = v.StampGuard()
+    for t in (100, 200, 50, 300, 60, 400, 70, 500, 80, 600, 90):
+        scattered.check("/b", t)
+    assert scattered.resynced["/b"] == 0 and scattered.dropped_count("/b") == 5

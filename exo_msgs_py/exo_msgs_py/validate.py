@@ -229,12 +229,13 @@ def validate(topic: str, msg: object) -> Validated:
 # --- stamps -----------------------------------------------------------------------------------
 STAMP_BACKWARDS = "stamp went backwards"
 STAMP_REPEATED = "stamp repeated"
+STAMP_RESYNCED = "stamps resynced after a jump"
 
 
 @dataclass(frozen=True)
 class StampCheck:
     accepted: bool
-    reason: str | None = None  # STAMP_BACKWARDS | STAMP_REPEATED when dropped
+    reason: str | None = None  # STAMP_BACKWARDS | STAMP_REPEATED when dropped, STAMP_RESYNCED
 
 
 @dataclass
@@ -242,17 +243,36 @@ class StampGuard:
     """Per topic, accepts only strictly increasing stamps; counts the drops by reason.
 
     A forward jump is accepted (acquisition can pause); a dropped stamp does not move the
-    reference, so one stray old frame costs that frame only."""
+    reference, so one stray old frame costs that frame only. A stray frame from the future
+    would otherwise make every later one "backwards": once `resync_after` frames in a row came
+    before the reference while increasing among themselves, the stream is taken to go on from
+    them (the reference moves back to the last, which is accepted; the ones before it stay
+    counted drops) and the resync is counted in `resynced`."""
 
     last_ns: dict[str, int] = field(default_factory=dict)
     dropped: Counter[tuple[str, str]] = field(default_factory=Counter)
+    resynced: Counter[str] = field(default_factory=Counter)
+    resync_after: int = 5
+    _behind: dict[str, list[int]] = field(default_factory=dict)  # the run of frames before last
 
     def check(self, topic: str, stamp_ns: int) -> StampCheck:
         last = self.last_ns.get(topic)
         if last is not None and stamp_ns <= last:
-            reason = STAMP_REPEATED if stamp_ns == last else STAMP_BACKWARDS
-            self.dropped[(topic, reason)] += 1
-            return StampCheck(False, reason)
+            if stamp_ns == last:
+                self.dropped[(topic, STAMP_REPEATED)] += 1
+                return StampCheck(False, STAMP_REPEATED)
+            behind = self._behind.setdefault(topic, [])
+            if behind and stamp_ns <= behind[-1]:
+                behind.clear()  # not a stream going on from an earlier time
+            behind.append(stamp_ns)
+            if len(behind) < self.resync_after:
+                self.dropped[(topic, STAMP_BACKWARDS)] += 1
+                return StampCheck(False, STAMP_BACKWARDS)
+            self.resynced[topic] += 1
+            self.last_ns[topic] = stamp_ns
+            behind.clear()
+            return StampCheck(True, STAMP_RESYNCED)
+        self._behind.pop(topic, None)
         self.last_ns[topic] = stamp_ns
         return StampCheck(True)
 

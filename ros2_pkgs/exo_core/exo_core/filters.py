@@ -42,9 +42,20 @@ class FilterSettings:
     live_cutoff_hz: float = 6.0
     order: int = 2  # seed 001 section 2.1
     max_gap_s: float = 0.1
+    live_position_gain: float = 0.25  # LivePositions' alpha; 1 publishes each frame's own fit
+
+    @property
+    def live_velocity_gain(self) -> float:
+        """LivePositions' beta, from alpha by Benedict & Bordner (1962, IRE Trans. Automatic
+        Control 7:27): beta = alpha^2 / (2 - alpha), the pair that best trades noise against
+        the transient of a step in velocity."""
+        a = self.live_position_gain
+        return a * a / (2.0 - a)
 
     def __post_init__(self) -> None:
         nyquist = 0.5 * self.sample_rate_hz
+        if not 0.0 < self.live_position_gain <= 1.0:
+            raise FilterError("live_position_gain", f"{self.live_position_gain} is not inside (0, 1]")
         for name in ("offline_cutoff_hz", "live_cutoff_hz"):
             value = getattr(self, name)
             if not 0.0 < value < nyquist:
@@ -178,3 +189,41 @@ class LiveDerivatives:
         acceleration = (velocity - last[2]) / dt
         self._last = (t_s, np.array(q, dtype=float), velocity)
         return Derivatives(velocity, acceleration)
+
+
+class LivePositions:
+    """Causal estimate of a configuration stream: an alpha-beta tracker on its tangent space.
+
+    Each frame's own fit carries the markers' noise in full (on the lab's lumbar angle ~2.5 deg
+    a frame); a low-pass would take it out but lag a moving joint by its group delay (37 ms at
+    6 Hz: 1.1 deg at 30 deg/s). The tracker predicts with its velocity estimate and corrects by
+    `alpha` of the innovation (`beta / dt` of it into the velocity), so a joint turning at a
+    constant rate is followed without lag; white noise passes with a standard deviation of
+    sqrt((2 a^2 + 2 b - 3 a b) / (a (4 - 2 a - b))) of its own, 0.44 at alpha 0.25; a joint
+    that speeds up is followed with an error of its acceleration x dt^2 / beta. A gap longer
+    than `max_gap_s`, or a stamp going back, restarts it on the new sample.
+    """
+
+    def __init__(self, model: pin.Model, settings: FilterSettings = FilterSettings()) -> None:
+        self._model = model
+        self._settings = settings
+        self._state: tuple[float, np.ndarray, np.ndarray] | None = None  # t, q, v
+        # one-coordinate joints: the estimate may not overshoot a limit the fits respect
+        self._limited = np.array([j.idx_q for j in model.joints[1:] if j.nq == 1], dtype=int)
+
+    def update(self, t_s: float, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        state = self._state
+        if state is None or not 0.0 < t_s - state[0] <= self._settings.max_gap_s:
+            self._state = (t_s, q.copy(), np.zeros(self._model.nv))
+            return q.copy()
+        last_t, last_q, velocity = state
+        dt = t_s - last_t
+        predicted = pin.integrate(self._model, last_q, velocity * dt)
+        innovation = pin.difference(self._model, predicted, q)
+        estimate = pin.integrate(self._model, predicted, self._settings.live_position_gain * innovation)
+        velocity = velocity + (self._settings.live_velocity_gain / dt) * innovation
+        k = self._limited
+        estimate[k] = np.clip(estimate[k], self._model.lowerPositionLimit[k], self._model.upperPositionLimit[k])
+        self._state = (t_s, estimate, velocity)
+        return estimate.copy()

@@ -11,7 +11,9 @@ The live order of work, shared by the kinematic_fitter node and the offline tool
    the static posture (`min_excursion_rad` on any joint), estimate the common marker offset the
    static trial cannot see (fitting.refine_common_offset) and go on with the refined layout;
    estimate it again each time the samples have doubled (deeper postures see it better).
-4. Velocities and accelerations from the causal filter (filters.LiveDerivatives).
+4. Velocities and accelerations from the causal filter (filters.LiveDerivatives), from the
+   frames' own fits; the positions given out are those fits tracked by filters.LivePositions
+   (`filters.live_position_gain`; 1 gives the fits themselves).
 
 Optional (a `scaler`, config/fitting.yaml `scaling`, off by default): at step 1, before the
 markers are calibrated, the model's segment lengths are scaled from the static trial
@@ -33,7 +35,7 @@ import pinocchio as pin
 
 from exo_core import config
 from exo_core.calibration import Calibration, CalibrationSettings, MarkerLayout, calibrate_static, label_segment
-from exo_core.filters import FilterSettings, LiveDerivatives, offline_derivatives
+from exo_core.filters import FilterSettings, LiveDerivatives, LivePositions, offline_derivatives
 from exo_core.fitting import FitResult, FitSettings, KinematicFitter, OffsetRefinement, refine_common_offset
 from exo_core.fitted_state import BASE_FRAME
 from exo_core.gap_fill import GapFillReport, GapFillSettings, fill_cluster_gaps
@@ -85,7 +87,7 @@ class SessionSettings:
 @dataclass(frozen=True)
 class FrameOutput:
     stamp_ns: int
-    q: np.ndarray  # (nq,)
+    q: np.ndarray  # (nq,) tracked (filters.LivePositions); the frame's own fit is result.q
     v: np.ndarray  # (nv,)
     a: np.ndarray  # (nv,)
     result: FitResult
@@ -105,7 +107,9 @@ class SessionCounts:
     fitted: int = 0
     dropped: Counter = field(default_factory=Counter)  # reason -> frames
     swapped_repaired: int = 0
+    swapped: Counter = field(default_factory=Counter)  # "arrived as -> is" -> frames
     unknown_labels: Counter = field(default_factory=Counter)  # label -> frames
+    outliers: Counter = field(default_factory=Counter)  # label -> frames it was left out of
 
 
 class FitSession:
@@ -138,6 +142,7 @@ class FitSession:
         self._next_refine = 0
         self.refinements = 0
         self._derivatives = LiveDerivatives(model, settings.filters)
+        self._positions = LivePositions(model, settings.filters)
         self._joint_q = np.array([j.idx_q for j in model.joints[1:] if j.nq == 1], dtype=int)
 
     @property
@@ -184,6 +189,7 @@ class FitSession:
         self.calibration = calibrate_static(self.model, self.q_neutral, labels, samples, self.settings.calibration)
         self.fitter = KinematicFitter(self.model, self.calibration.layout, self.calibration.q_static, self.settings.fit)
         self._cold = True
+        self._last_fit_ns: int | None = None
 
     def _is_body(self, label: str) -> bool:
         segment = label_segment(label)
@@ -198,17 +204,24 @@ class FitSession:
         if self.fitter.known_count(frame.labels) < self.settings.min_markers:
             self.counts.dropped[TOO_FEW_MARKERS] += 1
             return []
-        result = self.fitter.fit(frame.labels, frame.positions, cold_start=self.calibration.q_static if self._cold else None)
+        start = self.calibration.q_static if self._cold else restart_after_gap(self.fitter, self._last_fit_ns,
+                                                                             frame.stamp_ns, self.settings)
+        result = self.fitter.fit(frame.labels, frame.positions, cold_start=start)
         self._cold = False
+        self._last_fit_ns = frame.stamp_ns
         self._account(result)
         self._maybe_refine(frame, result)
-        d = self._derivatives.update(frame.stamp_ns / NS_PER_S, result.q)
+        t_s = frame.stamp_ns / NS_PER_S
+        d = self._derivatives.update(t_s, result.q)
+        q = self._positions.update(t_s, result.q)
         plates = self.plates.fit(frame.labels, frame.positions) if self.plates is not None else None
-        return [FrameOutput(frame.stamp_ns, result.q, d.velocity, d.acceleration, result, plates)]
+        return [FrameOutput(frame.stamp_ns, q, d.velocity, d.acceleration, result, plates)]
 
     def _account(self, result: FitResult) -> None:
         self.counts.fitted += 1
         self.counts.swapped_repaired += len(result.swapped)
+        self.counts.swapped.update(f"{arrived} -> {label}" for arrived, label in result.swapped)
+        self.counts.outliers.update(result.outliers)
         for label in result.unknown_labels:
             if self.plates is None or label_segment(label) not in self.plates.segments:
                 self.counts.unknown_labels[label] += 1
@@ -280,11 +293,13 @@ def fit_offline(
     fitter = KinematicFitter(model, layout, session.calibration.q_static, settings.fit)
     stamps, qs, results, plates = [], [], [], []
     cold: np.ndarray | None = session.calibration.q_static
+    last_fit: int | None = None
     for stamp, labels, positions in frames:
         if fitter.known_count(labels) < settings.min_markers:
             continue
-        result = fitter.fit(labels, positions, cold_start=cold)
-        cold = None
+        result = fitter.fit(labels, positions, cold_start=cold if cold is not None
+                            else restart_after_gap(fitter, last_fit, stamp, settings))
+        cold, last_fit = None, stamp
         stamps.append(stamp)
         qs.append(result.q)
         results.append(result)
@@ -293,6 +308,19 @@ def fit_offline(
     d = offline_derivatives(model, stamps_arr / NS_PER_S, np.array(qs), settings.filters)
     return OfflineFit(stamps_arr, d.position, d.velocity, d.acceleration, results, plates, session.calibration,
                       session.refinement, fitter, session.scaled, gap_fill)
+
+
+def restart_after_gap(fitter: KinematicFitter, last_fit_ns: int | None, stamp_ns: int,
+                      settings: SessionSettings) -> np.ndarray | None:
+    """Where to cold-start this frame's fit, or None to warm-start it. After a gap in the fitted
+    frames longer than `filters.max_gap_s` (too few markers, an outage) or a stamp going back,
+    the last fit's velocity says nothing and one warm step from it does not reach the body (a
+    1.5 s outage had left the first frame back 17 deg off): the fit starts from the last pose
+    with the cold iteration budget."""
+    if last_fit_ns is None:
+        return None
+    gap_s = (stamp_ns - last_fit_ns) / NS_PER_S
+    return fitter.q if not 0.0 < gap_s <= settings.filters.max_gap_s else None
 
 
 def output_poses(output: FrameOutput) -> dict[str, np.ndarray]:

@@ -27,7 +27,7 @@ seen. A cluster whose markers fit the warm-start prediction much better after ex
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Iterable, Mapping
 
 import numpy as np
@@ -64,6 +64,8 @@ class SolverSettings:
 class SwapSettings:
     min_error_m: float = 0.015  # a cluster fitting worse than this at prediction is checked
     improvement: float = 0.2  # a relabelling must bring the cluster's cost below this fraction
+    outlier_m: float = 0.03  # a marker this far from the fitted model is left out and refitted without
+    max_outliers: int = 4  # per frame: more than this and the frame is as it is
 
 
 @dataclass(frozen=True)
@@ -124,6 +126,7 @@ class FitResult:
     clusters_used: int
     unknown_labels: tuple[str, ...]
     swapped: tuple[tuple[str, str], ...]  # repaired labels: (label it arrived with, label it is)
+    outliers: tuple[str, ...] = ()  # left out: this far from the model (a label from another cluster, a ghost)
 
 
 def log3_batch(rotations: np.ndarray) -> np.ndarray:
@@ -256,9 +259,34 @@ class KinematicFitter:
                                                            solver.accepted_steps)
         else:
             q, evaluation, n_iter, converged = self._solve(self.q, frame, solver.cold_max_iterations, None)
-        self._previous, self.q = self.q, q
+        outliers: list[int] = []
+        if cold_start is None and self._worst_outlier(evaluation, frame) is not None:
+            # far from a marker after the warm step: the track may have lost the body (a fast
+            # move, a bad prediction) before any marker is to blame, so solve it out first
+            q, evaluation, more, converged = self._solve(q, frame, solver.cold_max_iterations, None)
+            n_iter += more
+        while len(outliers) < self.settings.swap.max_outliers:
+            worst = self._worst_outlier(evaluation, frame)
+            if worst is None:
+                break
+            # the worst first: a marker from another cluster drags its neighbours' residuals up too
+            outliers.append(worst)
+            measured = frame.measured.copy()
+            measured[worst] = np.nan
+            frame = self._weighted(measured)
+            q, evaluation, more, converged = self._solve(q, frame, solver.cold_max_iterations, None)
+            n_iter += more
+        # after a cold start the step from the start pose is no velocity: predict none from it
+        self._previous, self.q = (self.q if cold_start is None else None), q
         self._virtual_last = evaluation.virtual
-        return self._result(q, evaluation, frame, n_iter, converged, unknown, swapped)
+        result = self._result(q, evaluation, frame, n_iter, converged, unknown, swapped)
+        return replace(result, outliers=tuple(self.layout.labels[k] for k in outliers)) if outliers else result
+
+    def _worst_outlier(self, evaluation: "_Evaluation", frame: "_Frame") -> int | None:
+        """The seen marker farthest from the model if it is beyond `swap.outlier_m`, else None."""
+        distance = np.where(frame.seen, np.linalg.norm(evaluation.virtual - np.nan_to_num(frame.measured), axis=1), 0.0)
+        worst = int(np.argmax(distance)) if distance.size else 0
+        return worst if distance.size and distance[worst] > self.settings.swap.outlier_m else None
 
     def known_count(self, labels: Iterable[str]) -> int:
         """How many of these labels are markers of this fitter's layout."""
@@ -496,10 +524,17 @@ class KinematicFitter:
         )
 
     # ---- quality measures (Table 1 of seed 001) ------------------------------------------
-    def cluster_errors(self, q: np.ndarray, labels: list[str], positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def cluster_errors(self, q: np.ndarray, labels: list[str], positions: np.ndarray,
+                       left_out: Iterable[str] = ()) -> tuple[np.ndarray, np.ndarray]:
         """Per cluster at q: angle (rad) between the measured and the model's cluster frames,
-        and the mean distance (m) of its three markers; NaN where not seen in full."""
+        and the mean distance (m) of its three markers; NaN where not seen in full (markers
+        `left_out` of the fit, its outliers, count as unseen)."""
         frame, _ = self._frame(labels, positions)
+        dropped = [self._index[label] for label in left_out if label in self._index]
+        if dropped:
+            measured = frame.measured.copy()
+            measured[dropped] = np.nan
+            frame = self._weighted(measured)
         seen3 = frame.seen[self._cluster_markers].all(axis=1)
         placements = self._joint_placements(q, jacobians=False)
         rv = placements[self._cluster_slot, :, :3] @ self._cluster_offset

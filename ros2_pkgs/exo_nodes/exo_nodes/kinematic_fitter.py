@@ -111,6 +111,9 @@ class KinematicFitter(SuiteNode):
             self.get_logger().error(f"/recording/info unusable: {exc}")
             self._drops[(topics.INFO, "unusable info")] += 1
             return
+        if self._settings.scaling.enabled:  # the estimator builds the same unscaled model
+            self.get_logger().warning("scaling.enabled is for exo fit-report: the live graph fits the "
+                                      "unscaled de Leva model its interface_estimator uses")
         held, self._held = self._held, []
         for data in held:
             self._process(data)
@@ -202,6 +205,10 @@ class KinematicFitter(SuiteNode):
                 values["refined_offset_m"] = np.round(session.refinement.offset_m, 4).tolist()
             for label, n in c.unknown_labels.items():
                 values[f"unknown_label:{label}"] = n
+            for swap, n in c.swapped.items():
+                values[f"swapped:{swap}"] = n
+            for label, n in c.outliers.items():
+                values[f"outlier:{label}"] = n
         if self._fit_ms:
             values["fit_ms_median"] = round(float(np.median(self._fit_ms[-500:])), 3)
             values["iterations_mean"] = round(float(np.mean(self._iterations[-500:])), 2)

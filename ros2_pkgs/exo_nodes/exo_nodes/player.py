@@ -51,7 +51,7 @@ from exo_msgs_py.marker_cdr import CdrError, markers_from_cdr, markers_to_cdr
 from exo_msgs_py.mcap_io import BagMessage, BagReader
 from exo_msgs_py.stamped_cdr import image_from_cdr, wrench_stamped_from_cdr
 from exo_msgs_py.protocol import mat_frame
-from exo_msgs_py.validate import InvalidMessage, MarkersValue, StampGuard, Validated, validate
+from exo_msgs_py.validate import InvalidMessage, MarkersValue, STAMP_RESYNCED, StampGuard, Validated, validate
 
 from exo_nodes.flow import DEFAULT_WINDOW, FlowWindow, report_values
 from exo_nodes.graph import GraphError, StampReader, SuiteNode, data_qos, run_main, stream_qos
@@ -131,7 +131,12 @@ class InputCheck:
         return _rebuild(checked)
 
     def _in_order(self, topic: str, stamp_ns: int | None) -> bool:
-        return stamp_ns is None or self.guard.check(topic, stamp_ns).accepted
+        if stamp_ns is None:
+            return True
+        verdict = self.guard.check(topic, stamp_ns)
+        if verdict.reason == STAMP_RESYNCED:  # a stated repair: the stream goes on from here
+            self.repaired[(topic, STAMP_RESYNCED)] += 1
+        return verdict.accepted
 
     def drops(self) -> dict[tuple[str, str], int]:
         return {**self.dropped, **self.guard.dropped}

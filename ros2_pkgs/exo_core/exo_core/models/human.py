@@ -32,7 +32,7 @@ sides), while keeping the contract's _r/_l joint names and the 3D marker cluster
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Mapping
 
@@ -53,6 +53,34 @@ _HIP = (("hip_flexion", (0, -1, 0), (0, -1, 0)),
         ("hip_adduction", (1, 0, 0), (-1, 0, 0)),
         ("hip_rotation", (0, 0, 1), (0, 0, -1)))
 _LUMBAR = (("lumbar_flexion", (0, 1, 0)), ("lumbar_bending", (1, 0, 0)), ("lumbar_rotation", (0, 0, 1)))
+
+# Joint ranges (deg; positive: flexion, adduction, internal rotation, dorsiflexion, with the
+# axes above). The normal active ranges of the American Academy of Orthopaedic Surgeons (Greene
+# & Heckman 1994, The Clinical Measurement of Joint Motion): hip flexion 120 / extension 30,
+# adduction 30 / abduction 45, rotation 45 / 45; knee flexion 135 / hyperextension 10; ankle
+# dorsiflexion 20 / plantarflexion 50; thoracolumbar flexion 80 / extension 25, lateral bending
+# 35, rotation 45; cervical flexion 45 / extension 45; shoulder flexion 180 / extension 60;
+# elbow flexion 150 / 0. Widened by 15 deg each way (our choice) so a flexible subject's real
+# posture is never clipped, except the elbow and shoulder flexion (bony stops) and the ankle's
+# dorsiflexion, widened by 25 to the ~40 deg of a weight-bearing lunge (Bennell et al. 1998,
+# Aust. J. Physiother. 44:175). The fit (fitting.py) keeps every angle inside its range: they
+# stop solutions no body takes (a knee bent backwards), they do not shape normal ones.
+_RANGE_DEG = {
+    "hip_flexion": (-45.0, 135.0), "hip_adduction": (-60.0, 45.0), "hip_rotation": (-60.0, 60.0),
+    "knee_flexion": (-25.0, 150.0), "ankle_dorsiflexion": (-65.0, 45.0),
+    "lumbar_flexion": (-40.0, 95.0), "lumbar_bending": (-50.0, 50.0), "lumbar_rotation": (-60.0, 60.0),
+    "thoracic_flexion": (-40.0, 95.0), "neck_flexion": (-60.0, 60.0),
+    "shoulder_flexion": (-75.0, 180.0), "elbow_flexion": (0.0, 150.0),
+}
+
+
+def _in_range(joint: JointSpec) -> JointSpec:
+    """`joint` with its anatomical range (_RANGE_DEG), named without its side suffix."""
+    base = joint.name[:-2] if joint.name.endswith(("_r", "_l")) else joint.name
+    if base not in _RANGE_DEG:
+        return joint
+    lower, upper = np.radians(_RANGE_DEG[base])
+    return replace(joint, lower=float(lower), upper=float(upper))
 
 
 @dataclass(frozen=True)
@@ -141,11 +169,10 @@ def _leg(side: str, seg: dict[str, SegmentParameters], geo: BodyGeometry) -> tup
 
 def _arm(side: str, seg: dict[str, SegmentParameters], geo: BodyGeometry) -> tuple[list[JointSpec], list[LinkSpec]]:
     shoulder = (0.0, _SIGN[side] * geo.shoulder_half_width, seg["trunk_upper"].length - geo.shoulder_drop)
-    # Elbow range 0..2.6 rad (about 150 deg, the usual active flexion range; our choice, no source).
     joints = [
         JointSpec(f"shoulder_flexion_{side}", "revolute", "trunk_upper", f"{side}_upper_arm", xyz=shoulder, axis=(0.0, -1.0, 0.0)),
         JointSpec(f"elbow_flexion_{side}", "revolute", f"{side}_upper_arm", f"{side}_forearm",
-                  xyz=(0.0, 0.0, -seg[f"{side}_upper_arm"].length), axis=(0.0, -1.0, 0.0), lower=0.0, upper=2.6),
+                  xyz=(0.0, 0.0, -seg[f"{side}_upper_arm"].length), axis=(0.0, -1.0, 0.0)),
     ]
     return joints, [_link(seg[f"{side}_upper_arm"]), _link(seg[f"{side}_forearm"])]
 
@@ -234,7 +261,7 @@ def human_tree(subject: Subject, scale: Mapping[str, float] | None = None) -> Tr
             links += part[1]
     points = tuple(PointSpec(n, s, tuple(p)) for n, (s, p) in model_contact_points(subject, scale).items())
     name = f"human_{subject.id}_scaled" if scale else f"human_{subject.id}"
-    return TreeSpec(name, "pelvis", "free", (_link(seg["pelvis"]), *links), tuple(joints), points)
+    return TreeSpec(name, "pelvis", "free", (_link(seg["pelvis"]), *links), tuple(_in_range(j) for j in joints), points)
 
 
 def build_human(subject: Subject, scale: Mapping[str, float] | None = None) -> HumanModel:

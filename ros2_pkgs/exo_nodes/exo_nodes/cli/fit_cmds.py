@@ -91,11 +91,12 @@ def marker_residual_rms_mm(fit: OfflineFit) -> float:
 # ---- Table 1 of seed 001 ------------------------------------------------------------------
 def cluster_table(recording: MarkerRecording, fit: OfflineFit) -> list[tuple[str, float, float, float, float, int]]:
     """Per segment: mean and std of the angle (deg) and of the marker distance (cm) between
-    the recorded and the fitted clusters, over the frames the cluster was seen in full."""
+    the recorded and the fitted clusters, over the frames the cluster was seen in full (its
+    markers left out of the fit as outliers count as unseen)."""
     by_stamp = {stamp: (labels, positions) for stamp, labels, positions in recording.frames}
     angles, dists = [], []
     for stamp, result in zip(fit.stamps_ns, fit.results):
-        a, d = fit.fitter.cluster_errors(result.q, *by_stamp[int(stamp)])
+        a, d = fit.fitter.cluster_errors(result.q, *by_stamp[int(stamp)], left_out=result.outliers)
         angles.append(a)
         dists.append(d)
     angles, dists = np.degrees(np.array(angles)), 100.0 * np.array(dists)
