@@ -138,3 +138,21 @@ def test_the_estimator_repairs_nan_mat_cells_itself_when_the_player_only_checks_
     assert notes[f"repair:{topics.MAT_RIGHT}:{NONFINITE_PRESSURE_ZEROED}"] == str(3 * spoiled)
     mats = len(_messages(recording, topics.MAT_RIGHT))
     assert summary["topics"][topics.EXO_SUPPORT]["written"] == mats
+
+
+def test_the_run_directory_holds_the_fitted_human_as_urdf(run):
+    """Item 1 of the fitting issue: other tools load the model the graph fitted with. The URDF
+    in the run directory, read back by Pinocchio, is the fitter's model: same joints, same mass."""
+    import pinocchio as pin
+
+    from exo_core.models.human import build_human
+    from exo_core.subject import subject_from_info
+
+    recording, out, _, _ = run
+    info = BagReader(recording).info
+    human = build_human(subject_from_info(info))
+    path = out.parent / f"{human.tree.name}.urdf"
+    assert path.is_file(), sorted(p.name for p in out.parent.iterdir())
+    loaded = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
+    assert set(loaded.names[2:]) == set(human.model.names[2:]) and loaded.nq == human.model.nq
+    assert sum(i.mass for i in loaded.inertias) == pytest.approx(sum(i.mass for i in human.model.inertias), rel=1e-9)

@@ -26,6 +26,7 @@ Frames before `/recording/info` are held (the player sends it first, so this is 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from collections import Counter
 
 import numpy as np
@@ -68,12 +69,26 @@ def session_for(info: dict, settings: SessionSettings) -> tuple[HumanModel, FitS
     return human, FitSession(human.model, human.q_neutral(), calibration, plates, settings)
 
 
+def write_models(info: dict, human: HumanModel, directory: Path) -> list[Path]:
+    """The URDF of the models this recording is fitted with, into `directory`, so other tools
+    load the same model: the human (`human_<id>.urdf`) and, on a spinal_lift, the exoskeleton."""
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = [human.write_urdf(directory / f"{human.tree.name}.urdf")]
+    if info.get("scenario") == "spinal_lift":
+        from exo_core.models.spinal import build_spinal
+
+        spinal = build_spinal(subject_from_info(info), human)
+        paths.append(spinal.write_urdf(directory / f"{spinal.tree.name}.urdf"))
+    return paths
+
+
 class KinematicFitter(SuiteNode):
     def __init__(self, context: Context | None = None, parameter_overrides=None, name: str = NODE_NAME) -> None:
         super().__init__(name, context=context, parameter_overrides=parameter_overrides)
         self._producers = list(self.declare_parameter("producers", ["player"]).value or [])
         window = int(self.declare_parameter("window", DEFAULT_WINDOW).value)
         self._joints_topic = str(self.declare_parameter("joint_states_topic", topics.HUMAN_JOINTS).value)
+        self._model_dir = str(self.declare_parameter("model_dir", "").value)  # "" writes no URDF
         self._settings = SessionSettings.load()
         self._human: HumanModel | None = None
         self._session: FitSession | None = None
@@ -111,6 +126,9 @@ class KinematicFitter(SuiteNode):
             self.get_logger().error(f"/recording/info unusable: {exc}")
             self._drops[(topics.INFO, "unusable info")] += 1
             return
+        if self._model_dir:
+            for path in write_models(info, self._human, Path(self._model_dir)):
+                self.get_logger().info(f"model URDF: {path}")
         if self._settings.scaling.enabled:  # the estimator builds the same unscaled model
             self.get_logger().warning("scaling.enabled is for exo fit-report: the live graph fits the "
                                       "unscaled de Leva model its interface_estimator uses")

@@ -116,7 +116,8 @@ def chair_pipeline(recording: str | Path, out: str | Path, rate: float = 1.0, fa
     from exo_nodes import interface_estimator as ie
 
     fitted = contract.HUMAN_JOINTS_FITTED
-    fitter = NodeSpec("exo_nodes.kinematic_fitter", "kinematic_fitter", {"joint_states_topic": fitted},
+    fitter = NodeSpec("exo_nodes.kinematic_fitter", "kinematic_fitter",
+                      {"joint_states_topic": fitted, "model_dir": str(Path(out).parent)},
                       subscribes=(contract.MARKERS,), publishes=(fitted, contract.MARKERS_FITTED, EXO_POSE_TOPIC))
     estimator = NodeSpec("exo_nodes.interface_estimator", "interface_estimator", dict(estimator_parameters or {}),
                          subscribes=ie.INPUTS, publishes=ie.OUTPUTS)
