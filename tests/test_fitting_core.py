@@ -383,6 +383,21 @@ def test_offline_derivatives_of_a_sine():
     assert np.abs(d.velocity[core, 0] - v_true[core]).max() < 0.02 * np.pi * 0.5
 
 
+def test_offline_filter_cuts_in_hz_at_the_recorded_rate():
+    """A 50 Hz recording (seed 001's second study) filtered as one: a 4 Hz sine comes out as at
+    100 Hz (the pair's gain at 0.8 of the 5 Hz cut-off), not as if the cut-off were 2.5 Hz."""
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelRY(), pin.SE3.Identity(), "j")
+    gains = []
+    for rate in (100.0, 50.0):
+        t = np.arange(0, 6, 1.0 / rate)
+        q = np.sin(2 * np.pi * 4.0 * t)[:, None]
+        out = offline_derivatives(model, t, q).position[:, 0]
+        core = slice(len(t) // 4, -len(t) // 4)
+        gains.append(np.abs(out[core]).max())
+    assert gains[1] == pytest.approx(gains[0], rel=0.03) and 0.5 < gains[0] < 0.8
+
+
 def test_plate_poses_by_rigid_fit():
     rng = np.random.default_rng(4)
     local = {f"exo_r_upper_{k}": p for k, p in enumerate(rng.normal(scale=0.1, size=(3, 3)), start=1)}

@@ -1,7 +1,7 @@
 """Peer: OpenSim 4.6 inverse kinematics on the same markers, body and weights.
 
 OpenSim IK has no orientation term, so the suite is run with b_i = 0 (eq. (1) with position
-terms only), its normal per-frame settings (warm start, 2 LM iterations), on the layout its
+terms only), its normal per-frame settings (warm start, one accepted LM step), on the layout its
 own calibration and refinement found; OpenSim gets that layout, the same a_i and the same
 Pinocchio-derived body (exo_core.opensim_peer)."""
 

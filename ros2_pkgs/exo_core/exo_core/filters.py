@@ -19,7 +19,7 @@ For plain joint angles this equals filtering the angle and differencing (the fil
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -102,6 +102,17 @@ def _edge_pad(x: np.ndarray, padlen: int, window: int) -> np.ndarray:
     return 2.0 * anchor - x[padlen:0:-1]
 
 
+def at_recorded_rate(time_s: np.ndarray, settings: FilterSettings) -> FilterSettings:
+    """`settings` at the rate the stamps were taken at (1 / their median step), so the cut-off
+    is in Hz whatever the system recorded at: seed 001's second study ran at 50 Hz, and a
+    100 Hz filter on it would cut at half the frequency asked for."""
+    steps = np.diff(np.asarray(time_s, dtype=float))
+    steps = steps[steps > 0]
+    if steps.size == 0:
+        return settings
+    return replace(settings, sample_rate_hz=float(1.0 / np.median(steps)))
+
+
 def tangent_velocities(model: pin.Model, time_s: np.ndarray, q: np.ndarray) -> np.ndarray:
     """(T, nv) central-difference velocities of a configuration trajectory (T, nq)."""
     time_s = np.asarray(time_s, dtype=float)
@@ -138,6 +149,7 @@ def offline_derivatives(
     """Zero-lag filtered configurations, and their central-difference velocities and
     accelerations."""
     time_s = np.asarray(time_s, dtype=float)
+    settings = at_recorded_rate(time_s, settings)
     position = zero_lag_configurations(model, np.asarray(q, dtype=float), settings)
     velocity = tangent_velocities(model, time_s, position)
     return OfflineTrajectory(position, velocity, np.gradient(velocity, time_s, axis=0))
