@@ -233,29 +233,37 @@ def test_unknown_labels_are_reported_and_ignored(clean):
     assert max(joint_errors_deg(clean.human, result.q[None], clean.q[k][None]).values()) < 0.05
 
 
+def _exchanged(labels, first: str, second: str) -> list[str]:
+    """`labels` with two of them exchanged, as a mislabelling system sends them."""
+    out = list(labels)
+    a, b = out.index(first), out.index(second)
+    out[a], out[b] = out[b], out[a]
+    return out
+
+
+def _worst_error_deg(trial, result, k: int) -> float:
+    return max(joint_errors_deg(trial.human, result.q[None], trial.q[k][None]).values())
+
+
+def _with_swap_settings(fitter, **swap):
+    fitter.settings = FitSettings(fitter.settings.weights, fitter.settings.solver, type(fitter.settings.swap)(**swap))
+    return fitter
+
+
 def test_swapped_cluster_markers_are_detected_and_repaired(clean):
     k = 250
-    labels = list(clean.labels)
-    a, b = labels.index("r_shank_1"), labels.index("r_shank_3")
-    swapped = labels.copy()
-    swapped[a], swapped[b] = swapped[b], swapped[a]
+    swapped = _exchanged(clean.labels, "r_shank_1", "r_shank_3")
     result = _tracking_fitter(clean, k).fit(swapped, clean.markers[k])
     assert sorted(result.swapped) == [("r_shank_1", "r_shank_3"), ("r_shank_3", "r_shank_1")]
-    assert max(joint_errors_deg(clean.human, result.q[None], clean.q[k][None]).values()) < 0.05
+    assert _worst_error_deg(clean, result, k) < 0.05
     # Without the repair the outlier check drops the pair (the fit goes on without them)...
-    fitter = _tracking_fitter(clean, k)
-    fitter.settings = FitSettings(fitter.settings.weights, fitter.settings.solver,
-                                  type(fitter.settings.swap)(min_error_m=10.0))
-    dropped = fitter.fit(swapped, clean.markers[k])
+    dropped = _with_swap_settings(_tracking_fitter(clean, k), min_error_m=10.0).fit(swapped, clean.markers[k])
     assert dropped.swapped == () and sorted(dropped.outliers) == ["r_shank_1", "r_shank_3"]
-    assert max(joint_errors_deg(clean.human, dropped.q[None], clean.q[k][None]).values()) < 0.05
+    assert _worst_error_deg(clean, dropped, k) < 0.05
     # ... and without either the same frame is fitted badly: the checks are what save it.
-    fitter = _tracking_fitter(clean, k)
-    fitter.settings = FitSettings(fitter.settings.weights, fitter.settings.solver,
-                                  type(fitter.settings.swap)(min_error_m=10.0, outlier_m=10.0))
-    bad = fitter.fit(swapped, clean.markers[k])
+    bad = _with_swap_settings(_tracking_fitter(clean, k), min_error_m=10.0, outlier_m=10.0).fit(swapped, clean.markers[k])
     assert bad.swapped == () and bad.outliers == ()
-    assert max(joint_errors_deg(clean.human, bad.q[None], clean.q[k][None]).values()) > 1.0
+    assert _worst_error_deg(clean, bad, k) > 1.0
 
 
 def test_a_marker_from_another_cluster_or_a_ghost_is_left_out_and_reported(clean):
@@ -263,19 +271,15 @@ def test_a_marker_from_another_cluster_or_a_ghost_is_left_out_and_reported(clean
     see it), and a marker 30 cm off: each is left out of the fit, named in the result, and the
     angles are as if they had not been sent."""
     k = 250
-    labels = list(clean.labels)
-    a, b = labels.index("r_shank_2"), labels.index("r_thigh_2")
-    swapped = labels.copy()
-    swapped[a], swapped[b] = swapped[b], swapped[a]
-    result = _tracking_fitter(clean, k).fit(swapped, clean.markers[k])
+    result = _tracking_fitter(clean, k).fit(_exchanged(clean.labels, "r_shank_2", "r_thigh_2"), clean.markers[k])
     assert sorted(result.outliers) == ["r_shank_2", "r_thigh_2"]
-    assert max(joint_errors_deg(clean.human, result.q[None], clean.q[k][None]).values()) < 0.05
+    assert _worst_error_deg(clean, result, k) < 0.05
     ghost = clean.markers[k].copy()
-    ghost[labels.index("r_shank_1")] += [0.3, 0.0, 0.0]
-    result = _tracking_fitter(clean, k).fit(labels, ghost)
+    ghost[list(clean.labels).index("r_shank_1")] += [0.3, 0.0, 0.0]
+    result = _tracking_fitter(clean, k).fit(clean.labels, ghost)
     assert result.outliers == ("r_shank_1",)
-    assert max(joint_errors_deg(clean.human, result.q[None], clean.q[k][None]).values()) < 0.05
-    honest = _tracking_fitter(clean, k).fit(labels, clean.markers[k])
+    assert _worst_error_deg(clean, result, k) < 0.05
+    honest = _tracking_fitter(clean, k).fit(clean.labels, clean.markers[k])
     assert honest.outliers == ()
 
 

@@ -44,6 +44,11 @@ class FilterSettings:
     max_gap_s: float = 0.1
     live_position_gain: float = 0.25  # LivePositions' alpha; 1 publishes each frame's own fit
 
+    def continues(self, last_s: float | None, t_s: float) -> bool:
+        """Whether a sample at t_s carries on a stream last sampled at last_s: it comes after
+        it, by at most `max_gap_s`. Otherwise a live filter restarts (and a fit cold-starts)."""
+        return last_s is not None and 0.0 < t_s - last_s <= self.max_gap_s
+
     @property
     def live_velocity_gain(self) -> float:
         """LivePositions' beta, from alpha by Benedict & Bordner (1962, IRE Trans. Automatic
@@ -192,7 +197,7 @@ class LiveDerivatives:
     def update(self, t_s: float, q: np.ndarray) -> Derivatives:
         zero = np.zeros(self._model.nv)
         last = self._last
-        if last is None or not 0.0 < t_s - last[0] <= self._settings.max_gap_s:
+        if last is None or not self._settings.continues(last[0], t_s):
             self._lowpass.restart(zero)
             self._last = (t_s, np.array(q, dtype=float), zero)
             return Derivatives(zero, zero.copy())
@@ -226,7 +231,7 @@ class LivePositions:
     def update(self, t_s: float, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float)
         state = self._state
-        if state is None or not 0.0 < t_s - state[0] <= self._settings.max_gap_s:
+        if state is None or not self._settings.continues(state[0], t_s):
             self._state = (t_s, q.copy(), np.zeros(self._model.nv))
             return q.copy()
         last_t, last_q, velocity = state

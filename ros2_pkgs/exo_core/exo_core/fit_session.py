@@ -319,8 +319,7 @@ def restart_after_gap(fitter: KinematicFitter, last_fit_ns: int | None, stamp_ns
     with the cold iteration budget."""
     if last_fit_ns is None:
         return None
-    gap_s = (stamp_ns - last_fit_ns) / NS_PER_S
-    return fitter.q if not 0.0 < gap_s <= settings.filters.max_gap_s else None
+    return None if settings.filters.continues(last_fit_ns / NS_PER_S, stamp_ns / NS_PER_S) else fitter.q
 
 
 def output_poses(output: FrameOutput) -> dict[str, np.ndarray]:
