@@ -10,7 +10,17 @@ fitting:
     # markers count less: the leg chain between the pelvis and the foot, whose braces sit on
     # bony landmarks (Leardini 2005), then carries more of the thigh and shank angles. Their
     # artefact is a bias the 5 Hz filter keeps, the chain's extra noise it mostly removes.
-    position: {default: 1.0, r_thigh: 0.2, l_thigh: 0.2, r_shank: 0.2, l_shank: 0.2}
+    # The pelvis and trunk braces sit on bony landmarks and carry no artefact either: their
+    # positions count more than the default (which also covers feet, head and arms), so the
+    # thigh braces' artefact tilts the pelvis less through the hip (it had biased the lab's
+    # seated lumbar angle by ~0.7 deg). Measured with everything else as below (worst joint RMSE
+    # per trial, mean / max / within 1.0 deg) on the 81 trials named below: pelvis, trunk_mid,
+    # trunk_upper 1, 1, 1: 0.754 / 1.034 / 80; 2, 1, 1: 0.744 / 1.030 / 80; 4, 1, 1: 0.737 /
+    # 1.025 / 79; 3, 2, 2: 0.711 / 0.944 / 81; 4, 3, 3 (this setting): 0.694 / 0.923 / 81; and
+    # on 19 trials not used before (chair seeds 23-27 x 3 seats, lifts of S2-S5 seeds 21-24):
+    # 1, 1, 1: 0.725 / 0.821 / 19; 3, 2, 2: 0.689 / 0.782 / 19; 4, 3, 3: 0.675 / 0.772 / 19.
+    position: {default: 1.0, pelvis: 4.0, trunk_mid: 3.0, trunk_upper: 3.0,
+               r_thigh: 0.2, l_thigh: 0.2, r_shank: 0.2, l_shank: 0.2}
     # b_i in 1/rad^2 (b/a = 0.01: 1 deg of cluster rotation costs as much as 1.7 mm at one
     # marker). A brace's orientation is immune to its translation on the skin; on the pelvis
     # and feet it also carries no artefact, so it counts more, the more so on the feet (their
