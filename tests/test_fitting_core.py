@@ -183,7 +183,7 @@ def test_live_session_gives_every_frame_with_its_stamp(noisy):
 
 def test_the_first_frames_after_an_outage_are_fitted_as_if_there_had_been_none(clean):
     """Markers lost for 1.5 s while the body moved on: the first frame back starts from the last
-    pose with the cold budget (fit_session.restart_after_gap) and predicts no velocity from
+    pose with the cold budget (fit_session.cold_start_for) and predicts no velocity from
     that jump, so it and the next fit as well as in a session that saw every frame (one warm
     step from a stale prediction had left them 17 and 23 deg further off). Refinement off:
     both sessions then fit with the same layout."""

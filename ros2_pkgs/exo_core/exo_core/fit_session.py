@@ -188,8 +188,7 @@ class FitSession:
             self.model, self.q_neutral = self.scaled.human.model, self.scaled.human.q_neutral()
         self.calibration = calibrate_static(self.model, self.q_neutral, labels, samples, self.settings.calibration)
         self.fitter = KinematicFitter(self.model, self.calibration.layout, self.calibration.q_static, self.settings.fit)
-        self._cold = True
-        self._last_fit_ns: int | None = None
+        self._last_fit_ns: int | None = None  # None: the next fit starts from the static pose
 
     def _is_body(self, label: str) -> bool:
         segment = label_segment(label)
@@ -204,10 +203,8 @@ class FitSession:
         if self.fitter.known_count(frame.labels) < self.settings.min_markers:
             self.counts.dropped[TOO_FEW_MARKERS] += 1
             return []
-        start = self.calibration.q_static if self._cold else restart_after_gap(self.fitter, self._last_fit_ns,
-                                                                             frame.stamp_ns, self.settings)
+        start = cold_start_for(self.fitter, self.calibration.q_static, self._last_fit_ns, frame.stamp_ns, self.settings)
         result = self.fitter.fit(frame.labels, frame.positions, cold_start=start)
-        self._cold = False
         self._last_fit_ns = frame.stamp_ns
         self._account(result)
         self._maybe_refine(frame, result)
@@ -292,14 +289,13 @@ def fit_offline(
     layout = session.refinement.layout if session.refinement is not None else session.calibration.layout
     fitter = KinematicFitter(model, layout, session.calibration.q_static, settings.fit)
     stamps, qs, results, plates = [], [], [], []
-    cold: np.ndarray | None = session.calibration.q_static
     last_fit: int | None = None
     for stamp, labels, positions in frames:
         if fitter.known_count(labels) < settings.min_markers:
             continue
-        result = fitter.fit(labels, positions, cold_start=cold if cold is not None
-                            else restart_after_gap(fitter, last_fit, stamp, settings))
-        cold, last_fit = None, stamp
+        result = fitter.fit(labels, positions, cold_start=cold_start_for(
+            fitter, session.calibration.q_static, last_fit, stamp, settings))
+        last_fit = stamp
         stamps.append(stamp)
         qs.append(result.q)
         results.append(result)
@@ -310,15 +306,15 @@ def fit_offline(
                       session.refinement, fitter, session.scaled, gap_fill)
 
 
-def restart_after_gap(fitter: KinematicFitter, last_fit_ns: int | None, stamp_ns: int,
-                      settings: SessionSettings) -> np.ndarray | None:
-    """Where to cold-start this frame's fit, or None to warm-start it. After a gap in the fitted
-    frames longer than `filters.max_gap_s` (too few markers, an outage) or a stamp going back,
-    the last fit's velocity says nothing and one warm step from it does not reach the body (a
-    1.5 s outage had left the first frame back 17 deg off): the fit starts from the last pose
-    with the cold iteration budget."""
+def cold_start_for(fitter: KinematicFitter, q_static: np.ndarray, last_fit_ns: int | None, stamp_ns: int,
+                   settings: SessionSettings) -> np.ndarray | None:
+    """Where to cold-start this frame's fit, or None to warm-start it: the static pose for the
+    first fit after calibration; the last pose after a gap in the fitted frames longer than
+    `filters.max_gap_s` (too few markers, an outage) or a stamp going back, where the last
+    fit's velocity says nothing and one warm step from it does not reach the body (a 1.5 s
+    outage had left the first frame back 17 deg off): it then gets the cold iteration budget."""
     if last_fit_ns is None:
-        return None
+        return q_static
     return None if settings.filters.continues(last_fit_ns / NS_PER_S, stamp_ns / NS_PER_S) else fitter.q
 
 
