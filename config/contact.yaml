@@ -1,4 +1,4 @@
-# Contact muscles (exo_core.contact): the VFPs of the seat pads and the feet.
+# Contact muscles (exo_core.estimation.contact): the VFPs of the seat pads and the feet.
 friction_coefficient: 0.5        # brief's default; edges of the pyramid are n + mu t
 seat:
   # Seed 000 eq. (1): S_ij = S0 [c1 + (i - 1)(c2 - c1)/39] for a cell with P_ij > 0, else inactive.

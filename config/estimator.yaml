@@ -1,8 +1,8 @@
-# Interface estimator (exo_core.estimator, exo_nodes.interface_estimator).
+# Interface estimator (exo_core.estimation.estimator, exo_nodes.interface_estimator).
 #
 # Recruitment criterion: the brief asks for quadratic by default; seed 000 section 2.2 uses the
 # polynomial criterion of power 3 ("cubic"), selectable here or with --criterion / the node's
-# `criterion` parameter. Back-end: see exo_core.recruitment (fast | proxsuite | clarabel | osqp).
+# `criterion` parameter. Back-end: see exo_core.estimation.recruitment (fast | proxsuite | clarabel | osqp).
 criterion: quadratic
 backend: fast
 
@@ -19,7 +19,8 @@ seat:
 
 # Coordinates no physiological muscle of config/muscles.yaml crosses (hip ab/adduction and
 # rotation, lumbar bending/rotation, thoracic, neck, arms) get a pair of non-negative torque
-# generators <coordinate>_flexion_mtg (+ direction) and <coordinate>_extension_mtg (- direction)
+# generators <joint>_flexion_mtg (+ direction) and <joint>_extension_mtg (- direction), named by
+# exo_core.devices.mtg.coordinate_mtg_names (hip_adduction_r -> hip_adduction_r_flexion_mtg)
 # of this strength, so that every joint row of the equilibrium has an actuator and the pelvis
 # residuals stay for what no real force can supply. 200 N m is of the order of the strongest
 # isometric hip and trunk torques (Anderson et al. 2007), so they are recruited like muscles.
@@ -29,7 +30,7 @@ torque_generator_strength_nm: 200.0
 # floor (quiet sitting keeps both feet flat; a lifted foot must not pull on the floor model).
 foot_contact_height_m: 0.05
 
-# Approximate-time pairing of mat frames with fitted joint states (exo_core.pairing).
+# Approximate-time pairing of mat frames with fitted joint states (exo_core.estimation.pairing).
 pairing:
   tolerance_ms: 6.0       # just over half the 100 Hz joint-state period
   mat_tolerance_ms: 2.0   # right/left frames of one acquisition

@@ -1,4 +1,4 @@
-# Kinematic fitting (exo_core.fitting, exo_core.fit_session): seed 001 section 3.1.1 eq. (1)
+# Kinematic fitting (exo_core.kinematics.fitting, exo_core.kinematics.fit_session): seed 001 section 3.1.1 eq. (1)
 #   min_q  sum_i a_i ||m_i^V(q) - m_i^C||^2 + sum_i b_i ||angle_axis(R_i^V(q)^T R_i^C)||^2
 # solved per frame by Levenberg-Marquardt. The seed gives no values for a_i, b_i: ours are
 # chosen on simulated lab recordings (1 mm noise, soft-tissue artefact), see the README.
@@ -38,7 +38,7 @@ fitting:
     #   pelvis 0.04, feet 0.3, default 0.01, thigh/shank positions 0.5:           0.76 / 1.06 / 43
     #   ... and thigh orientation 0.003:                                          0.74 / 1.02 / 44
     #   ... pelvis 0.05 instead:                                                  0.75 / 1.05 / 42
-    #   ... with the filter's edge padding (exo_core.filters):                    0.74 / 1.00 / 45
+    #   ... with the filter's edge padding (exo_core.kinematics.filters):                    0.74 / 1.00 / 45
     # Then on those 45 and 36 more (chair seeds 13-22 x 3 seats, lifts free/stoop/squat of S1-S5,
     # seeds 11-16), thigh/shank position weights 0.5: 0.76 / 1.23 / 77 of 81; 0.3 and 0.5
     # (shank/thigh either way): 77; 0.3: 0.75 / 1.08 / 78; 0.2 (this setting): 0.75 / 1.07 / 79.
@@ -97,7 +97,7 @@ filters:
 
 # Offline (exo fit-report, replay): a marker's gap of at most max_gap_s, with a marker of its
 # cluster seen throughout, is filled from its offset to that marker, read off a smoothing
-# spline through the offsets of 0.6 s each side of the gap (exo_core.gap_fill, "pattern
+# spline through the offsets of 0.6 s each side of the gap (exo_core.kinematics.gap_fill, "pattern
 # fill"). Measured on lab chair trials (exo fit-report, worst joint RMSE; lab occlusions
 # 0.05/s per marker, mean 0.3 s; braces as drawn before they were made triangles,
 # config/lab.yaml): seed 10 low 2.07 -> 0.85 deg, seed 8 1.19 -> 0.94, seed 11 1.31 -> 0.99.
@@ -111,7 +111,7 @@ gap_fill:
 
 min_markers: 6                 # fewer body markers in a frame: the frame is not fitted
 
-# Segment scaling from the static trial (exo_core.scaling), as OpenSim's scale tool does it:
+# Segment scaling from the static trial (exo_core.kinematics.scaling), as OpenSim's scale tool does it:
 # each measurement is a distance the static trial determines, compared with the same distance
 # on the de Leva model with the clusters at their nominal places (config/marker_protocol.yaml);
 # one scale factor per group of segments, by weighted least squares over all measurements.
@@ -124,7 +124,7 @@ scaling:
   # placement, centroid sd 1.3 cm, config/marker_protocol.yaml): thigh and shank each span
   # < 0.3 m between cluster centres, so separate factors would carry ~4-5 % standard errors;
   # together (both sides) 0.9 %. The trunk (de Leva LPT + MPT + UPT) 1.9 %. Not scaled (see
-  # exo_core.scaling): head, feet, arms.
+  # exo_core.kinematics.scaling): head, feet, arms.
   groups:
     legs: [r_thigh, r_shank, l_thigh, l_shank]
     trunk: [pelvis, trunk_mid, trunk_upper]

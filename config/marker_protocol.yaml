@@ -1,5 +1,5 @@
 # Marker-placement protocol of the human clusters: where the lab puts each brace on its segment,
-# as a lab's marker-placement protocol document states it. Read by exo_core.scaling (segment
+# as a lab's marker-placement protocol document states it. Read by exo_core.kinematics.scaling (segment
 # scaling from the static trial, like OpenSim's scale tool); NOT used by calibration, which
 # finds each marker's actual place from the static trial (CONTRACT.md, Markers: "where each
 # marker sits on a human segment is not given" by the recording -- so it comes from here).
@@ -29,7 +29,7 @@
 # centroid_tolerance_m: standard deviation, per axis, of a brace's centroid (mean of its three
 # markers) about its nominal place. The lab's brace centres are uniform within +-0.023 m per
 # axis: 0.023 / sqrt(3) = 0.0133 m (the triangle's own centroid is within a few mm of the brace
-# centre). exo_core.scaling propagates it into each scale factor's standard error.
+# centre). exo_core.kinematics.scaling propagates it into each scale factor's standard error.
 protocol:
   name: simulated lab clusters (lab/marker_layout.py)
   centroid_tolerance_m: 0.0133

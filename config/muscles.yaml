@@ -1,4 +1,4 @@
-# Physiological actuators of the recruitment problem (exo_core.muscles).
+# Physiological actuators of the recruitment problem (exo_core.estimation.muscles).
 #
 # Moment arms are polynomials in the joint angle q (rad), r(q) = c0 + c1 q + c2 q^2, signed in
 # the contract's convention: positive = the muscle's tension produces a positive (flexion /

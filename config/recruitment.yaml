@@ -1,4 +1,4 @@
-# Recruitment solver settings (exo_core.recruitment).
+# Recruitment solver settings (exo_core.estimation.recruitment).
 criterion: cubic          # seed 000 section 2.2: polynomial criterion of power 3
 backend: fast             # structure-exploiting dual Newton; proxsuite | clarabel | osqp are references
 residuals:

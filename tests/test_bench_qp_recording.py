@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from exo_core.bench_qp import FULL_GRID_COLUMNS, BenchFrames, bench_qp, recording_frames
+from exo_core.studies.bench_qp import FULL_GRID_COLUMNS, BenchFrames, bench_qp, recording_frames
 
 pytestmark = pytest.mark.slow
 

@@ -4,14 +4,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from exo_core.contact import (
+from exo_core.estimation.contact import (
     ContactConfig, ContactInputError, SeatConfig, contact_block, point_forces, pyramid_directions,
     resultant_wrench, rigid_contact_block, seat_contacts, seat_pressure_image, seat_strength,
     sole_contacts, actuator_wrenches,
 )
 from exo_core.devices.seat_pad import CELL_AREA_M2, pad_grid
 from exo_core.qp.synthetic_chair import build_body, chair_frame, seat_pressure, seated_configuration
-from exo_core.recruitment import solve
+from exo_core.estimation.recruitment import solve
 
 CONFIG = ContactConfig(friction_coefficient=0.5, seat=SeatConfig(s0=10.0, c1=0.8, c2=1.2))
 
@@ -219,8 +219,8 @@ def test_seat_block_about_the_thigh_origin_equals_the_point_form():
 
 
 def test_contact_labels_read_lazily_like_a_tuple():
-    from exo_core.contact import ContactLabels
-    from exo_core.recruitment import ChainedLabels
+    from exo_core.estimation.contact import ContactLabels
+    from exo_core.estimation.recruitment import ChainedLabels
 
     labels = ContactLabels("seat_r", np.array([3, 17]))
     eager = ("seat_r_3_n", "seat_r_3_+along", "seat_r_3_-along", "seat_r_3_+across", "seat_r_3_-across",

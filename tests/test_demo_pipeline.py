@@ -17,9 +17,10 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 def run(tmp_path_factory):
     from exo_core.lab.effects import Effects
     from exo_core.lab.scenarios import ScenarioRequest
-    from exo_nodes.cli.demo_cmds import report_series, run_pipeline
+    from exo_nodes.cli.demo_cmds import report_series
+    from exo_nodes.pipelines import run_pipeline
     from exo_nodes.cli.sim_cmds import run_simulation
-    from exo_core.report import write_report
+    from exo_core.studies.report import write_report
 
     folder = tmp_path_factory.mktemp("demo")
     recording, _, _ = run_simulation(ScenarioRequest("chairless_chair", "comfort", None, Effects(), 3, 6.5),
@@ -116,7 +117,7 @@ def test_the_estimator_repairs_nan_mat_cells_itself_when_the_player_only_checks_
     applies validate's rule (NaN cell -> 0 Pa), counts it, and still estimates every frame."""
     from exo_msgs_py.mcap_io import BagWriter
     from exo_msgs_py.validate import NONFINITE_PRESSURE_ZEROED
-    from exo_nodes.cli.demo_cmds import run_pipeline
+    from exo_nodes.pipelines import run_pipeline
 
     recording = run[0]
     bad = tmp_path / "nan_cells.mcap"

@@ -11,7 +11,8 @@ MTGS = mtg.load_mtgs()
 def test_names_follow_the_contract():
     assert set(MTGS) == {f"{j}_{d}_mtg" for j in ("hip", "knee", "lumbar")
                          for d in ("flexion", "extension")}
-    assert mtg.mtg_name("hip", "extension", "r") == "hip_extension_mtg_r"
+    assert mtg.mtg_name("hip", "extension", "r") == "hip_r_extension_mtg"
+    assert mtg.coordinate_mtg_names("lumbar_bending") == ("lumbar_bending_flexion_mtg", "lumbar_bending_extension_mtg")
 
 
 @pytest.mark.parametrize("name", sorted(MTGS))
@@ -58,7 +59,7 @@ def test_passive_torque_grows_with_stretch(name):
 def test_capacity_gives_strength_and_passive_torque_for_the_qp():
     p = MTGS["hip_extension_mtg"]
     c = mtg.capacity(p, np.array([p.optimal_angle, 1.8]), np.array([0.0, 0.0]), side="r")
-    assert c.name == "hip_extension_mtg_r" and c.sign == -1.0
+    assert c.name == "hip_r_extension_mtg" and c.sign == -1.0
     assert c.max_active[0] == pytest.approx(p.max_isometric_torque)
     assert c.passive[0] > 0.0 and c.passive[1] > c.passive[0]  # hip flexed past the onset
     # Hip extending (qdot < 0) is concentric for the extensor: less strength.

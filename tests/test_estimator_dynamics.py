@@ -1,10 +1,10 @@
-"""Inverse-dynamics helpers (exo_core.dynamics) on a two-body free-flyer model."""
+"""Inverse-dynamics helpers (exo_core.estimation.dynamics) on a two-body free-flyer model."""
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from exo_core.dynamics import (
+from exo_core.estimation.dynamics import (
     DynamicsError,
     KinematicState,
     generalized_from_forces,

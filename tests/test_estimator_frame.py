@@ -1,4 +1,4 @@
-"""One frame through exo_core.estimator: equilibrium, outputs consistent with each other.
+"""One frame through exo_core.estimation.estimator: equilibrium, outputs consistent with each other.
 
 The frame is a quiet seated posture of subject C1 built with the lab's posture map, the pads
 placed under the thighs by the chair model, and a measured mat image loaded on a known area.
@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 
 from exo_core.devices.seat_pad import CELL_AREA_M2, CELL_PITCH_M
-from exo_core.estimator import EstimationError, EstimatorSettings, FrameInput, InterfaceEstimator
+from exo_core.estimation.estimator import EstimationError, EstimatorSettings, FrameInput, InterfaceEstimator
 from exo_core.models.chair import pad_offset_on_thigh, pad_pose_from_thigh
 from exo_core.models.human import build_human
 from exo_core.subject import BUILTIN_SUBJECTS
@@ -115,7 +115,7 @@ def test_left_and_right_are_mirror_images_for_a_symmetric_posture(estimate):
 
 def test_net_joint_moments_are_what_the_muscles_supply(human, estimate):
     """tau_id - J^T f_contact on the knee = sum of moment arm x force of the muscles there."""
-    from exo_core.muscles import load_muscles
+    from exo_core.estimation.muscles import load_muscles
 
     arms = {m.name: {a.coordinate: a for a in m.moment_arms} for m in load_muscles()}
     knee_angle = float(_seated_frame(human, np.ones((40, 20))).q[human.idx_q["knee_flexion_r"]])

@@ -7,12 +7,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from exo_core.estimator import EstimatorSettings, FrameInput, InterfaceEstimator
+from exo_core.estimation.estimator import EstimatorSettings, FrameInput, InterfaceEstimator
 from test_estimator_frame import seated_frame
 from exo_core.models.human import build_human
 from exo_core.subject import BUILTIN_SUBJECTS
 
-opensim_id_peer = pytest.importorskip("exo_core.opensim_id_peer")
+opensim_id_peer = pytest.importorskip("exo_core.peers.opensim_id_peer")
 pytest.importorskip("opensim")
 
 

@@ -1,9 +1,9 @@
-"""Pairing of 60 Hz mat frames with 100 Hz joint states by stamp (exo_core.pairing)."""
+"""Pairing of 60 Hz mat frames with 100 Hz joint states by stamp (exo_core.estimation.pairing)."""
 
 import numpy as np
 import pytest
 
-from exo_core.pairing import JointSample, Pairer
+from exo_core.estimation.pairing import JointSample, Pairer
 
 MS = 1_000_000
 
@@ -130,7 +130,7 @@ def test_node_counts_frames_held_for_an_unusable_info_as_drops(monkeypatch: pyte
 def test_node_drops_and_counts_a_pose_with_nan_angles_or_wrong_rates(monkeypatch: pytest.MonkeyPatch):
     """The fitter's pose frames are checked on arrival: a rate per name or none, finite
     angles. A wrong-length rate column used to be read as zero rates, a NaN angle passed."""
-    from exo_core.fitted_state import EXO_POSE_TOPIC, pack_pose_state
+    from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC, pack_pose_state
     from exo_msgs_py import convert
     from exo_nodes.graph import new_context
     from exo_nodes.interface_estimator import InterfaceEstimatorNode

@@ -9,11 +9,11 @@ import pinocchio as pin
 import pytest
 from scipy import signal
 
-from exo_core.calibration import MarkerLayout, calibrate_static, cluster_frames, skew_batch
-from exo_core.filters import FilterError, FilterSettings, LiveDerivatives, LivePositions, offline_derivatives, zero_lag_lowpass
-from exo_core.fit_session import FitSession, SessionSettings, fit_offline
-from exo_core.fitting import FitSettings, KinematicFitter, SolverSettings, Weights, log3_batch, refine_common_offset
-from exo_core.rigid_fit import PlateFitter, rigid_transform
+from exo_core.kinematics.calibration import MarkerLayout, calibrate_static, cluster_frames, skew_batch
+from exo_core.kinematics.filters import FilterError, FilterSettings, LiveDerivatives, LivePositions, offline_derivatives, zero_lag_lowpass
+from exo_core.kinematics.fit_session import FitSession, SessionSettings, fit_offline
+from exo_core.kinematics.fitting import FitSettings, KinematicFitter, SolverSettings, Weights, log3_batch, refine_common_offset
+from exo_core.kinematics.rigid_fit import PlateFitter, rigid_transform
 from test_fitting_synth import brace_markers, joint_errors_deg, make_trial
 
 NS = 1_000_000_000
@@ -120,7 +120,7 @@ def test_refinement_never_ends_worse_than_the_static_layout(clean):
     """Postures far from the markers (a track already lost) give no cost-lowering offset step
     within the bound: the refinement keeps what it had instead of running away (one lab trial
     went to a 16 m offset before this guard)."""
-    from exo_core.fitting import MAX_OFFSET_M
+    from exo_core.kinematics.fitting import MAX_OFFSET_M
 
     h = clean.human
     cal = calibrate_static(h.model, h.q_neutral(), list(clean.labels), clean.markers[clean.time < clean.calibration_end])
@@ -133,7 +133,7 @@ def test_refinement_never_ends_worse_than_the_static_layout(clean):
 
 
 def test_a_narrow_cluster_gets_a_smaller_orientation_weight():
-    from exo_core.fitting import CLUSTER_WIDTH_M, _cluster_shape_factor
+    from exo_core.kinematics.fitting import CLUSTER_WIDTH_M, _cluster_shape_factor
 
     wide = np.array([[0.0, 0.0, 0.0], [0.06, 0.0, 0.0], [0.0, 0.05, 0.0]])
     narrow = np.array([[0.0, 0.0, 0.0], [0.06, 0.0, 0.0], [0.03, 0.003, 0.0]])
@@ -417,8 +417,8 @@ def test_plate_poses_by_rigid_fit():
 
 
 def test_pose_message_round_trip_and_device_plate_layouts():
-    from exo_core.fit_session import chair_plate_layout
-    from exo_core.fitted_state import pack_pose_state, unpack_pose_state
+    from exo_core.kinematics.fit_session import chair_plate_layout
+    from exo_core.kinematics.fitted_state import pack_pose_state, unpack_pose_state
 
     poses = {"pelvis": pin.SE3.Random().homogeneous, "exo_r_seat": pin.SE3.Random().homogeneous}
     names, values, rates = pack_pose_state(poses, np.arange(6.0), {"knee_flexion_r": (0.5, -0.2), "lumbar_flexion": (0.1, 0.3)})

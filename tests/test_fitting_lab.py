@@ -16,8 +16,8 @@ import pytest
 
 from exo_msgs_py import convert, topics
 from exo_msgs_py.mcap_io import BagReader
-from exo_core.fit_session import SessionSettings
-from exo_core.gap_fill import GapFillSettings
+from exo_core.kinematics.fit_session import SessionSettings
+from exo_core.kinematics.gap_fill import GapFillSettings
 from exo_nodes.cli.fit_cmds import MarkerRecording, fit_markers, fit_recording, joint_rmse, read_markers
 
 EXO = str(Path(sys.executable).with_name("exo"))
@@ -46,7 +46,7 @@ def test_joint_rmse_within_one_degree_on_the_lab_recording(lab_bag):
 def test_a_foot_marker_gap_is_bridged_by_its_brace(lab_bag):
     """A foot marker hidden for 0.6 s while seated: without the fill the foot cluster loses its
     orientation term and the ankle follows the shank brace, which slides on the bone; with the
-    fill (exo_core.gap_fill) the ankle is as good as with the marker seen."""
+    fill (exo_core.kinematics.gap_fill) the ankle is as good as with the marker seen."""
     recording = read_markers(lab_bag)
     start = recording.frames[0][0]
 

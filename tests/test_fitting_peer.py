@@ -3,7 +3,7 @@
 OpenSim IK has no orientation term, so the suite is run with b_i = 0 (eq. (1) with position
 terms only), its normal per-frame settings (warm start, one accepted LM step), on the layout its
 own calibration and refinement found; OpenSim gets that layout, the same a_i and the same
-Pinocchio-derived body (exo_core.opensim_peer)."""
+Pinocchio-derived body (exo_core.peers.opensim_peer)."""
 
 from __future__ import annotations
 
@@ -12,13 +12,13 @@ import importlib.util
 import numpy as np
 import pytest
 
-from exo_core.fit_session import SessionSettings, fit_offline
-from exo_core.fitting import FitSettings, KinematicFitter
+from exo_core.kinematics.fit_session import SessionSettings, fit_offline
+from exo_core.kinematics.fitting import FitSettings, KinematicFitter
 from test_fitting_synth import make_trial
 
 if importlib.util.find_spec("opensim") is None:  # not importorskip: opensim must come in via
     pytest.skip("opensim is not installed", allow_module_level=True)  # opensim_peer (env fix)
-from exo_core.opensim_peer import OpenSimPeer  # noqa: E402
+from exo_core.peers.opensim_peer import OpenSimPeer  # noqa: E402
 
 
 def _position_only(settings: SessionSettings) -> SessionSettings:

@@ -1,4 +1,4 @@
-"""Segment scaling from the static trial (exo_core.scaling, models/human.py `scale`).
+"""Segment scaling from the static trial (exo_core.kinematics.scaling, models/human.py `scale`).
 
 Synthetic cases with known answers for the measurement math, then the lab's S4 (trunk x 1.08,
 legs shortened to keep the stature, config/subjects.yaml) fitted with a de Leva model that does
@@ -15,9 +15,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from exo_core.fit_session import SessionSettings
+from exo_core.kinematics.fit_session import SessionSettings
 from exo_core.models.human import ScaleError, build_human
-from exo_core.scaling import (FLOOR, MarkerProtocol, ScalingError, ScalingSettings, Scaler, distance,
+from exo_core.kinematics.scaling import (FLOOR, MarkerProtocol, ScalingError, ScalingSettings, Scaler, distance,
                               estimate_scale)
 from exo_core.subject import BUILTIN_SUBJECTS, Subject
 from exo_nodes.cli.fit_cmds import MarkerRecording, fit_markers, joint_rmse, marker_residual_rms_mm, read_markers, truth_path

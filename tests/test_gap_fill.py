@@ -1,11 +1,11 @@
-"""Pattern fill of marker gaps from the marker's own rigid cluster (exo_core.gap_fill)."""
+"""Pattern fill of marker gaps from the marker's own rigid cluster (exo_core.kinematics.gap_fill)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from exo_core.gap_fill import GapFillSettings, fill_cluster_gaps
+from exo_core.kinematics.gap_fill import GapFillSettings, fill_cluster_gaps
 from exo_core.lab.marker_layout import rotation_matrices
 
 RATE_HZ = 100.0

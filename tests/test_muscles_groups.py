@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from exo_core.muscles import (
+from exo_core.estimation.muscles import (
     MomentArm, MuscleConfigError, UnknownCoordinateError, load_muscles, moment_arm_matrix,
     muscle_block, muscles_from_mapping, torque_generator_block,
 )

@@ -6,7 +6,7 @@ import pytest
 from exo_core.qp.diagonal_qp import kkt_residuals
 from exo_core.qp.factored import FactoredMatrix, MatrixBlock
 from exo_core.qp.synthetic_chair import sparse_chair_frame, synthetic_chair_frames
-from exo_core.recruitment import ColumnBlock, build_problem, quadratic_qp, solve
+from exo_core.estimation.recruitment import ColumnBlock, build_problem, quadratic_qp, solve
 
 BACKENDS = ("fast", "proxsuite", "osqp")
 

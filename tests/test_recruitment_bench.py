@@ -5,7 +5,7 @@ import json
 
 from typer.testing import CliRunner
 
-from exo_core.bench_qp import bench_qp, synthetic_frames
+from exo_core.studies.bench_qp import bench_qp, synthetic_frames
 
 
 def test_bench_report_checks_the_fast_path_against_clarabel():

@@ -6,7 +6,7 @@ from scipy.optimize import minimize
 
 from exo_core.qp.factored import FactoredMatrix, MatrixBlock
 from exo_core.qp.synthetic_chair import sparse_chair_frame
-from exo_core.recruitment import ColumnBlock, build_problem, solve
+from exo_core.estimation.recruitment import ColumnBlock, build_problem, solve
 
 
 def _small_problem(seed: int):

@@ -6,7 +6,7 @@ from scipy.optimize import lsq_linear
 
 from exo_core.qp.factored import FactoredMatrix, MatrixBlock
 from exo_core.qp.synthetic_chair import sparse_chair_frame, synthetic_chair_frames
-from exo_core.recruitment import ColumnBlock, ProblemBuildError, build_problem, residual_block, solve
+from exo_core.estimation.recruitment import ColumnBlock, ProblemBuildError, build_problem, residual_block, solve
 
 
 def _block(kind, C, strength):
@@ -90,7 +90,7 @@ def test_build_problem_rejects_mismatched_pieces():
 
 
 def test_unknown_criterion_or_backend_is_a_typed_error():
-    from exo_core.recruitment import UnknownOptionError
+    from exo_core.estimation.recruitment import UnknownOptionError
 
     problem = build_problem(np.array([1.0]), [_block("muscle", np.ones((1, 2)), [2.0, 2.0])])
     with pytest.raises(UnknownOptionError) as err:

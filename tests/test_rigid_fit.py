@@ -1,10 +1,10 @@
-"""Batched plate fits (exo_core.rigid_fit) equal one-at-a-time Kabsch fits and recover poses."""
+"""Batched plate fits (exo_core.kinematics.rigid_fit) equal one-at-a-time Kabsch fits and recover poses."""
 
 import numpy as np
 import pinocchio as pin
 
-from exo_core.calibration import MarkerLayout
-from exo_core.rigid_fit import PlateFitter, rigid_transform, rigid_transforms
+from exo_core.kinematics.calibration import MarkerLayout
+from exo_core.kinematics.rigid_fit import PlateFitter, rigid_transform, rigid_transforms
 
 
 def _random_pose(rng) -> np.ndarray:

@@ -70,14 +70,14 @@ def test_sweep_names_a_missing_folder(tmp_path):
 
 
 def test_find_recordings_skips_what_is_not_a_recording_but_not_other_errors(tmp_path, monkeypatch):
-    from exo_nodes.cli import sweep_cmds
+    from exo_nodes import pipelines
 
     (tmp_path / "notes.mcap").write_text("not an mcap")
-    assert sweep_cmds.find_recordings(tmp_path) == {}
+    assert pipelines.find_recordings(tmp_path) == {}
 
     def broken(*_args, **_kwargs):
         raise RuntimeError("a bug in the reader")
 
-    monkeypatch.setattr("exo_msgs_py.mcap_io.BagReader", broken)
+    monkeypatch.setattr(pipelines, "BagReader", broken)
     with pytest.raises(RuntimeError, match="a bug in the reader"):  # used to read as "not a seat height"
-        sweep_cmds.find_recordings(tmp_path)
+        pipelines.find_recordings(tmp_path)

@@ -14,8 +14,8 @@ import functools
 import numpy as np
 import pytest
 
-from exo_core.estimator import EstimatorSettings, FrameInput
-from exo_core.sweep import CONDITIONS, GRADIENTS, SWEEP_CRITERION, QuietFrame, curve, run_curve, vertex_index
+from exo_core.estimation.estimator import EstimatorSettings, FrameInput
+from exo_core.studies.sweep import CONDITIONS, GRADIENTS, SWEEP_CRITERION, QuietFrame, curve, run_curve, vertex_index
 from exo_core.subject import BUILTIN_SUBJECTS
 
 S0 = (1.0, 2.0, 5.0, 10.0, 20.0, 35.0, 50.0, 75.0, 100.0, 150.0)

@@ -34,7 +34,7 @@ CONTACT_PREFIX = "/exo/contact/"
 CONTACT_NAMES = ("pelvis", "torso", "r_thigh", "l_thigh")
 MUSCLES = "/muscles/state"
 # Beyond the contract (the output side may grow): the fitter's pelvis and exoskeleton poses,
-# packed by exo_core.fit_session.pack_pose_state, which the estimator reads.
+# packed by exo_core.kinematics.fit_session.pack_pose_state, which the estimator reads.
 EXO_POSE_FITTED = "/exo/pose_fitted"
 # The fitter's joint angles and velocities at the marker rate, when an estimator downstream
 # publishes /human/joint_states with the moments (one publisher per topic; the chair graph).

@@ -43,7 +43,7 @@ def _children_cpu_s() -> float:
 
 def run_bench(recording: Path | None = None, bags: Path = Path("bags"), in_process: bool = False) -> dict:
     from exo_msgs_py import topics
-    from exo_nodes.cli.demo_cmds import bundled_recording, run_pipeline
+    from exo_nodes.pipelines import bundled_recording, run_pipeline
 
     source = recording or bundled_recording(bags)
     duration, mat_frames = _recording_facts(source)

@@ -1,14 +1,14 @@
 """The interface_estimator node: mats + fitted kinematics in, CONTRACT.md's chair outputs out.
 
-Thin adapter around exo_core: messages -> `Pairer` (exo_core.pairing) -> one
-`InterfaceEstimator.estimate` per paired frame (exo_core.estimator) -> messages.
+Thin adapter around exo_core: messages -> `Pairer` (exo_core.estimation.pairing) -> one
+`InterfaceEstimator.estimate` per paired frame (exo_core.estimation.estimator) -> messages.
 
 Inputs:
 - `/recording/info` (latched, outside flow control as for the fitter): subject (builds the
   model) and plate origins;
 - under flow control (acknowledged on /exo/flow): `/pressure_mat/right`, `/pressure_mat/left`
   (60 Hz) and the fitter's `/exo/pose_fitted` (joint angles and rates, pelvis pose and
-  velocity, pad poses of one fitted frame; exo_core.fitted_state.pack_pose_state), which give
+  velocity, pad poses of one fitted frame; exo_core.kinematics.fitted_state.pack_pose_state), which give
   the model's (q, v) and the pads' poses.
 Outputs, each stamped with the mat frame's stamp: `/interface/<side>/cop`, `/pressure`,
 `/wrench`, `/exo/support`, `/muscles/state`, `/human/joint_states` (position and velocity of
@@ -40,12 +40,12 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
 from exo_core import config
-from exo_core.contact import ContactInputError
-from exo_core.estimator import EstimationError, EstimatorSettings, FrameEstimate, FrameInput, InterfaceEstimator
-from exo_core.fitted_state import BASE_FRAME, EXO_POSE_TOPIC, PoseState, unpack_pose_state
+from exo_core.estimation.contact import ContactInputError
+from exo_core.estimation.estimator import EstimationError, EstimatorSettings, FrameEstimate, FrameInput, InterfaceEstimator
+from exo_core.kinematics.fitted_state import BASE_FRAME, EXO_POSE_TOPIC, PoseState, unpack_pose_state
 from exo_core.models.human import HumanModel, build_human
 from exo_core.subject import subject_from_info
-from exo_core.pairing import JointSample, PairedFrame, Pairer
+from exo_core.estimation.pairing import JointSample, PairedFrame, Pairer
 from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
 from exo_msgs_py.marker_cdr import CdrError

@@ -1,6 +1,6 @@
 """The kinematic_fitter node: /mocap/markers in, fitted human kinematics and device poses out.
 
-A thin adapter over exo_core.fit_session.FitSession (calibration from the static window,
+A thin adapter over exo_core.kinematics.fit_session.FitSession (calibration from the static window,
 eq. (1) fits, common-offset refinement, causal derivatives; see that module):
 
 - in: `/recording/info` (latched: subject, calibration window, scenario) and `/mocap/markers`
@@ -13,7 +13,7 @@ eq. (1) fits, common-offset refinement, causal derivatives; see that module):
   `/human/markers_fitted` (the model's markers at the fit, same labels),
   `/exo/pose_fitted` (sensor_msgs/JointState; the fitted state for downstream nodes: joint
   angles and rates, the pelvis pose and velocity and the exoskeleton plate segments' poses,
-  spelled by exo_core.fitted_state.pack_pose_state).
+  spelled by exo_core.kinematics.fitted_state.pack_pose_state).
 - `/exo/flow`: READY, cumulative acks of /mocap/markers taken (so the player never overruns
   this node), END with what it published and dropped once its producers ended and it drained,
   then waits for its consumers' DONE.
@@ -36,8 +36,8 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from exo_core.fit_session import FitSession, SessionSettings, chair_plate_layout, model_plate_layout, output_poses
-from exo_core.fitted_state import EXO_POSE_TOPIC, pack_pose_state
+from exo_core.kinematics.fit_session import FitSession, SessionSettings, chair_plate_layout, model_plate_layout, output_poses
+from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC, pack_pose_state
 from exo_core.models.human import HumanModel, build_human
 from exo_core.subject import subject_from_info
 from exo_msgs_py import convert, topics

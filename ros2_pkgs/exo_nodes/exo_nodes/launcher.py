@@ -105,27 +105,6 @@ def default_graph(
     return wire([player, *processing, recorder], clock_source=player.name)
 
 
-def chair_pipeline(recording: str | Path, out: str | Path, rate: float = 1.0, fast: bool = True,
-                   check: str = "full", estimator_parameters: dict[str, Any] | None = None) -> list[NodeSpec]:
-    """player -> kinematic_fitter -> interface_estimator -> recorder (`exo demo`, the launch
-    file's pipeline:=chair). The estimator takes the fitter's fitted states (/exo/pose_fitted)
-    and is the one publisher of /human/joint_states (angles, velocities and moments); the
-    fitter's own 100 Hz kinematics go to /human/joint_states_fitted. Recorded: the contract's
-    outputs, the fitter's 100 Hz kinematics and /diagnostics, not the internal pose topic."""
-    from exo_core.fitted_state import EXO_POSE_TOPIC
-    from exo_nodes import interface_estimator as ie
-
-    fitted = contract.HUMAN_JOINTS_FITTED
-    fitter = NodeSpec("exo_nodes.kinematic_fitter", "kinematic_fitter",
-                      {"joint_states_topic": fitted, "model_dir": str(Path(out).parent)},
-                      subscribes=(contract.MARKERS,), publishes=(fitted, contract.MARKERS_FITTED, EXO_POSE_TOPIC))
-    estimator = NodeSpec("exo_nodes.interface_estimator", "interface_estimator", dict(estimator_parameters or {}),
-                         subscribes=ie.INPUTS, publishes=ie.OUTPUTS)
-    recorded = list(dict.fromkeys([fitted, contract.MARKERS_FITTED, *ie.OUTPUTS, contract.DIAGNOSTICS]))
-    return default_graph(recording, out, recorded, rate=rate, fast=fast, check=check,
-                         processing=[fitter, estimator])
-
-
 def wire(specs: Sequence[NodeSpec], clock_source: str | None = None) -> list[NodeSpec]:
     """Set `consumers` on every producer and `producers` on every consumer; with a
     `clock_source` (the player, which publishes /clock from the recording's stamps), every

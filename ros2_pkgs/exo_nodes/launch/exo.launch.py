@@ -16,7 +16,8 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from exo_nodes.launcher import chair_pipeline, default_graph, executable_of, ros_parameters
+from exo_nodes.launcher import default_graph, executable_of, ros_parameters
+from exo_nodes.pipelines import chair_pipeline
 
 ARGUMENTS = {
     "recording": ("", "MCAP recording to replay"),

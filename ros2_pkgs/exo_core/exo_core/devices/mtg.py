@@ -55,9 +55,19 @@ class MTGParameterError(ValueError):
 
 
 def mtg_name(joint: str, direction: Direction, side: str | None = None) -> str:
-    """CONTRACT.md: `<joint>_<flexion|extension>_mtg`, side suffix `_r`/`_l` as on muscles."""
-    base = f"{joint}_{direction}_mtg"
-    return base if side is None else f"{base}_{side}"
+    """CONTRACT.md: `<joint>_<flexion|extension>_mtg`. A sided joint carries its side where the
+    contract's joint names do (`hip_r_extension_mtg`, `lumbar_extension_mtg`); `joint` may name
+    one motion of a multi-axis joint (`hip_adduction_r_flexion_mtg`, flexion = + direction)."""
+    stem = joint if side is None else f"{joint}_{side}"
+    return f"{stem}_{direction}_mtg"
+
+
+def coordinate_mtg_names(coordinate: str) -> tuple[str, str]:
+    """(flexion, extension) torque-generator names of a model coordinate (`hip_adduction_r`)."""
+    joint, _, side = coordinate.rpartition("_")
+    if side not in ("r", "l"):
+        joint, side = coordinate, None
+    return mtg_name(joint, "flexion", side), mtg_name(joint, "extension", side)
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,8 @@
 Never imports rclpy, exo_msgs_py or the estimator (fitting, recruitment, contact muscles).
 Entry point: `scenarios.simulate(ScenarioRequest)` -> `LabRecording(streams, truth)`.
 
-- scenarios.py: the scenario and demo registries; chair_session.py / lift_session.py register.
+- scenarios.py: the scenario and demo tables; request.py: their request and result types, which
+  chair_session.py / lift_session.py import (they define the simulators and demos).
 - chair.py: the chairless-chair trial (seed 000); chair_legs.py: the legs' motion;
   soft_contact.py: soft thigh on the curved pad; posture.py: sagittal postures and (q, v, a);
   equilibrium.py: momentum rates, plate wrenches, inverse dynamics; timeline.py: phases, sway.

@@ -19,7 +19,7 @@ from exo_core.lab.equilibrium import net_joint_moments
 from exo_core.lab.marker_layout import MarkerLayout, draw_artefact, human_layout, skin_markers
 from exo_core.lab.recording import ImageStream, JointStream, MarkerStream, RecordingStreams, WrenchStream
 from exo_core.lab.effects import Effects
-from exo_core.lab.scenarios import LabRecording, ScenarioRequest, register, register_demo
+from exo_core.lab.request import DemoRecording, LabRecording, ScenarioRequest
 from exo_core.lab.settings import LabSettings, lab_settings
 from exo_core.lab.truth import Truth
 from exo_core.models.chair import PREFIX
@@ -188,9 +188,8 @@ def simulate_chair(request: ScenarioRequest) -> LabRecording:
     return record_chair(spec)[0]
 
 
-register("chairless_chair", simulate_chair)
-
 # The demo recordings of seed 000's three seat heights (bags/chair_<condition>.mcap).
-for _condition in ("low", "comfort", "high"):
-    register_demo(f"chair_{_condition}", ScenarioRequest("chairless_chair", _condition, None, Effects(),
-                                                         lab_settings().seed, 15.0))
+DEMOS: tuple[DemoRecording, ...] = tuple(
+    DemoRecording(f"chair_{condition}", ScenarioRequest("chairless_chair", condition, None, Effects(),
+                                                        lab_settings().seed, 15.0))
+    for condition in ("low", "comfort", "high"))

@@ -39,7 +39,7 @@ from exo_core.lab.lift import MOVING_PHASES, SCENARIO, LiftFrames, LiftSettings,
 from exo_core.lab.marker_layout import MarkerLayout, draw_artefact, human_layout, skin_markers
 from exo_core.lab.recording import JointStream, MarkerStream, RecordingStreams, WrenchStream
 from exo_core.lab.effects import Effects
-from exo_core.lab.scenarios import LabRecording, ScenarioRequest, register, register_demo
+from exo_core.lab.request import DemoRecording, LabRecording, ScenarioRequest
 from exo_core.lab.settings import LabSettings, lab_settings
 from exo_core.lab.truth import Truth
 from exo_core.models.spinal import INTERFACES
@@ -230,8 +230,8 @@ def simulate_lift(request: ScenarioRequest) -> LabRecording:
     return record_lift(spec_from_request(request))[0]
 
 
-register("spinal_lift", simulate_lift)
 # Demo recordings: one stoop lift of S1 with and one without the exoskeleton (issue 3 item 7).
-for _exo in (True, False):
-    register_demo(f"lift_stoop_{'exo' if _exo else 'no_exo'}",
-                  ScenarioRequest("spinal_lift", "stoop", "S1", Effects(), 7, None, exo=_exo))
+DEMOS: tuple[DemoRecording, ...] = tuple(
+    DemoRecording(f"lift_stoop_{'exo' if exo else 'no_exo'}",
+                  ScenarioRequest("spinal_lift", "stoop", "S1", Effects(), 7, None, exo=exo))
+    for exo in (True, False))

@@ -17,7 +17,7 @@ adduction / internal rotation on both sides, so their axes mirror (+x/+z right, 
 lumbar_bending is about +x (positive tilts the trunk to the subject's right) and
 lumbar_rotation about +z (positive turns the trunk to the left).
 Per-segment length scale factors (`build_human(subject, scale={...})`, from the static trial by
-exo_core.scaling, as OpenSim's scale tool does) are optional; without them the model is the de
+exo_core.kinematics.scaling, as OpenSim's scale tool does) are optional; without them the model is the de
 Leva one above, unchanged. See `scale_segments` for what a factor changes.
 
 Three-DoF joints are chains of single-axis revolutes through massless links

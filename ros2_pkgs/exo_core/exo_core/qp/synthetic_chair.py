@@ -15,12 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from exo_core.contact import (
+from exo_core.estimation.contact import (
     ContactConfig, load_contact_config, rigid_contact_block, seat_contacts, sole_contacts,
 )
 from exo_core.devices.seat_pad import MAT_COLS, MAT_ROWS
-from exo_core.muscles import load_muscles, muscle_block, torque_generator_block
-from exo_core.recruitment import RecruitmentProblem, ResidualSettings, build_problem, residual_block
+from exo_core.estimation.muscles import load_muscles, muscle_block, torque_generator_block
+from exo_core.estimation.recruitment import RecruitmentProblem, ResidualSettings, build_problem, residual_block
 
 # de Leva 1996, male, fractions of body mass (trunk = MPT + UPT + head).
 MASS_FRACTION = {"pelvis": 0.1117, "trunk": 0.1633 + 0.1596 + 0.0694, "upper_arm": 0.0271,

@@ -26,28 +26,11 @@ def _error(message: str, code: int = 2) -> typer.Exit:
     return typer.Exit(code=code)
 
 
-def bundled_recording(bags: Path, condition: str = "comfort") -> Path:
-    from exo_nodes.cli.sweep_cmds import find_recordings
-
-    found = find_recordings(bags)
-    if condition not in found:
-        raise FileNotFoundError(f"no {condition}-height chairless-chair recording in {bags} (run `make bags`)")
-    return found[condition]
-
-
-def run_pipeline(recording: Path, out_mcap: Path, fast: bool = True, in_process: bool = False,
-                 estimator_parameters: dict | None = None, check: str = "full"):
-    from exo_nodes.launcher import Launcher, chair_pipeline
-
-    specs = chair_pipeline(recording, out_mcap, fast=fast, check=check, estimator_parameters=estimator_parameters)
-    return Launcher(specs, out_mcap).run(in_process=in_process)
-
-
 # ----------------------------------------------------------------------------- the report
 
 def report_series(recording: Path, out_mcap: Path, summary: dict):
-    """exo_core.report.ReportSeries from the input recording (measured mats) and the output."""
-    from exo_core.report import ReportSeries, measured_cop_x
+    """exo_core.studies.report.ReportSeries from the input recording (measured mats) and the output."""
+    from exo_core.studies.report import ReportSeries, measured_cop_x
     from exo_msgs_py import convert, topics
     from exo_msgs_py.mcap_io import BagReader
 
@@ -112,7 +95,8 @@ def demo_command(
     in_process: bool = typer.Option(False, "--in-process", help="All nodes in this process, one executor."),
 ) -> None:
     """The comfort-height recording through the node graph; writes OUT/demo.mcap, its summary and report.html."""
-    from exo_core.report import write_report
+    from exo_core.studies.report import write_report
+    from exo_nodes.pipelines import bundled_recording, run_pipeline
     from exo_msgs_py.mcap_io import InvalidRecording
     from exo_nodes.graph import GraphError
 

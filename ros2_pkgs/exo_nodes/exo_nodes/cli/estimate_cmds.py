@@ -1,6 +1,6 @@
 """Commands of the estimation area; they register on exo_nodes.cli.app.
 
-`exo bench qp`: the recruitment solver benchmark (exo_core.bench_qp) on the frames of the demo
+`exo bench qp`: the recruitment solver benchmark (exo_core.studies.bench_qp) on the frames of the demo
 recording (decoded here, in the ROS-aware layer), or on synthetic frames with --synthetic.
 """
 
@@ -49,7 +49,7 @@ def bench_qp_command(
     and warm-starts it: fast path median / p99 (full-grid frames; whole trial and quiet part too)
     and error vs Clarabel, with Clarabel, OSQP and ProxSuite timed in the same run and their
     ratios to the fast path. Prints one JSON object."""
-    from exo_core.bench_qp import bench_qp, recording_frames, synthetic_frames  # heavy imports only here
+    from exo_core.studies.bench_qp import bench_qp, recording_frames, synthetic_frames  # heavy imports only here
 
     if synthetic:
         bench_frames = synthetic_frames(frames or SYNTHETIC_FRAMES)

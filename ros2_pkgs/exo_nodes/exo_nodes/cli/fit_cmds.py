@@ -1,11 +1,11 @@
 """`exo fit-report BAG` and `exo bench fit BAG`: the kinematic fitting on a recording.
 
 Both read `/mocap/markers` through exo_msgs_py (decoded and checked as the node does) and run
-exo_core.fit_session.fit_offline: calibration from the static window, refinement, fits of
+exo_core.kinematics.fit_session.fit_offline: calibration from the static window, refinement, fits of
 every frame with the final layout.
 
 `exo fit-report --scale` scales the model's segment lengths from the static trial first
-(exo_core.scaling; config/fitting.yaml `scaling`, off by default) and reports the factors;
+(exo_core.kinematics.scaling; config/fitting.yaml `scaling`, off by default) and reports the factors;
 `--out-dir DIR` writes the URDF of the model it fitted with (`human_<id>.urdf`, or
 `human_<id>_scaled.urdf` when scaled) and the report as `fit_report.json`.
 """
@@ -21,10 +21,10 @@ from typing import Optional
 import numpy as np
 import typer
 
-from exo_core.bench_fit import bench_fit
-from exo_core.fit_session import OfflineFit, SessionSettings, fit_offline
+from exo_core.studies.bench_fit import bench_fit
+from exo_core.kinematics.fit_session import OfflineFit, SessionSettings, fit_offline
 from exo_core.models.human import HumanModel
-from exo_core.scaling import ScalingError, scaler_for
+from exo_core.kinematics.scaling import ScalingError, scaler_for
 from exo_msgs_py import topics
 from exo_msgs_py.marker_cdr import markers_from_cdr
 from exo_msgs_py.mcap_io import BagReader, InvalidRecording
@@ -205,7 +205,7 @@ def _write_run_files(out_dir: Path, human: HumanModel, report: dict) -> Path:
 
 
 def _echo_scaling(result) -> None:
-    typer.echo("segment scale factors from the static trial (exo_core.scaling):")
+    typer.echo("segment scale factors from the static trial (exo_core.kinematics.scaling):")
     for group, factor in result.factors.items():
         segments = ", ".join(result.groups.get(group, ()))
         typer.echo(f"  {group:<8} {factor:6.3f} +- {result.standard_errors.get(group, float('nan')):.3f}  ({segments})")

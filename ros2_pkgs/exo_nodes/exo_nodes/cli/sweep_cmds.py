@@ -1,6 +1,6 @@
 """`exo sweep`: seed 000 section 3's parametric study on the lab's recordings; `exo bench pipeline`.
 
-The sweep reads each recording (MCAP -> numpy here, exo_core.sweep does the rest), builds the
+The sweep reads each recording (MCAP -> numpy here, exo_core.studies.sweep does the rest), builds the
 averaged quiet-sitting frame per seat height, runs S0 x gradient on dask (local processes, or
 the cluster at --scheduler), and writes DIR/sweep.csv, DIR/optimal.json, DIR/quiet_frames.json
 and the seed-style figures DIR/fig2_pressure.png, fig3_support_cop.png, fig4_moments.png.
@@ -27,10 +27,10 @@ def _error(message: str, code: int = 2) -> typer.Exit:
 
 
 def read_recording(path: Path):
-    """A chairless-chair recording as exo_core.sweep.RecordingStreams (decoded here, in the
+    """A chairless-chair recording as exo_core.studies.sweep.RecordingStreams (decoded here, in the
     ROS-aware layer)."""
     from exo_core.subject import Subject
-    from exo_core.sweep import RecordingStreams
+    from exo_core.studies.sweep import RecordingStreams
     from exo_msgs_py import convert, topics
     from exo_msgs_py.mcap_io import BagReader
 
@@ -66,30 +66,15 @@ def read_recording(path: Path):
     )
 
 
-def find_recordings(folder: Path) -> dict[str, Path]:
-    """condition -> the chairless-chair recording of that seat height in `folder`."""
-    from exo_msgs_py.mcap_io import BagReader, InvalidRecording
-
-    found: dict[str, Path] = {}
-    for path in sorted(folder.glob("*.mcap")):
-        try:
-            info = BagReader(path).info or {}
-        except InvalidRecording:  # not a recording of ours: not a seat height
-            continue
-        if info.get("scenario") == "chairless_chair" and info.get("condition") in ("low", "comfort", "high"):
-            found.setdefault(str(info["condition"]), path)
-    return found
-
-
 def quiet_frames(recordings: dict[str, Path]) -> dict:
-    from exo_core.sweep import quiet_frame
+    from exo_core.studies.sweep import quiet_frame
 
     return {cond: quiet_frame(read_recording(path)) for cond, path in recordings.items()}
 
 
 def write_figures(out: Path, curves: dict, frames: dict) -> list[Path]:
-    from exo_core.report import plot_moments_activations, plot_support_cop, plot_sweep_pressure
-    from exo_core.sweep import GRADIENTS, all_rows
+    from exo_core.studies.report import plot_moments_activations, plot_support_cop, plot_sweep_pressure
+    from exo_core.studies.sweep import GRADIENTS, all_rows
 
     rows = all_rows(curves)
     measured = {c: q.frame.pressure["left"] for c, q in frames.items()}
@@ -115,8 +100,9 @@ def sweep_command(
     workers: int = typer.Option(2, "--workers", min=1, help="Local worker processes."),
 ) -> None:
     """Seed 000 section 3: S0 x gradient x seat height -> sweep.csv, optimal.json, Figs. 2-4."""
-    from exo_core.estimator import EstimatorSettings
-    from exo_core.sweep import DEFAULT_S0, SWEEP_CRITERION, all_rows, run_sweep, write_csv, write_optimal
+    from exo_core.estimation.estimator import EstimatorSettings
+    from exo_core.studies.sweep import DEFAULT_S0, SWEEP_CRITERION, all_rows, run_sweep, write_csv, write_optimal
+    from exo_nodes.pipelines import find_recordings
 
     if recording:
         recordings = {}
@@ -165,4 +151,4 @@ def bench_pipeline_command(
         raise typer.Exit(code=1)
 
 
-__all__ = ["read_recording", "find_recordings", "quiet_frames"]
+__all__ = ["read_recording", "quiet_frames"]

@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from exo_core import config
-from exo_core.contact import (
+from exo_core.estimation.contact import (
     ContactConfig,
     ContactPoints,
     load_contact_config,
@@ -41,10 +41,10 @@ from exo_core.contact import (
     sole_contacts,
 )
 from exo_core.devices.seat_pad import MAT_COLS, MAT_ROWS, cell_centres_mat
-from exo_core.dynamics import KinematicState, inverse_dynamics
+from exo_core.estimation.dynamics import KinematicState, inverse_dynamics
 from exo_core.models.human import HumanModel
-from exo_core.muscles import Muscle, load_muscles, muscle_block, torque_generator_block
-from exo_core.recruitment import (
+from exo_core.estimation.muscles import Muscle, load_muscles, muscle_block, torque_generator_block
+from exo_core.estimation.recruitment import (
     ColumnBlock,
     RecruitmentProblem,
     RecruitmentResult,

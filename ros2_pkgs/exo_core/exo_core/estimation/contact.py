@@ -28,7 +28,7 @@ import numpy as np
 from exo_core import config
 from exo_core.devices.seat_pad import CELL_AREA_M2, MAT_COLS, MAT_ROWS, Side, pad_grid, strength_gradient
 from exo_core.qp.factored import FactoredMatrix, MatrixBlock
-from exo_core.recruitment import ColumnBlock
+from exo_core.estimation.recruitment import ColumnBlock
 
 ACTUATORS_PER_POINT = 5
 EDGE_NAMES = ("n", "+along", "-along", "+across", "-across")

@@ -11,7 +11,8 @@ from typing import Mapping
 import numpy as np
 
 from exo_core import config
-from exo_core.recruitment import ColumnBlock, dense_columns
+from exo_core.devices.mtg import coordinate_mtg_names
+from exo_core.estimation.recruitment import ColumnBlock, dense_columns
 
 
 
@@ -120,5 +121,5 @@ def torque_generator_block(
         if coord not in coordinate_index:
             raise UnknownCoordinateError(f"{coord}_tg", coord)
         R[coordinate_index[coord], 2 * j : 2 * j + 2] = (1.0, -1.0)
-        labels += [f"{coord}_flexion_mtg", f"{coord}_extension_mtg"]
+        labels += list(coordinate_mtg_names(coord))
     return dense_columns("torque_generator", R, np.full(k, float(strength)), labels)

@@ -17,7 +17,7 @@ The live order of work, shared by the kinematic_fitter node and the offline tool
 
 Optional (a `scaler`, config/fitting.yaml `scaling`, off by default): at step 1, before the
 markers are calibrated, the model's segment lengths are scaled from the static trial
-(exo_core.scaling); the session then fits with the scaled model (`session.model`,
+(exo_core.kinematics.scaling); the session then fits with the scaled model (`session.model`,
 `session.scaled`).
 
 `fit_offline` runs the same steps, then refits the whole stream with the final layout and
@@ -34,13 +34,13 @@ import numpy as np
 import pinocchio as pin
 
 from exo_core import config
-from exo_core.calibration import Calibration, CalibrationSettings, MarkerLayout, calibrate_static, label_segment
-from exo_core.filters import FilterSettings, LiveDerivatives, LivePositions, offline_derivatives
-from exo_core.fitting import FitResult, FitSettings, KinematicFitter, OffsetRefinement, refine_common_offset
-from exo_core.fitted_state import BASE_FRAME
-from exo_core.gap_fill import GapFillReport, GapFillSettings, fill_cluster_gaps
-from exo_core.rigid_fit import PlateFitter, PlatePoses
-from exo_core.scaling import ScaledHuman, Scaler, ScalingSettings
+from exo_core.kinematics.calibration import Calibration, CalibrationSettings, MarkerLayout, calibrate_static, label_segment
+from exo_core.kinematics.filters import FilterSettings, LiveDerivatives, LivePositions, offline_derivatives
+from exo_core.kinematics.fitting import FitResult, FitSettings, KinematicFitter, OffsetRefinement, refine_common_offset
+from exo_core.kinematics.fitted_state import BASE_FRAME
+from exo_core.kinematics.gap_fill import GapFillReport, GapFillSettings, fill_cluster_gaps
+from exo_core.kinematics.rigid_fit import PlateFitter, PlatePoses
+from exo_core.kinematics.scaling import ScaledHuman, Scaler, ScalingSettings
 
 NS_PER_S = 1_000_000_000
 TOO_FEW_MARKERS = "too few markers to fit"
@@ -275,7 +275,7 @@ def fit_offline(
     scaler: Scaler | None = None,
 ) -> OfflineFit:
     """Two passes over a recorded stream, its short marker gaps filled from their clusters
-    (exo_core.gap_fill): the live steps to find the calibration and its refinement (and, with a
+    (exo_core.kinematics.gap_fill): the live steps to find the calibration and its refinement (and, with a
     scaler, the scaled model), then every frame again with the final layout (zero-lag
     derivatives)."""
     frames, gap_fill = fill_cluster_gaps(frames, settings.gap_fill)

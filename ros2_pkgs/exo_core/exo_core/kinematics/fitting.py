@@ -33,7 +33,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 import pinocchio as pin
 
-from exo_core.calibration import SKEW_MAP, MarkerLayout, cluster_frames
+from exo_core.kinematics.calibration import SKEW_MAP, MarkerLayout, cluster_frames
 
 _PERMUTATIONS = np.array(list(itertools.permutations(range(3))))  # identity first
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from exo_core.calibration import MarkerLayout
+from exo_core.kinematics.calibration import MarkerLayout
 
 
 @dataclass(frozen=True)

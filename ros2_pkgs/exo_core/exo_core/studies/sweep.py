@@ -38,7 +38,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from exo_core.devices.seat_pad import MAT_X_OFFSET_M, PAD_LENGTH_M
-from exo_core.estimator import EstimatorSettings, FrameEstimate, FrameInput, InterfaceEstimator, SeatStrength
+from exo_core.estimation.estimator import EstimatorSettings, FrameEstimate, FrameInput, InterfaceEstimator, SeatStrength
 from exo_core.subject import Subject
 
 GRADIENTS: tuple[tuple[float, float], ...] = ((1.0, 1.0), (0.9, 1.1), (0.8, 1.2))
@@ -147,8 +147,8 @@ def quiet_frame(streams: RecordingStreams, quiet_s: float = QUIET_WINDOW_S) -> Q
     Mats: time-mean image per side (a right-only recording mirrors it to the left). Measured
     support: weight minus the feet plate's mean vertical force, % of body weight.
     """
-    from exo_core.calibration import MarkerLayout
-    from exo_core.fit_session import fit_offline
+    from exo_core.kinematics.calibration import MarkerLayout
+    from exo_core.kinematics.fit_session import fit_offline
     from exo_core.models.chair import marker_positions_local
     from exo_core.models.human import build_human
 

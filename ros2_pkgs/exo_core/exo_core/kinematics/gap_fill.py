@@ -5,7 +5,7 @@ occluded its offset from the cluster's visible markers changes only as the brace
 gap we interpolate that offset in time, from the frames before the gap and after it (a
 smoothing spline through both sides), and add it to the visible markers' mean: the brace's
 translation is measured, only its turning is interpolated. Without the fill a cluster seen in
-part loses its orientation term in the fit (exo_core.fitting) and the segment's angle leans on
+part loses its orientation term in the fit (exo_core.kinematics.fitting) and the segment's angle leans on
 its neighbours' markers, which carry the soft-tissue artefact; on lab trials a 0.5 s foot-marker gap had tilted the
 ankle by 7 deg.
 

@@ -1,7 +1,7 @@
 """Offline replay of a chairless-chair recording: the estimator's per-frame inputs, without ROS.
 
 The node graph does this live (kinematic_fitter -> interface_estimator); here the same steps
-run in one process on a decoded recording (exo_core.sweep.RecordingStreams), for benchmarks
+run in one process on a decoded recording (exo_core.studies.sweep.RecordingStreams), for benchmarks
 (`exo bench qp` solves the demo recording's frames) and for offline studies:
 
   markers -> fit_session.fit_offline (zero-lag derivatives, plate fits of the pads)
@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from exo_core.estimator import FrameInput
-from exo_core.fit_session import chair_plate_layout, fit_offline
+from exo_core.estimation.estimator import FrameInput
+from exo_core.kinematics.fit_session import chair_plate_layout, fit_offline
 from exo_core.models.human import HumanModel, build_human
-from exo_core.pairing import JointSample, Pairer
-from exo_core.sweep import RecordingStreams
+from exo_core.estimation.pairing import JointSample, Pairer
+from exo_core.studies.sweep import RecordingStreams
 
 SIDES = ("right", "left")
 

@@ -2,7 +2,7 @@
 
 Frames: every paired mat frame of a chairless-chair recording (the demo, bags/chair_comfort.mcap,
 by default), turned into the recruitment problem exactly as the live estimator builds it
-(exo_core.replay.estimator_frames -> InterfaceEstimator.problem). The fast path solves them in
+(exo_core.studies.replay.estimator_frames -> InterfaceEstimator.problem). The fast path solves them in
 recording order, warm-started from the previous optimal frame as the estimator does (the first
 frame starts cold, as a live run does; a separate cold pass over all frames is reported too).
 Figures are given for the whole trial, for the full-grid frames (every cell of both mats
@@ -25,12 +25,12 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from exo_core.contact import ACTUATORS_PER_POINT
+from exo_core.estimation.contact import ACTUATORS_PER_POINT
 from exo_core.devices.seat_pad import MAT_COLS, MAT_ROWS
 from exo_core.qp.blas import limit_blas_threads
 from exo_core.qp.diagonal_qp import DiagonalQP, QPSolution
 from exo_core.qp.reference import solve_proxsuite_dense, solve_qpsolvers
-from exo_core.recruitment import (
+from exo_core.estimation.recruitment import (
     RecruitmentProblem, RecruitmentResult, SolverSettings, load_settings, quadratic_qp, solve,
 )
 
@@ -77,10 +77,10 @@ def _width(problem: RecruitmentProblem, kind: str) -> int:
 
 
 def recording_frames(streams, progress: Progress = _quiet) -> BenchFrames:
-    """Every paired mat frame of a decoded recording (exo_core.sweep.RecordingStreams) as the
+    """Every paired mat frame of a decoded recording (exo_core.studies.sweep.RecordingStreams) as the
     live estimator's recruitment problem, with the estimator's configuration."""
-    from exo_core.estimator import EstimationError, EstimatorSettings, InterfaceEstimator
-    from exo_core.replay import estimator_frames
+    from exo_core.estimation.estimator import EstimationError, EstimatorSettings, InterfaceEstimator
+    from exo_core.studies.replay import estimator_frames
 
     replay = estimator_frames(streams)
     estimator = InterfaceEstimator(replay.human, EstimatorSettings.from_config())
@@ -240,7 +240,7 @@ def bench_qp(frames: BenchFrames, reference_frames: int = 5, proxsuite_frames: i
     headline frames spread over the trial; time OSQP there and ProxSuite on the first
     `proxsuite_frames` of them (about a minute per full frame for the naive formulation).
     BLAS runs single-threaded, as in the estimator process (see qp/blas)."""
-    from exo_core.sweep import QUIET_WINDOW_S
+    from exo_core.studies.sweep import QUIET_WINDOW_S
 
     limit_blas_threads(1)
     load = os.getloadavg()[0]

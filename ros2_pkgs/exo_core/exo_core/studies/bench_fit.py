@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from exo_core.fitting import KinematicFitter
+from exo_core.kinematics.fitting import KinematicFitter
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from exo_core import config
-from exo_core.calibration import CalibrationSettings, frame_placements, static_centroids
+from exo_core.kinematics.calibration import CalibrationSettings, frame_placements, static_centroids
 from exo_core.models.human import SCALABLE_SEGMENTS, SCALE_RANGE, HumanModel, build_human
 from exo_core.subject import Subject
 

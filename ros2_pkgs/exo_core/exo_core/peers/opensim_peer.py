@@ -23,7 +23,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
-from exo_core.calibration import MarkerLayout
+from exo_core.kinematics.calibration import MarkerLayout
 
 _NOMINAL_MASS = 1.0
 _NOMINAL_INERTIA = 0.01

@@ -25,7 +25,7 @@ from typing import Mapping
 
 import numpy as np
 
-from exo_core.opensim_peer import import_opensim
+from exo_core.peers.opensim_peer import import_opensim
 from exo_core.models.human import HumanModel
 
 _TINY_MASS = 1e-9

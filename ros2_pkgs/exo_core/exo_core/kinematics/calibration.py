@@ -275,7 +275,7 @@ def static_centroids(labels: list[str], samples: np.ndarray, settings: Calibrati
 
     Only clusters whose markers 1, 2 and 3 were all seen in at least `min_fraction_seen` of the
     frames count: the centroid of two of three markers is not the brace's centre (the scale
-    measurements of exo_core.scaling compare it with the brace centre's nominal place).
+    measurements of exo_core.kinematics.scaling compare it with the brace centre's nominal place).
     """
     samples = np.asarray(samples, dtype=float)
     if samples.ndim != 3 or samples.shape[1:] != (len(labels), 3) or samples.shape[0] == 0:

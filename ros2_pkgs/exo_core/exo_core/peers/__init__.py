@@ -1,0 +1,1 @@
+"""Independent peers (OpenSim) used by tests to check the suite's kinematics and dynamics."""
