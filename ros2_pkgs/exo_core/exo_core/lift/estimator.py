@@ -1,0 +1,198 @@
+"""One lift frame -> net joint moments, interface forces, MTG recruitment and lumbar load.
+
+Per fitted marker frame (human q, qd, qdd; the box handle wrench at that stamp):
+
+1. loop closure (lift/coupling.py, seed 001 eqs. 18-21): the exo's motion from the human's,
+   the passive elements' generalized forces (lift/passive.py: eqs. 6-8, 13-17, 22-23) and the
+   constraint forces lam of the human on the exo at the pelvis, torso and thigh interfaces;
+2. the human's inverse dynamics (eq. 18 for the human tree) with its external loads: -lam at
+   each interface (the thigh one shared by both thighs), the reaction of the hands' handle
+   force (`/box/handle_force`: force of the hands on the box, moment about the world origin,
+   half on each forearm), and the feet: whatever wrench closes the whole body's Newton-Euler
+   equations, half on each foot. The feet carry no measured input: their share along y does
+   not enter any flexion moment (a force's y offset gives no moment about y), and the lumbar
+   and upper-body moments do not depend on them at all;
+3. MTG recruitment (lift/mtg_recruitment.py, eqs. 2-3) of lumbar, hip and knee moments;
+4. interface forces in each interface's own frame (x normal into the human, y shear along the
+   segment; moment about the interface origin), checked against Table 4
+   (config/spinal_exo.yaml `contact_limits`), and the total exo support on the human.
+
+Sides of the sagittal model are symmetric (seed 001 3.1): the regression uses the mean of the
+two hip flexions.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from exo_core.config import load
+from exo_core.lift.coupling import CLOSED, Coupling, CouplingError
+from exo_core.lift.mtg_recruitment import MTGRecruiter, MTGRecruitment
+from exo_core.lift.passive import PassiveElementError, PassiveElements, PassiveSettings, PassiveState
+from exo_core.models.human import SIDES, HumanModel
+from exo_core.models.spinal import INTERFACES, build_spinal
+
+LIMIT_KEY = {"pelvis": "pelvis", "torso": "torso", "r_thigh": "thigh", "l_thigh": "thigh"}
+Wrench = tuple[np.ndarray, np.ndarray]
+
+
+class LiftEstimationError(RuntimeError):
+    """A frame that could not be estimated (names the stage and the problem)."""
+
+    def __init__(self, stamp_ns: int, stage: str, problem: str) -> None:
+        super().__init__(f"frame {stamp_ns}: {stage}: {problem}")
+        self.stamp_ns, self.stage, self.problem = stamp_ns, stage, problem
+
+
+@dataclass(frozen=True)
+class LiftFrameInput:
+    stamp_ns: int
+    q: np.ndarray  # (nq,) human
+    v: np.ndarray  # (nv,)
+    a: np.ndarray  # (nv,)
+    handle_force: np.ndarray | None = None  # (3,) hands on the box, world; None = hands unloaded
+    handle_moment: np.ndarray | None = None  # (3,) about the world origin
+
+
+@dataclass(frozen=True)
+class ContactLimits:
+    """Seed 001 Table 4 per interface (N)."""
+
+    normal: dict[str, float]
+    shear: dict[str, float]
+
+    @staticmethod
+    def table4() -> "ContactLimits":
+        raw = load("spinal_exo", ("contact_limits",))["contact_limits"]
+        return ContactLimits({n: float(raw[LIMIT_KEY[n]]["normal"]) for n in INTERFACES},
+                             {n: float(raw[LIMIT_KEY[n]]["shear"]) for n in INTERFACES})
+
+    def exceeded(self, local: dict[str, Wrench]) -> tuple[str, ...]:
+        """`<interface>:<normal|shear>` for each limit the frame's forces exceed."""
+        out = []
+        for name, (force, _) in local.items():
+            if abs(force[0]) > self.normal[name]:
+                out.append(f"{name}:normal")
+            if abs(force[1]) > self.shear[name]:
+                out.append(f"{name}:shear")
+        return tuple(out)
+
+
+@dataclass(frozen=True)
+class LiftEstimate:
+    stamp_ns: int
+    joint_names: tuple[str, ...]
+    joint_moments: np.ndarray  # net joint moments (N m), contract signs
+    contacts: dict[str, Wrench]  # interface frame: force (x normal, y shear), moment about its origin
+    contacts_world: dict[str, Wrench]  # exo on human, world axes, moment about the world origin
+    support: Wrench  # sum of contacts_world
+    recruitment: MTGRecruitment
+    lumbar_moment: float  # N m (lumbar_flexion net moment; negative = extension)
+    passive: PassiveState
+    limits_exceeded: tuple[str, ...]
+    solve_time_s: float
+    closure_iterations: int
+    closure_residual: float
+    feet: Wrench = field(default=(np.zeros(3), np.zeros(3)))  # assigned to the feet, world, about origin
+
+
+def _force_at(force: np.ndarray, moment: np.ndarray, point: np.ndarray) -> pin.Force:
+    """A force with a couple, applied at `point`, as a spatial force about the world origin."""
+    return pin.Force(force, moment + np.cross(point, force))
+
+
+class LiftEstimator:
+    """The lift estimator of one subject wearing (or not) the spinal exoskeleton."""
+
+    def __init__(self, human: HumanModel, exo_worn: bool = True, passive: PassiveSettings | None = None,
+                 limits: ContactLimits | None = None) -> None:
+        self.human = human
+        self.model = human.model
+        self.data = human.model.createData()
+        self.coupling = Coupling(human, build_spinal(human.subject, human)) if exo_worn else None
+        self.passive = PassiveElements(self.coupling.exo, passive) if exo_worn else None
+        self.limits = limits or ContactLimits.table4()
+        self.recruiter = MTGRecruiter(human)
+        self._joint = {s: self.model.frames[human.frame_id(s)].parentJoint
+                       for s in ("pelvis", "trunk_upper", "r_thigh", "l_thigh", "r_foot", "l_foot", "r_forearm", "l_forearm")}
+        self._iv = np.array([human.idx_v[n] for n in human.joint_names])
+        self._nj = self.model.njoints
+
+    # ------------------------------------------------------------------ stages
+    def _exo_contacts(self, frame: LiftFrameInput) -> tuple[dict[str, Wrench], dict[str, Wrench], object]:
+        h = self.human
+        hips = 0.5 * (frame.q[h.idx_q["hip_flexion_r"]] + frame.q[h.idx_q["hip_flexion_l"]])
+        lumbar = frame.q[h.idx_q["lumbar_flexion"]]
+
+        def device(motion):
+            return self.passive.forces(motion.q, float(lumbar), float(hips))
+
+        motion, lam, targets = self.coupling.solve(frame.q, frame.v, frame.a, device)
+        attach = self.coupling.attachment_poses()
+        world: dict[str, Wrench] = {}
+        for name in INTERFACES:
+            key = "r_thigh" if name.endswith("thigh") else name
+            share = 0.5 if name.endswith("thigh") else 1.0
+            fx, fz, my = -share * lam.planar[key]  # exo on human = -(human on exo)
+            point = attach[name].translation
+            spatial = _force_at(np.array([fx, 0.0, fz]), np.array([0.0, my, 0.0]), point)
+            world[name] = (spatial.linear.copy(), spatial.angular.copy())
+        local = {}
+        for name, (f, m) in world.items():
+            rot, origin = attach[name].rotation, attach[name].translation
+            local[name] = (rot.T @ f, rot.T @ (m - np.cross(origin, f)))
+        return world, local, motion
+
+    def _moments(self, frame: LiftFrameInput, world: dict[str, Wrench]) -> tuple[np.ndarray, Wrench]:
+        """Net joint moments (nv,) with every load, and the wrench assigned to the feet."""
+        model, data, j = self.model, self.data, self._joint
+        loads = [pin.Force.Zero() for _ in range(self._nj)]
+
+        def add(joint: int, spatial_world: pin.Force) -> None:
+            loads[joint] = loads[joint] + data.oMi[joint].actInv(spatial_world)
+
+        pin.forwardKinematics(model, data, frame.q)
+        if frame.handle_force is not None:
+            hand = pin.Force(-0.5 * np.asarray(frame.handle_force, float), -0.5 * np.asarray(frame.handle_moment, float))
+            for s in SIDES:
+                add(j[f"{s}_forearm"], hand)
+        for name, (f, m) in world.items():
+            add(j[{"pelvis": "pelvis", "torso": "trunk_upper"}.get(name, name)], pin.Force(f, m))
+        tau = pin.rnea(model, data, frame.q, frame.v, frame.a, loads).copy()
+        feet = data.oMi[1].act(pin.Force(tau[:3], tau[3:6]))  # what the floor must supply
+        half = pin.Force(0.5 * feet.linear, 0.5 * feet.angular)
+        for s in SIDES:
+            add(j[f"{s}_foot"], half)
+        tau = pin.rnea(model, data, frame.q, frame.v, frame.a, loads).copy()
+        return tau, (feet.linear.copy(), feet.angular.copy())
+
+    # ------------------------------------------------------------------ one frame
+    def estimate(self, frame: LiftFrameInput) -> LiftEstimate:
+        start = time.perf_counter()
+        world: dict[str, Wrench] = {}
+        local: dict[str, Wrench] = {}
+        iterations, residual, state = 0, 0.0, None
+        if self.coupling is not None:
+            try:
+                world, local, motion = self._exo_contacts(frame)
+            except CouplingError as exc:
+                raise LiftEstimationError(frame.stamp_ns, "loop closure", str(exc)) from exc
+            except PassiveElementError as exc:
+                raise LiftEstimationError(frame.stamp_ns, "passive elements", str(exc)) from exc
+            iterations, residual, state = motion.iterations, motion.residual, self.passive.last
+        tau, feet = self._moments(frame, world)
+        h = self.human
+        moments = {c: float(tau[h.idx_v[c]]) for c, *_ in self.recruiter.pairs}
+        recruitment = self.recruiter.recruit(frame.q, frame.v, moments)
+        zero = np.zeros(3)
+        support = (sum((w[0] for w in world.values()), zero), sum((w[1] for w in world.values()), zero))
+        return LiftEstimate(frame.stamp_ns, h.joint_names, tau[self._iv], local, world, support, recruitment,
+                            moments["lumbar_flexion"], state, self.limits.exceeded(local),
+                            time.perf_counter() - start, iterations, residual, feet)
+
+
+__all__ = ["CLOSED", "ContactLimits", "LiftEstimate", "LiftEstimationError", "LiftEstimator", "LiftFrameInput"]
