@@ -100,9 +100,8 @@ class LiftEstimate:
     feet: Wrench = field(default=(np.zeros(3), np.zeros(3)))  # assigned to the feet, world, about origin
 
 
-def _force_at(force: np.ndarray, moment: np.ndarray, point: np.ndarray) -> pin.Force:
-    """A force with a couple, applied at `point`, as a spatial force about the world origin."""
-    return pin.Force(force, moment + np.cross(point, force))
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 class LiftEstimator:
@@ -139,12 +138,12 @@ class LiftEstimator:
             share = 0.5 if name.endswith("thigh") else 1.0
             fx, fz, my = -share * lam.planar[key]  # exo on human = -(human on exo)
             point = attach[name].translation
-            spatial = _force_at(np.array([fx, 0.0, fz]), np.array([0.0, my, 0.0]), point)
-            world[name] = (spatial.linear.copy(), spatial.angular.copy())
+            force = np.array([fx, 0.0, fz])
+            world[name] = (force, np.array([0.0, my, 0.0]) + _cross(point, force))  # about the world origin
         local = {}
         for name, (f, m) in world.items():
             rot, origin = attach[name].rotation, attach[name].translation
-            local[name] = (rot.T @ f, rot.T @ (m - np.cross(origin, f)))
+            local[name] = (rot.T @ f, rot.T @ (m - _cross(origin, f)))
         return world, local, motion
 
     def _moments(self, frame: LiftFrameInput, world: dict[str, Wrench]) -> tuple[np.ndarray, Wrench]:
@@ -186,7 +185,7 @@ class LiftEstimator:
             iterations, residual, state = motion.iterations, motion.residual, self.passive.last
         tau, feet = self._moments(frame, world)
         h = self.human
-        moments = {c: float(tau[h.idx_v[c]]) for c, *_ in self.recruiter.pairs}
+        moments = {c: float(tau[h.idx_v[c]]) for c in self.recruiter.coordinates}
         recruitment = self.recruiter.recruit(frame.q, frame.v, moments)
         zero = np.zeros(3)
         support = (sum((w[0] for w in world.values()), zero), sum((w[1] for w in world.values()), zero))

@@ -16,6 +16,7 @@ form is the QP's exact minimiser (tests check it against ProxSuite), so no solve
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -23,6 +24,7 @@ from exo_core.config import load
 from exo_core.devices.mtg import MTGParameters, capacity, joint_damping, load_mtgs, mtg_name
 from exo_core.models.human import HumanModel
 
+_UNMET_TOLERANCE = 1e-9  # N m
 # model coordinate -> (MTG joint in config/spinal_exo.yaml `mtg`, side)
 MTG_COORDINATES: dict[str, tuple[str, str | None]] = {
     "lumbar_flexion": ("lumbar", None), "hip_flexion_r": ("hip", "r"), "hip_flexion_l": ("hip", "l"),
@@ -42,39 +44,50 @@ class MTGRecruitment:
 
     @property
     def saturated(self) -> bool:
-        return any(abs(u) > 0.0 for u in self.unmet.values())
+        return any(abs(u) > _UNMET_TOLERANCE for u in self.unmet.values())
+
+
+_STACKED_FIELDS = ("max_isometric_torque", "max_velocity", "optimal_angle", "active_width", "eccentric_multiplier",
+                   "passive_zero_angle", "passive_one_angle", "passive_damping", "passive_scale", "passive_shift",
+                   "sign", "hill_curvature", "eccentric_curvature")
+
+
+def stacked(params: list[MTGParameters]) -> SimpleNamespace:
+    """Several MTGs as one parameter object with array fields, so that devices.mtg.capacity
+    evaluates them all in one call (its curves broadcast over parameters as over angles)."""
+    fields = {f: np.array([getattr(p, f) for p in params]) for f in _STACKED_FIELDS}
+    return SimpleNamespace(joint="stacked", direction=params[0].direction, **fields)
 
 
 class MTGRecruiter:
     def __init__(self, human: HumanModel, mtgs: dict[str, MTGParameters] | None = None, eta: float | None = None) -> None:
         mtgs = mtgs or load_mtgs()
         eta = float(load("spinal_exo", ("joint_damping_eta",))["joint_damping_eta"]) if eta is None else eta
-        self.human = human
-        self.pairs = []  # (coordinate, q index, v index, flexor, extensor, side, beta)
-        names = []
+        self.coordinates = tuple(MTG_COORDINATES)
+        flexors, extensors, names = [], [], []
         for coord, (joint, side) in MTG_COORDINATES.items():
-            fl, ex = mtgs[mtg_name(joint, "flexion")], mtgs[mtg_name(joint, "extension")]
-            self.pairs.append((coord, human.idx_q[coord], human.idx_v[coord], fl, ex, side, joint_damping(fl, ex, eta)))
+            flexors.append(mtgs[mtg_name(joint, "flexion")])
+            extensors.append(mtgs[mtg_name(joint, "extension")])
             names += [mtg_name(joint, "flexion", side), mtg_name(joint, "extension", side)]
         self.names = tuple(names)
+        self._iq = np.array([human.idx_q[c] for c in self.coordinates])
+        self._iv = np.array([human.idx_v[c] for c in self.coordinates])
+        self._beta = np.array([joint_damping(f, e, eta) for f, e in zip(flexors, extensors)])
+        self._fl, self._ex = stacked(flexors), stacked(extensors)
 
     def recruit(self, q: np.ndarray, v: np.ndarray, moments: dict[str, float]) -> MTGRecruitment:
         """`moments`: net joint moment per coordinate (N m, flexion positive)."""
-        acts, torques, unmet = [], [], {}
-        for coord, iq, iv, fl, ex, side, beta in self.pairs:
-            angle, rate = float(q[iq]), float(v[iv])
-            cf, ce = capacity(fl, angle, rate), capacity(ex, angle, rate)
-            remaining = moments[coord] + beta * rate - float(cf.passive) + float(ce.passive)
-            a_fl = a_ex = 0.0
-            if remaining > 0.0:
-                a_fl = min(remaining / max(float(cf.max_active), 1e-12), 1.0)
-                unmet[coord] = remaining - a_fl * float(cf.max_active)
-            else:
-                a_ex = min(-remaining / max(float(ce.max_active), 1e-12), 1.0)
-                unmet[coord] = remaining + a_ex * float(ce.max_active)
-            acts += [a_fl, a_ex]
-            torques += [a_fl * float(cf.max_active) + float(cf.passive), a_ex * float(ce.max_active) + float(ce.passive)]
-        return MTGRecruitment(self.names, np.array(acts), np.array(torques), unmet)
+        angle, rate = q[self._iq], v[self._iv]
+        cf, ce = capacity(self._fl, angle, rate), capacity(self._ex, angle, rate)
+        tau = np.array([moments[c] for c in self.coordinates])
+        remaining = tau + self._beta * rate - cf.passive + ce.passive
+        flex = remaining > 0.0
+        a_fl = np.where(flex, np.minimum(remaining / np.maximum(cf.max_active, 1e-12), 1.0), 0.0)
+        a_ex = np.where(flex, 0.0, np.minimum(-remaining / np.maximum(ce.max_active, 1e-12), 1.0))
+        unmet = remaining - a_fl * cf.max_active + a_ex * ce.max_active
+        acts = np.column_stack([a_fl, a_ex]).ravel()
+        torques = np.column_stack([a_fl * cf.max_active + cf.passive, a_ex * ce.max_active + ce.passive]).ravel()
+        return MTGRecruitment(self.names, acts, torques, dict(zip(self.coordinates, unmet.tolist())))
 
 
-__all__ = ["MTG_COORDINATES", "MTGRecruiter", "MTGRecruitment"]
+__all__ = ["MTG_COORDINATES", "MTGRecruiter", "MTGRecruitment", "stacked"]

@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -28,7 +29,7 @@ from exo_core.devices.passive_hip import PassiveHipParameters, torque as hip_tor
 from exo_core.models.spinal import SpinalModel
 
 DEFLECTIONS = ("kinematic", "regression")
-_TIP_TOLERANCE = 1e-9  # rad, fixed point of the load direction
+_TIP_TOLERANCE = 1e-8  # rad, fixed point of the load direction (force to ~1e-8 relative)
 _TIP_ITERATIONS = 12
 
 
@@ -47,17 +48,18 @@ class PassiveSettings:
     regression: MisalignmentModel
     order: int  # N of eqs. (13)-(16)
     deflection: str  # DEFLECTIONS
+    table: bool = True  # beam loads from BeamTable (exact solves on a grid); False: solve every frame
 
     def __post_init__(self) -> None:
         if self.deflection not in DEFLECTIONS:
             raise ValueError(f"beam deflection {self.deflection!r}: expected one of {DEFLECTIONS}")
 
     @staticmethod
-    def prototype(deflection: str = "kinematic") -> "PassiveSettings":
+    def prototype(deflection: str = "kinematic", table: bool = True) -> "PassiveSettings":
         """Table 6 column O, Table 3, N from config/spinal_exo.yaml."""
         order = int(load("spinal_exo", ("beam",))["beam"]["polynomial_order"])
         return PassiveSettings(PassiveHipParameters.prototype(), BeamParameters.prototype(), MisalignmentModel.table3(),
-                               order, deflection)
+                               order, deflection, table)
 
 
 @dataclass(frozen=True)
@@ -75,29 +77,112 @@ class PassiveState:
     elastica_fallback: bool
 
 
+# Beam-end workspace of the table (polar about the clamp, beam axes): distance and deflection.
+# Wide enough for every lab subject and condition (L0 0.33-0.42 m; stoop/squat/free lifts reach
+# 0.40-0.55 m and 0-0.9 rad); outside it the beam is solved exactly and the frame counted.
+TABLE_DISTANCE = (0.20, 0.80, 49)  # m: from, to, points
+TABLE_DEFLECTION = (-0.40, 1.40, 61)  # rad
+
+
+@dataclass(frozen=True)
+class BeamLoadValue:
+    """All beams' load on the connector, (transverse, axial) in pelvis-module axes (N), their
+    clamp torque (N m) and one beam's force and direction (eq. 9's F, alpha)."""
+
+    transverse: float
+    axial: float
+    torque: float
+    force: float
+    alpha: float
+
+
+class BeamTable:
+    """Tip-normal beam loads solved exactly (polynomial N, eqs. 13-16) on a polar grid of end
+    positions, interpolated by bicubic splines: the per-frame cost of the beam becomes a few
+    microseconds. `tests/test_lift_passive.py` bounds its error against direct solves."""
+
+    def __init__(self, solver: "TipNormalBeam") -> None:
+        from scipy.interpolate import RectBivariateSpline
+
+        self.d = np.linspace(*TABLE_DISTANCE)
+        self.th = np.linspace(*TABLE_DEFLECTION)
+        values = np.empty((5, self.d.size, self.th.size))
+        for j, th in enumerate(self.th):  # sweep deflection outward so alpha warm-starts
+            for i, d in enumerate(self.d):
+                v = solver.load(*end_position(float(d), float(th)))
+                values[:, i, j] = (v.transverse, v.axial, v.torque, v.force, v.alpha)
+        self._splines = [RectBivariateSpline(self.d, self.th, values[k]) for k in range(5)]
+
+    def covers(self, distance: float, deflection: float) -> bool:
+        return bool(self.d[0] <= distance <= self.d[-1] and self.th[0] <= deflection <= self.th[-1])
+
+    def load(self, distance: float, deflection: float) -> BeamLoadValue:
+        return BeamLoadValue(*(float(s.ev(distance, deflection)) for s in self._splines))
+
+
+class TipNormalBeam:
+    """All beams with their end at (l_x, l_y), loaded normal to the end tangent."""
+
+    def __init__(self, s: PassiveSettings) -> None:
+        self.s = s
+        self._alpha = 0.5 * np.pi
+        self.solves = 0
+        self.fallback = False
+
+    def load(self, l_x: float, l_y: float) -> BeamLoadValue:
+        sol, alpha = self.solve(l_x, l_y)
+        n = self.s.beam.count
+        # beams -> connector: n F (-sin a, cos a) in (pelvis x = transverse, pelvis z = axial)
+        return BeamLoadValue(-n * sol.force * np.sin(alpha), n * sol.force * np.cos(alpha), n * sol.base_torque,
+                             sol.force, alpha)
+
+    def solve(self, l_x: float, l_y: float) -> tuple[BeamSolution, float]:
+        """Tip-normal load of one beam with its end at (l_x, l_y): the fixed point
+        alpha = pi/2 - phi_tip(alpha) by secant steps from the previous frame's alpha."""
+        alpha, self.fallback = self._alpha, False
+        previous: tuple[float, float] | None = None  # (alpha, g(alpha)) of the last solve
+        for k in range(1, _TIP_ITERATIONS + 1):
+            sol = solve_polynomial(l_x, l_y, alpha, self.s.beam, self.s.order)
+            if not sol.converged:  # Newton's stop test can stall on near-zero coefficients
+                sol, self.fallback = solve_elastica(l_x, l_y, alpha, self.s.beam), True
+            if not sol.converged:
+                raise PassiveElementError(sol.message, l_x, l_y)
+            g = 0.5 * np.pi - sol.tip_angle - alpha  # fixed-point residual
+            if abs(g) < _TIP_TOLERANCE:
+                self._alpha, self.solves = alpha, k
+                return sol, alpha
+            step = g
+            if previous is not None and previous[1] != g:  # secant on g(alpha) = 0
+                step = -g * (alpha - previous[0]) / (g - previous[1])
+            previous = (alpha, g)
+            alpha = alpha + step
+        raise PassiveElementError("load direction did not settle", l_x, l_y)
+
+
+@lru_cache(maxsize=4)
+def beam_table(settings: PassiveSettings) -> BeamTable:
+    """One table per beam setting per process (built in about a second)."""
+    return BeamTable(TipNormalBeam(settings))
+
+
 class PassiveElements:
     """Generalized forces of the passive elements on the spinal model's coordinates."""
 
     def __init__(self, exo: SpinalModel, settings: PassiveSettings | None = None) -> None:
         self.exo, self.s = exo, settings or PassiveSettings.prototype()
-        self._alpha = 0.5 * np.pi
+        self.direct = TipNormalBeam(self.s)
+        self.table = beam_table(self.s) if self.s.table else None
+        self.outside_table = 0  # frames whose beam end lay outside the table (solved directly)
         self.last: PassiveState | None = None
 
-    def beam(self, l_x: float, l_y: float) -> tuple[BeamSolution, float, int, bool]:
-        """Tip-normal load of one beam with its end at (l_x, l_y), warm-started alpha."""
-        alpha, fallback = self._alpha, False
-        for k in range(1, _TIP_ITERATIONS + 1):
-            sol = solve_polynomial(l_x, l_y, alpha, self.s.beam, self.s.order)
-            if not sol.converged:  # Newton's stop test can stall on near-zero coefficients
-                sol, fallback = solve_elastica(l_x, l_y, alpha, self.s.beam), True
-            if not sol.converged:
-                raise PassiveElementError(sol.message, l_x, l_y)
-            new = 0.5 * np.pi - sol.tip_angle
-            if abs(new - alpha) < _TIP_TOLERANCE:
-                self._alpha = new
-                return sol, new, k, fallback
-            alpha = new
-        raise PassiveElementError("load direction did not settle", l_x, l_y)
+    def beam_load(self, l_x: float, l_y: float) -> tuple[BeamLoadValue, int, bool]:
+        distance, deflection = float(np.hypot(l_x, l_y)), float(np.arctan2(l_y, l_x))
+        if self.table is not None:
+            if self.table.covers(distance, deflection):
+                return self.table.load(distance, deflection), 0, False
+            self.outside_table += 1
+        value = self.direct.load(l_x, l_y)
+        return value, self.direct.solves, self.direct.fallback
 
     def forces(self, q_e: np.ndarray, lumbar_flexion: float, hip_flexion: float) -> np.ndarray:
         """(nv_e,) generalized forces at exo coordinates q_e and the human angles of eqs. 22-23."""
@@ -107,20 +192,17 @@ class PassiveElements:
         tau_hip = float(hip_torque(alpha_hip, self.s.hip))
         l_x = self.exo.geometry.beam_length + q_e[self.exo.idx_q["exo_beam_axial"]]
         l_y = q_e[self.exo.idx_q["exo_beam_transverse"]]
-        deflection = float(np.arctan2(l_y, l_x))
         if self.s.deflection == "regression":
-            deflection = float(regression.torso_connector)
-            l_x, l_y = end_position(float(np.hypot(l_x, l_y)), deflection)
-        sol, alpha, solves, fallback = self.beam(float(l_x), float(l_y))
-        n = self.s.beam.count
+            l_x, l_y = end_position(float(np.hypot(l_x, l_y)), float(regression.torso_connector))
+        value, solves, fallback = self.beam_load(float(l_x), float(l_y))
         out = np.zeros(self.exo.model.nv)
         out[idx["exo_hip"]] = -2.0 * tau_hip  # both sides on the lumped bar, resisting flexion
-        # beams -> connector: n F (-sin a, cos a) in (pelvis x = transverse, pelvis z = axial)
-        out[idx["exo_beam_transverse"]] = -n * sol.force * np.sin(alpha)
-        out[idx["exo_beam_axial"]] = n * sol.force * np.cos(alpha)
-        self.last = PassiveState(alpha_hip, tau_hip, (float(l_x), float(l_y)), deflection, sol.force, alpha,
-                                 n * sol.base_torque, solves, fallback)
+        out[idx["exo_beam_transverse"]] = value.transverse
+        out[idx["exo_beam_axial"]] = value.axial
+        self.last = PassiveState(alpha_hip, tau_hip, (float(l_x), float(l_y)), float(np.arctan2(l_y, l_x)), value.force,
+                                 value.alpha, value.torque, solves, fallback)
         return out
 
 
-__all__ = ["DEFLECTIONS", "PassiveElementError", "PassiveElements", "PassiveSettings", "PassiveState"]
+__all__ = ["DEFLECTIONS", "BeamLoadValue", "BeamTable", "PassiveElementError", "PassiveElements", "PassiveSettings",
+           "PassiveState", "TipNormalBeam", "beam_table"]
