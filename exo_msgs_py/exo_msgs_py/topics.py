@@ -39,6 +39,10 @@ EXO_POSE_FITTED = "/exo/pose_fitted"
 # The fitter's joint angles and velocities at the marker rate, when an estimator downstream
 # publishes /human/joint_states with the moments (one publisher per topic; the chair graph).
 HUMAN_JOINTS_FITTED = "/human/joint_states_fitted"
+# Seed 001's lumbar load indicators per lift frame (exo_nodes.lift_estimator): JointState with
+# names lumbar_moment (net lumbar flexion moment, N m), clbl (area under |lumbar moment| since
+# the first estimated frame, N m s), plbl (peak |lumbar moment| so far, N m), values in effort.
+LUMBAR_LOAD = "/human/lumbar_load"
 DIAGNOSTICS = "/diagnostics"
 SIDES = ("right", "left")
 
@@ -134,6 +138,7 @@ OUTPUT_TOPICS: dict[str, str] = {
     MUSCLES: JOINT_STATE,
     EXO_POSE_FITTED: JOINT_STATE,
     HUMAN_JOINTS_FITTED: JOINT_STATE,
+    LUMBAR_LOAD: JOINT_STATE,
     DIAGNOSTICS: DIAGNOSTIC_ARRAY,
 }
 

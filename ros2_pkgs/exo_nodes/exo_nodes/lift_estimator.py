@@ -1,0 +1,284 @@
+"""The lift_estimator node: fitted kinematics + box handle force in, the spinal-lift outputs out.
+
+Thin adapter around exo_core.lift: messages -> `LiftStream` (exo_core.lift.stream: fitted frames
+paired with the handle wrench) -> one `LiftEstimator.estimate` per fitted marker frame
+(exo_core.lift.estimator: seed 001's loop closure, passive elements, MTGs) -> messages.
+
+Inputs:
+- `/recording/info` (latched, outside flow control): the subject (builds the model);
+- whether the exoskeleton is worn: parameter `exo_worn`, `auto` (default) = worn when the first
+  fitted frame carries an exoskeleton plate pose (`exo_pelvis`, `exo_torso_plate`, ...: the
+  fitter fits the exo's marker plates on a spinal_lift), `true` / `false` force it;
+- under flow control: the fitter's `/exo/pose_fitted` and `/box/handle_force`.
+Outputs, each stamped with the fitted frame's stamp: `/human/joint_states` (angles, rates, net
+joint moments), `/muscles/state` (MTG activations; effort = tau^MTG, N m, in the generator's own
+direction), `/exo/support`, `/exo/contact/<pelvis,torso,r_thigh,l_thigh>` (interface frame
+`exo_interface_<name>`: x normal into the human, y shear along the segment; moment about the
+interface origin), `/human/lumbar_load` (exo_msgs_py.topics.LUMBAR_LOAD: lumbar moment, CLBL,
+PLBL in effort) and `/diagnostics` per frame (Table 4 limits exceeded, solve time, closure
+residual) and once at the end. Without the exoskeleton the contact and support topics are not
+published (there is no exo); the rest is.
+
+The node is the one publisher of /human/joint_states in the lift graph (the fitter's own go to
+/human/joint_states_fitted, as in the chair graph).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import Counter
+
+import numpy as np
+import yaml
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+from std_msgs.msg import String
+
+from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC, unpack_pose_state
+from exo_core.lift.estimator import LiftEstimate, LiftEstimationError, LiftEstimator
+from exo_core.lift.loads import LumbarLoadMeter
+from exo_core.lift.stream import LiftStream, state_vector
+from exo_core.models.human import build_human
+from exo_core.models.spinal import INTERFACES
+from exo_core.subject import subject_from_info
+from exo_msgs_py import convert, topics
+from exo_msgs_py.definitions import message_class
+from exo_msgs_py.marker_cdr import CdrError
+from exo_msgs_py.stamped_cdr import wrench_stamped_from_cdr
+from exo_msgs_py.validate import InvalidMessage, validate, validate_joint_state
+from exo_nodes.flow import DEFAULT_WINDOW, FlowReporter, FlowWindow, report_values
+from exo_nodes.graph import SuiteNode, data_qos, drain_subscription, run_main
+
+NODE_NAME = "lift_estimator"
+WORLD = "world"
+LUMBAR_NAMES = ("lumbar_moment", "clbl", "plbl")
+CONTACT_OUTPUTS: tuple[str, ...] = (topics.EXO_SUPPORT, *(topics.contact_topic(n) for n in INTERFACES))
+OUTPUTS: tuple[str, ...] = (topics.HUMAN_JOINTS, topics.MUSCLES, *CONTACT_OUTPUTS, topics.LUMBAR_LOAD)
+INPUTS: tuple[str, ...] = (EXO_POSE_TOPIC, topics.BOX_HANDLE)
+FRAMES_PER_TICK = 4
+MAX_BATCH = 64
+
+
+def exo_worn_from(poses, parameter: str) -> bool:
+    """`exo_worn` parameter, or (auto) whether a fitted frame holds an exoskeleton plate pose."""
+    if parameter in ("true", "false"):
+        return parameter == "true"
+    return any(name.startswith("exo_") for name in poses)
+
+
+class LiftEstimatorNode(SuiteNode):
+    def __init__(self, context: Context | None = None, parameter_overrides=None, name: str = NODE_NAME) -> None:
+        super().__init__(name, context=context, parameter_overrides=parameter_overrides)
+        p = self.declare_parameter
+        self._producers = tuple(p("producers", Parameter.Type.STRING_ARRAY).value or ())
+        self._window = int(p("window", DEFAULT_WINDOW).value)
+        self._exo_param = str(p("exo_worn", "auto").value)
+        self._stream = LiftStream()
+        self._human = None
+        self._estimator: LiftEstimator | None = None
+        self._meter = LumbarLoadMeter()
+        self._held: list[tuple[str, object]] = []
+        self._drops: Counter = Counter()
+        self._limits: Counter = Counter()  # "<interface>:<normal|shear>" -> frames over Table 4
+        self._solve_time_s = 0.0
+        self._estimated = 0
+        self._last_stamp_ns = 0
+        self._pending: Counter = Counter()
+        self._ready: list = []
+        self._ended = False
+        self._in = FlowReporter(self, list(INPUTS), list(self._producers), self._window)
+        self._out = FlowWindow(self, self._window, self._release)
+        depth = max(self._window, topics.STREAM_DEPTH)
+        self._pubs = {t: self.create_publisher(message_class(topics.type_of(t)), t, data_qos(depth)) for t in OUTPUTS}
+        self._diag = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.DIAGNOSTICS,
+                                           topics.qos_for(topics.DIAGNOSTICS))
+        self.create_subscription(String, topics.INFO, self._on_info, data_qos(1, latched=True))
+        handlers = {EXO_POSE_TOPIC: self._on_pose, topics.BOX_HANDLE: self._on_handle}
+        for topic in INPUTS:
+            raw = topic == topics.BOX_HANDLE  # 1 kHz: decoded by exo_msgs_py.stamped_cdr
+            type_name = topics.JOINT_STATE if topic == EXO_POSE_TOPIC else topics.type_of(topic)
+            drain_subscription(self, message_class(type_name), topic, self._taking(topic, handlers[topic]),
+                               data_qos(depth), raw=raw, max_batch=MAX_BATCH)
+        self.create_timer(0.001, self._work)
+        self.create_timer(0.02, self._check_end)
+        self._in.announce_ready()
+
+    # --- inputs -------------------------------------------------------------------------------
+    def _taking(self, topic: str, handler):
+        def on_message(msg) -> None:
+            handler(msg)
+            self._pending[topic] += 1
+        return on_message
+
+    def _on_info(self, msg: String) -> None:
+        if self._human is not None:
+            return
+        try:
+            info = yaml.safe_load(msg.data) or {}
+            self._human = build_human(subject_from_info(info))
+        except Exception as exc:  # a bad info message: one clear line, frames stay held
+            self.get_logger().error(f"/recording/info unusable: {exc}")
+            self._drops[(topics.INFO, "unusable info")] += 1
+            return
+        held, self._held = self._held, []
+        for kind, m in held:
+            self._dispatch(kind, m)
+
+    def _on_pose(self, msg) -> None:
+        try:
+            validate_joint_state(EXO_POSE_TOPIC, msg)
+        except InvalidMessage as bad:
+            self._drops[(EXO_POSE_TOPIC, f"invalid {bad.field}")] += 1
+            return
+        self._dispatch("pose", msg)
+
+    def _on_handle(self, data: bytes) -> None:
+        """Raw CDR, decoded by exo_msgs_py.stamped_cdr and checked as the player checks it."""
+        try:
+            checked = validate(topics.BOX_HANDLE, wrench_stamped_from_cdr(bytes(data)))
+        except CdrError as exc:
+            self._drops[(topics.BOX_HANDLE, f"undecodable ({exc.__class__.__name__})")] += 1
+            return
+        except InvalidMessage as bad:
+            self._drops[(topics.BOX_HANDLE, f"invalid {bad.field}")] += 1
+            return
+        self._dispatch("handle", checked)
+
+    def _dispatch(self, kind: str, msg) -> None:
+        if self._human is None:
+            self._held.append((kind, msg))
+            return
+        if kind == "handle":
+            force, moment = msg.value
+            self._stream.push_handle(msg.stamp_ns, np.asarray(force), np.asarray(moment))
+            return
+        stamp = convert.header_stamp_ns(msg)
+        state = unpack_pose_state(list(msg.name), np.asarray(msg.position), np.asarray(msg.velocity))
+        if self._estimator is None:
+            self._estimator = LiftEstimator(self._human, exo_worn=exo_worn_from(state.poses, self._exo_param))
+        qv = state_vector(self._human, state)
+        if qv is None:
+            self._drops[(EXO_POSE_TOPIC, "no pelvis pose")] += 1
+            return
+        self._stream.push_pose(stamp, *qv)
+
+    # --- the work -----------------------------------------------------------------------------
+    def _work(self) -> None:
+        if self._estimator is not None:
+            self._ready.extend(self._stream.pop_ready())
+            for _ in range(min(len(self._ready), FRAMES_PER_TICK)):
+                self._estimate(self._ready.pop(0))
+        self._release()
+
+    def _estimate(self, frame) -> None:
+        try:
+            e = self._estimator.estimate(frame)
+        except LiftEstimationError as exc:
+            self._drops[(EXO_POSE_TOPIC, f"estimation failed: {exc.stage}")] += 1
+            return
+        self._estimated += 1
+        self._solve_time_s += e.solve_time_s
+        self._limits.update(e.limits_exceeded)
+        self._last_stamp_ns = max(self._last_stamp_ns, e.stamp_ns)
+        self._publish(e, frame)
+
+    def _publish(self, e: LiftEstimate, frame) -> None:
+        stamp, human = e.stamp_ns, self._estimator.human
+        q = [frame.q[human.idx_q[n]] for n in e.joint_names]
+        v = [frame.v[human.idx_v[n]] for n in e.joint_names]
+        self._send(topics.HUMAN_JOINTS, convert.joint_state_to_msg(e.joint_names, q, v, e.joint_moments, stamp))
+        r = e.recruitment
+        self._send(topics.MUSCLES, convert.joint_state_to_msg(r.names, r.activations, None, r.torques, stamp))
+        if self._estimator.coupling is not None:
+            self._send(topics.EXO_SUPPORT, convert.wrench_to_msg(*e.support, stamp, WORLD))
+            for name in INTERFACES:
+                self._send(topics.contact_topic(name),
+                           convert.wrench_to_msg(*e.contacts[name], stamp, f"exo_interface_{name}"))
+        clbl, plbl = self._meter.update(stamp, e.lumbar_moment)
+        self._send(topics.LUMBAR_LOAD, convert.joint_state_to_msg(LUMBAR_NAMES, [0.0] * 3, None,
+                                                                  [e.lumbar_moment, clbl, plbl], stamp))
+        self._diag.publish(convert.diagnostics_to_msg([self._status(e)], stamp))
+
+    def _send(self, topic: str, msg) -> None:
+        self._pubs[topic].publish(msg)
+        self._out.record_sent(topic)
+
+    # --- flow ---------------------------------------------------------------------------------
+    def _release(self) -> None:
+        self._out.consumers.pop(self.get_name(), None)
+        if not (self._out.open() or self._ended):
+            return
+        for topic, n in list(self._pending.items()):
+            for _ in range(n):
+                self._in.count(topic)
+        self._pending.clear()
+
+    def _check_end(self) -> None:
+        self._release()
+        if not self._ended and self._producers and self._in.drained and not self._ready:
+            if self._estimator is not None:
+                for frame in [*self._stream.pop_ready(), *self._stream.flush()]:
+                    self._estimate(frame)
+            for kind, _ in self._held:
+                self._drops[({"pose": EXO_POSE_TOPIC, "handle": topics.BOX_HANDLE}[kind], "no usable /recording/info")] += 1
+            self._held = []
+            self._ended = True
+            self._release()
+            self._in.ack()
+            extra = {"frames_estimated": str(self._estimated),
+                     "frames_without_handle_force": str(self._stream.stats.without_handle)}
+            self._out.send_end(self._all_drops(), extra)
+            self._diag.publish(convert.diagnostics_to_msg([self._summary_status()], self._last_stamp_ns))
+            self._in.announce_done()
+            self.get_logger().info(f"end of stream: {self._estimated} frames estimated, "
+                                   f"{sum(self._all_drops().values())} dropped")
+        if self._ended and (self._out.all_done() or not self._out.consumers):
+            self.finish()
+
+    def request_stop(self) -> None:
+        if not self._ended:
+            self._out.send_end(self._all_drops(), {"interrupted": "true"})
+            self._ended = True
+        self.finish()
+
+    # --- reporting ----------------------------------------------------------------------------
+    def _all_drops(self) -> dict[tuple[str, str], int]:
+        drops = Counter(self._drops)
+        for reason, n in self._stream.stats.dropped.items():
+            drops[(EXO_POSE_TOPIC if "fitted" in reason else topics.BOX_HANDLE, reason)] += n
+        return dict(drops)
+
+    def _status(self, e: LiftEstimate):
+        values = {"solve_time_s": f"{e.solve_time_s:.6f}", "closure_iterations": e.closure_iterations,
+                  "closure_residual": f"{e.closure_residual:.3e}", "frames_estimated": self._estimated,
+                  "mtg_saturated": str(e.recruitment.saturated).lower(),
+                  "table4_exceeded": ",".join(e.limits_exceeded) or "none"}
+        if e.passive is not None:
+            values |= {"exo_hip_angle": f"{e.passive.exo_hip_angle:.4f}", "hip_torque": f"{e.passive.hip_torque:.3f}",
+                       "beam_torque": f"{e.passive.beam_torque:.3f}"}
+        values |= report_values({}, self._all_drops(), {})
+        level = 1 if e.limits_exceeded else 0
+        return convert.node_status(self.get_name(), values, level=level,
+                                   message="Table 4 limit exceeded" if e.limits_exceeded else "ok")
+
+    def _summary_status(self):
+        values = {"frames_estimated": self._estimated,
+                  "mean_solve_time_s": f"{self._solve_time_s / max(self._estimated, 1):.6f}",
+                  "frames_without_handle_force": self._stream.stats.without_handle,
+                  "clbl": f"{self._meter.clbl:.3f}", "plbl": f"{self._meter.plbl:.3f}"}
+        values |= {f"table4_exceeded:{k}": n for k, n in self._limits.items()}
+        values |= report_values(self._out.sent, self._all_drops(), {})
+        return convert.node_status(self.get_name(), values, message="end of stream")
+
+
+def make_node(context: Context, name: str, parameter_overrides: list[Parameter]) -> LiftEstimatorNode:
+    """The launcher's in-process constructor (see launcher.NodeSpec)."""
+    return LiftEstimatorNode(context, parameter_overrides, name)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_main(lambda context: LiftEstimatorNode(context), args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
