@@ -8,8 +8,12 @@
   to upright again with the box).
 
 The lift window is found from the motion alone (a recording carries no phase marks): from the
-first to the last frame where the trunk's flexion rate (pelvis pitch rate + lumbar flexion rate,
-i.e. the hip + lumbar motion that makes the stoop) exceeds `MOVING_FRACTION` of its peak.
+first to the last frame where the trunk's forward flexion (world pitch of the pelvis + lumbar
+flexion: the hip and back motion that makes the stoop or squat) departs from its value in the
+first frame (standing upright: the calibration posture) by more than `MOVING_FRACTION` of its
+largest departure. An angle, not a rate: marker noise in the quiet phases stays far below the
+threshold. The few tenths of a second the threshold cuts at each end carry little moment (upright,
+where the exoskeleton gives almost nothing), so they shift a reduction by ~0.1 point.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-MOVING_FRACTION = 0.02  # of the peak trunk flexion rate: the lift's start and end (our choice)
+MOVING_FRACTION = 0.05  # of the largest trunk flexion: the lift's start and end (our choice)
 
 
 class LumbarLoadMeter:
@@ -39,10 +43,11 @@ class LumbarLoadMeter:
         return self.clbl, self.plbl
 
 
-def lift_window(t: np.ndarray, trunk_rate: np.ndarray, fraction: float = MOVING_FRACTION) -> np.ndarray:
-    """Boolean mask of the lift: first to last instant with |trunk rate| > fraction x its peak."""
-    speed = np.abs(np.asarray(trunk_rate, float))
-    moving = np.flatnonzero(speed > fraction * np.max(speed))
+def lift_window(t: np.ndarray, trunk_flexion: np.ndarray, fraction: float = MOVING_FRACTION) -> np.ndarray:
+    """Boolean mask of the lift: first to last instant with the trunk flexed by more than
+    `fraction` of its largest flexion from the first frame's posture."""
+    departure = np.abs(np.asarray(trunk_flexion, float) - trunk_flexion[0])
+    moving = np.flatnonzero(departure > fraction * np.max(departure))
     mask = np.zeros(t.size, bool)
     if moving.size:
         mask[moving[0]:moving[-1] + 1] = True

@@ -41,6 +41,7 @@ class MTGRecruitment:
     activations: np.ndarray
     torques: np.ndarray
     unmet: dict[str, float]
+    passive: np.ndarray  # the passive part of `torques` (tau_0 s^P f^P (...), eq. 3), N m
 
     @property
     def saturated(self) -> bool:
@@ -87,7 +88,8 @@ class MTGRecruiter:
         unmet = remaining - a_fl * cf.max_active + a_ex * ce.max_active
         acts = np.column_stack([a_fl, a_ex]).ravel()
         torques = np.column_stack([a_fl * cf.max_active + cf.passive, a_ex * ce.max_active + ce.passive]).ravel()
-        return MTGRecruitment(self.names, acts, torques, dict(zip(self.coordinates, unmet.tolist())))
+        passive = np.column_stack([cf.passive, ce.passive]).ravel()
+        return MTGRecruitment(self.names, acts, torques, dict(zip(self.coordinates, unmet.tolist())), passive)
 
 
 __all__ = ["MTG_COORDINATES", "MTGRecruiter", "MTGRecruitment", "stacked"]

@@ -1,0 +1,108 @@
+"""The lift estimator over a whole recording, offline (no ROS): `exo compare` and `exo bench lift`.
+
+Input as numpy (the CLI decodes the MCAP): the offline fit of the markers
+(kinematics.fit_session.fit_offline: zero-lag q, qd, qdd per marker frame; plate poses tell
+whether the exoskeleton is worn) and the `/box/handle_force` samples, linearly interpolated to
+each marker stamp. Output: one `LiftSeries` of everything the node publishes, per frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from exo_core.lift.estimator import LiftEstimate, LiftEstimator, LiftFrameInput
+from exo_core.lift.loads import LiftLoads, lift_loads, lift_window
+from exo_core.models.human import HumanModel
+from exo_core.models.spinal import INTERFACES
+
+
+@dataclass(frozen=True)
+class HandleSamples:
+    stamps_ns: np.ndarray  # (P,)
+    force: np.ndarray  # (P, 3) hands on the box, world
+    moment: np.ndarray  # (P, 3) about the world origin
+
+    def at(self, stamps_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        if self.stamps_ns.size == 0:
+            return None
+        t = (self.stamps_ns - self.stamps_ns[0]).astype(float)
+        x = (np.asarray(stamps_ns) - self.stamps_ns[0]).astype(float)
+        interp = lambda values: np.column_stack([np.interp(x, t, values[:, k]) for k in range(3)])  # noqa: E731
+        return interp(self.force), interp(self.moment)
+
+
+@dataclass(frozen=True)
+class LiftSeries:
+    t: np.ndarray  # (T,) s after the first fitted frame
+    stamps_ns: np.ndarray
+    joint_names: tuple[str, ...]
+    moments: np.ndarray  # (T, J) net joint moments, N m
+    mtg_names: tuple[str, ...]
+    activations: np.ndarray  # (T, G)
+    mtg_torques: np.ndarray  # (T, G) tau^MTG, N m
+    mtg_passive: np.ndarray  # (T, G) its passive part
+    lumbar: np.ndarray  # (T,)
+    contacts: dict[str, np.ndarray]  # interface -> (T, 6): force (normal, shear, z), moment
+    hip_torque: np.ndarray  # (T,) passive hip element, one side (0 without exo)
+    beam_torque: np.ndarray  # (T,) beams at the clamp (0 without exo)
+    trunk_flexion: np.ndarray  # (T,) rad, world pitch of the pelvis + lumbar flexion
+    limits_exceeded: dict[str, int]  # "<interface>:<normal|shear>" -> frames
+    solve_times_s: np.ndarray
+    exo_worn: bool
+
+    def column(self, joint: str) -> np.ndarray:
+        return self.moments[:, self.joint_names.index(joint)]
+
+    def loads(self) -> LiftLoads:
+        """CLBL, hip area and PLBL over the lift window (loads.lift_window)."""
+        mask = lift_window(self.t, self.trunk_flexion)
+        return lift_loads(self.t, self.lumbar, self.column("hip_flexion_r"), self.column("hip_flexion_l"), mask)
+
+
+def trunk_flexion(human: HumanModel, q: np.ndarray) -> np.ndarray:
+    """World pitch of the pelvis (forward positive) plus the lumbar flexion (rad) per frame."""
+    out = np.empty(q.shape[0])
+    lumbar = human.idx_q["lumbar_flexion"]
+    for k in range(q.shape[0]):
+        rotation = pin.Quaternion(q[k, 6], q[k, 3], q[k, 4], q[k, 5]).toRotationMatrix()
+        out[k] = np.arctan2(rotation[0, 2], rotation[2, 2]) + q[k, lumbar]  # z axis tipped toward x
+    return out
+
+
+def estimate_series(human: HumanModel, stamps_ns: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+                    handle: HandleSamples | None, exo_worn: bool, estimator: LiftEstimator | None = None) -> LiftSeries:
+    est = estimator or LiftEstimator(human, exo_worn=exo_worn)
+    loads = handle.at(stamps_ns) if handle is not None else None
+    estimates: list[LiftEstimate] = []
+    for k, stamp in enumerate(stamps_ns):
+        f, m = (loads[0][k], loads[1][k]) if loads is not None else (None, None)
+        estimates.append(est.estimate(LiftFrameInput(int(stamp), q[k], v[k], a[k], f, m)))
+    return series_of(human, stamps_ns, q, v, estimates, exo_worn)
+
+
+def series_of(human: HumanModel, stamps_ns: np.ndarray, q: np.ndarray, v: np.ndarray, estimates: list[LiftEstimate],
+              exo_worn: bool) -> LiftSeries:
+    exceeded: dict[str, int] = {}
+    for e in estimates:
+        for key in e.limits_exceeded:
+            exceeded[key] = exceeded.get(key, 0) + 1
+    zeros = np.zeros(len(estimates))
+    contacts = {n: np.array([np.concatenate(e.contacts[n]) for e in estimates]) for n in INTERFACES} if exo_worn else {}
+    return LiftSeries(
+        t=(np.asarray(stamps_ns) - stamps_ns[0]) * 1e-9, stamps_ns=np.asarray(stamps_ns),
+        joint_names=estimates[0].joint_names, moments=np.array([e.joint_moments for e in estimates]),
+        mtg_names=estimates[0].recruitment.names,
+        activations=np.array([e.recruitment.activations for e in estimates]),
+        mtg_torques=np.array([e.recruitment.torques for e in estimates]),
+        mtg_passive=np.array([e.recruitment.passive for e in estimates]),
+        lumbar=np.array([e.lumbar_moment for e in estimates]), contacts=contacts,
+        hip_torque=np.array([e.passive.hip_torque for e in estimates]) if exo_worn else zeros,
+        beam_torque=np.array([e.passive.beam_torque for e in estimates]) if exo_worn else zeros,
+        trunk_flexion=trunk_flexion(human, q), limits_exceeded=exceeded,
+        solve_times_s=np.array([e.solve_time_s for e in estimates]), exo_worn=exo_worn)
+
+
+__all__ = ["HandleSamples", "LiftSeries", "estimate_series", "series_of", "trunk_flexion"]
