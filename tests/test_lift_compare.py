@@ -1,0 +1,75 @@
+"""Issue 13's bars on lab lifts of a subject and seed no test tuned anything to (S3, seed 21,
+stoop, with and without the exoskeleton), through the offline estimator `exo compare` uses:
+lumbar flexion moment within 5 N m RMS of truth, each interface's normal force within 10 % of
+truth at its peak, Table 5's O-column reductions within 2 percentage points of the lab's truth;
+and the comparison's figures are written."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from exo_core.lab.effects import Effects
+from exo_core.lab.request import ScenarioRequest
+from exo_core.models.spinal import INTERFACES
+
+pytestmark = [pytest.mark.slow]
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    from exo_nodes.cli.compare_cmds import estimate_recording
+    from exo_nodes.cli.sim_cmds import run_simulation
+
+    folder = tmp_path_factory.mktemp("s3")
+    out = {}
+    for exo in (True, False):
+        bag, truth, _ = run_simulation(ScenarioRequest("spinal_lift", "stoop", "S3", Effects(), 21, None, exo=exo),
+                                       folder / f"s3_{'exo' if exo else 'no_exo'}.mcap")
+        out[exo] = (estimate_recording(bag), dict(np.load(truth)))
+    return out
+
+
+def _at_truth_times(series, truth):
+    """Index of the estimate at each truth instant (both are marker stamps)."""
+    t_est = series.stamps_ns
+    t_true = np.round((truth["time"] - truth["time"][0]) * 1e9).astype(np.int64) + t_est[0]
+    return np.clip(np.searchsorted(t_est, t_true - 1000), 0, t_est.size - 1)
+
+
+@pytest.mark.parametrize("exo", [True, False])
+def test_lumbar_moment_within_5_nm_rms(pair, exo):
+    rec, truth = pair[exo]
+    names = list(truth["joint_names"])
+    true = truth["tau"][:, names.index("lumbar_flexion")]
+    est = rec.series.lumbar[_at_truth_times(rec.series, truth)]
+    assert np.abs(true).max() > 150.0
+    assert np.sqrt(np.mean((est - true) ** 2)) < 5.0
+
+
+def test_interface_normal_peaks_within_10_percent(pair):
+    rec, truth = pair[True]
+    for name in INTERFACES:
+        true_peak = np.max(np.abs(truth[f"contact_{name}_force"][:, 0]))
+        est_peak = np.max(np.abs(rec.series.contacts[name][:, 0]))
+        assert true_peak > 5.0, name
+        assert abs(est_peak / true_peak - 1.0) < 0.10, (name, est_peak, true_peak)
+
+
+def test_table5_reductions_within_2_points_of_truth(pair):
+    from exo_nodes.cli.compare_cmds import table5
+
+    (with_rec, truth), (without_rec, _) = pair[True], pair[False]
+    rows = table5(with_rec.series, without_rec.series)
+    for key in ("lumbar_clbl", "hip", "lumbar_plbl"):
+        assert abs(rows[key] - float(truth[f"reduction_{key}"])) < 0.02, (key, rows[key], float(truth[f"reduction_{key}"]))
+    assert rows["lumbar_clbl"] > 0.02  # the exo does relieve the back
+
+
+def test_compare_figures(pair, tmp_path):
+    from exo_nodes.cli.compare_cmds import write_figures
+
+    paths = write_figures(tmp_path, pair[True][0].series, pair[False][0].series)
+    assert [p.name for p in paths] == ["fig5_exo_torques.png", "fig6_moments.png", "fig7_mtg_torques.png",
+                                       "fig8_activation.png"]
+    assert all(p.stat().st_size > 10_000 for p in paths)
