@@ -1,0 +1,73 @@
+"""LiftStream (exo_core.lift.stream): every fitted frame comes out once, with the handle wrench
+at its stamp and a central-difference acceleration; frames wait for what they need; a stream
+without handle samples is recognised; bad stamps are dropped and counted."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from exo_core.lift.stream import NO_HANDLE_AFTER_NS, LiftStream
+
+MS = 1_000_000
+
+
+def _pose(k: int, nq: int = 3):
+    """A motion with qd = 2t (qdd = 2) in every coordinate, frames 10 ms apart."""
+    t = 0.01 * k
+    return 10 * k * MS, np.full(nq, t * t), np.full(nq, 2 * t)
+
+
+def test_frames_wait_for_the_next_frame_and_the_handle_and_none_is_lost():
+    stream = LiftStream()
+    out = []
+    for k in range(50):
+        stream.push_pose(*_pose(k))
+        for j in range(10):  # 1 kHz handle: force = stamp in ms along x
+            stamp = (10 * k + j) * MS
+            stream.push_handle(stamp, np.array([stamp / MS, 0.0, -50.0]), np.zeros(3))
+        out += stream.pop_ready()
+    assert len(out) == 49  # the newest frame waits for its successor
+    out += stream.flush()
+    assert [f.stamp_ns for f in out] == [10 * k * MS for k in range(50)]
+    assert all(f.handle_force[0] == pytest.approx(f.stamp_ns / MS) for f in out)
+    inner = np.array([f.a for f in out[1:-1]])
+    assert np.allclose(inner, 2.0)  # central difference of qd = 2t
+
+
+def test_handle_interpolated_between_samples_and_frame_held_until_covered():
+    stream = LiftStream()
+    stream.push_handle(0, np.array([0.0, 0.0, 0.0]), np.zeros(3))
+    for k in range(3):
+        stream.push_pose(*_pose(k))
+    ready = stream.pop_ready()
+    assert [f.stamp_ns for f in ready] == [0]  # 10 ms frame: no handle sample at or after it yet
+    stream.push_handle(20 * MS, np.array([20.0, 0.0, -10.0]), np.array([1.0, 2.0, 3.0]))
+    ready = stream.pop_ready()
+    assert [f.stamp_ns for f in ready] == [10 * MS]
+    assert ready[0].handle_force == pytest.approx([10.0, 0.0, -5.0])
+    assert ready[0].handle_moment == pytest.approx([0.5, 1.0, 1.5])
+
+
+def test_stream_without_handle_goes_out_unloaded_after_the_wait():
+    stream = LiftStream()
+    out = []
+    frames = NO_HANDLE_AFTER_NS // (10 * MS) + 5
+    for k in range(frames):
+        stream.push_pose(*_pose(k))
+        out += stream.pop_ready()
+    assert 0 < len(out) < frames
+    assert all(f.handle_force is None for f in out)
+    out += stream.flush()
+    assert len(out) == frames and stream.stats.without_handle == frames
+
+
+def test_repeated_or_backward_stamps_are_dropped_and_counted():
+    stream = LiftStream()
+    stream.push_pose(*_pose(2))
+    stream.push_pose(*_pose(2))
+    stream.push_pose(*_pose(1))
+    stream.push_handle(5 * MS, np.zeros(3), np.zeros(3))
+    stream.push_handle(5 * MS, np.zeros(3), np.zeros(3))
+    assert sum(stream.stats.dropped.values()) == 3
+    assert len(stream.flush()) == 1
