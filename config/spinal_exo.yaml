@@ -46,6 +46,13 @@ misalignment:
   exo_hip: {constant: 0.0963, torso: -0.4669, hip: 0.6527}            # p_H^C, p_H^T, p_H^H
   error_variance: [0.0019, 0.0053]   # Table 3 caption (rad^2), R^2 0.9653 and 0.9821
 
+# The exoskeleton's built-in sensors on /exo/joint_states (seed 001 2.2: "the state of the
+# exoskeleton was additionally recorded via the built-in sensors"): the passive hip elements'
+# angles theta_H^E, rad. When a recording has them, the lift estimator drives the passive hip
+# elements with the measured angle (mean of the sides); otherwise with eq. (23).
+encoders:
+  exo_hip: [exo_hip_r, exo_hip_l]
+
 # Contact force limits, Table 4 (after Kozinc et al. 2021, seed 001 ref. [40]: average
 # discomfort thresholds), shear = 0.6 x normal (friction coefficient 0.6).
 contact_limits:

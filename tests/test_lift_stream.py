@@ -26,11 +26,14 @@ def test_frames_wait_for_the_next_frame_and_the_handle_and_none_is_lost():
         for j in range(10):  # 1 kHz handle: force = stamp in ms along x
             stamp = (10 * k + j) * MS
             stream.push_handle(stamp, np.array([stamp / MS, 0.0, -50.0]), np.zeros(3))
+        stream.push_exo_hip(10 * k * MS + 3 * MS, 0.001 * k)  # 100 Hz encoders, 3 ms after each frame
         out += stream.pop_ready()
     assert len(out) == 49  # the newest frame waits for its successor
     out += stream.flush()
     assert [f.stamp_ns for f in out] == [10 * k * MS for k in range(50)]
     assert all(f.handle_force[0] == pytest.approx(f.stamp_ns / MS) for f in out)
+    # encoders interpolated to the frame stamp: k ms-frames -> 0.001 (k - 0.3), clamped at the first
+    assert [f.exo_hip for f in out[1:]] == pytest.approx([0.001 * (k - 0.3) for k in range(1, 50)])
     inner = np.array([f.a for f in out[1:-1]])
     assert np.allclose(inner, 2.0)  # central difference of qd = 2t
 
@@ -38,6 +41,7 @@ def test_frames_wait_for_the_next_frame_and_the_handle_and_none_is_lost():
 def test_handle_interpolated_between_samples_and_frame_held_until_covered():
     stream = LiftStream()
     stream.push_handle(0, np.array([0.0, 0.0, 0.0]), np.zeros(3))
+    stream.push_exo_hip(30 * MS, 0.2)
     for k in range(3):
         stream.push_pose(*_pose(k))
     ready = stream.pop_ready()
@@ -49,7 +53,7 @@ def test_handle_interpolated_between_samples_and_frame_held_until_covered():
     assert ready[0].handle_moment == pytest.approx([0.5, 1.0, 1.5])
 
 
-def test_stream_without_handle_goes_out_unloaded_after_the_wait():
+def test_stream_without_handle_or_encoders_goes_out_after_the_wait():
     stream = LiftStream()
     out = []
     frames = NO_HANDLE_AFTER_NS // (10 * MS) + 5
@@ -57,9 +61,9 @@ def test_stream_without_handle_goes_out_unloaded_after_the_wait():
         stream.push_pose(*_pose(k))
         out += stream.pop_ready()
     assert 0 < len(out) < frames
-    assert all(f.handle_force is None for f in out)
+    assert all(f.handle_force is None and f.exo_hip is None for f in out)
     out += stream.flush()
-    assert len(out) == frames and stream.stats.without_handle == frames
+    assert len(out) == frames and stream.stats.without_handle == stream.stats.without_encoders == frames
 
 
 def test_repeated_or_backward_stamps_are_dropped_and_counted():

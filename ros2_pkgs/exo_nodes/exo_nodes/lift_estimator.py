@@ -9,7 +9,9 @@ Inputs:
 - whether the exoskeleton is worn: parameter `exo_worn`, `auto` (default) = worn when the first
   fitted frame carries an exoskeleton plate pose (`exo_pelvis`, `exo_torso_plate`, ...: the
   fitter fits the exo's marker plates on a spinal_lift), `true` / `false` force it;
-- under flow control: the fitter's `/exo/pose_fitted` and `/box/handle_force`.
+- under flow control: the fitter's `/exo/pose_fitted`, `/box/handle_force` and the exo's
+  encoders `/exo/joint_states` (the passive hip angles, config/spinal_exo.yaml `encoders`: they
+  drive the passive hip elements when present; eq. (23) otherwise).
 Outputs, each stamped with the fitted frame's stamp: `/human/joint_states` (angles, rates, net
 joint moments), `/muscles/state` (MTG activations; effort = tau^MTG, N m, in the generator's own
 direction), `/exo/support`, `/exo/contact/<pelvis,torso,r_thigh,l_thigh>` (interface frame
@@ -37,7 +39,7 @@ from std_msgs.msg import String
 from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC, unpack_pose_state
 from exo_core.lift.estimator import LiftEstimate, LiftEstimationError, LiftEstimator
 from exo_core.lift.loads import LumbarLoadMeter
-from exo_core.lift.stream import LiftStream, state_vector
+from exo_core.lift.stream import LiftStream, measured_exo_hip, state_vector
 from exo_core.models.human import build_human
 from exo_core.models.spinal import INTERFACES
 from exo_core.subject import subject_from_info
@@ -54,7 +56,7 @@ WORLD = "world"
 LUMBAR_NAMES = ("lumbar_moment", "clbl", "plbl")
 CONTACT_OUTPUTS: tuple[str, ...] = (topics.EXO_SUPPORT, *(topics.contact_topic(n) for n in INTERFACES))
 OUTPUTS: tuple[str, ...] = (topics.HUMAN_JOINTS, topics.MUSCLES, *CONTACT_OUTPUTS, topics.LUMBAR_LOAD)
-INPUTS: tuple[str, ...] = (EXO_POSE_TOPIC, topics.BOX_HANDLE)
+INPUTS: tuple[str, ...] = (EXO_POSE_TOPIC, topics.BOX_HANDLE, topics.EXO_JOINTS)
 FRAMES_PER_TICK = 4
 MAX_BATCH = 64
 
@@ -93,7 +95,8 @@ class LiftEstimatorNode(SuiteNode):
         self._diag = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.DIAGNOSTICS,
                                            topics.qos_for(topics.DIAGNOSTICS))
         self.create_subscription(String, topics.INFO, self._on_info, data_qos(1, latched=True))
-        handlers = {EXO_POSE_TOPIC: self._on_pose, topics.BOX_HANDLE: self._on_handle}
+        handlers = {EXO_POSE_TOPIC: self._on_pose, topics.BOX_HANDLE: self._on_handle,
+                    topics.EXO_JOINTS: self._on_encoders}
         for topic in INPUTS:
             raw = topic == topics.BOX_HANDLE  # 1 kHz: decoded by exo_msgs_py.stamped_cdr
             type_name = topics.JOINT_STATE if topic == EXO_POSE_TOPIC else topics.type_of(topic)
@@ -132,6 +135,14 @@ class LiftEstimatorNode(SuiteNode):
             return
         self._dispatch("pose", msg)
 
+    def _on_encoders(self, msg) -> None:
+        try:
+            checked = validate_joint_state(topics.EXO_JOINTS, msg)
+        except InvalidMessage as bad:
+            self._drops[(topics.EXO_JOINTS, f"invalid {bad.field}")] += 1
+            return
+        self._dispatch("encoders", checked)
+
     def _on_handle(self, data: bytes) -> None:
         """Raw CDR, decoded by exo_msgs_py.stamped_cdr and checked as the player checks it."""
         try:
@@ -151,6 +162,13 @@ class LiftEstimatorNode(SuiteNode):
         if kind == "handle":
             force, moment = msg.value
             self._stream.push_handle(msg.stamp_ns, np.asarray(force), np.asarray(moment))
+            return
+        if kind == "encoders":
+            angle = measured_exo_hip(msg.value.names, msg.value.position)
+            if angle is None:
+                self._drops[(topics.EXO_JOINTS, "no passive-hip encoder in the message")] += 1
+            else:
+                self._stream.push_exo_hip(msg.stamp_ns, angle)
             return
         stamp = convert.header_stamp_ns(msg)
         state = unpack_pose_state(list(msg.name), np.asarray(msg.position), np.asarray(msg.velocity))
@@ -219,14 +237,16 @@ class LiftEstimatorNode(SuiteNode):
             if self._estimator is not None:
                 for frame in [*self._stream.pop_ready(), *self._stream.flush()]:
                     self._estimate(frame)
+            kinds = {"pose": EXO_POSE_TOPIC, "handle": topics.BOX_HANDLE, "encoders": topics.EXO_JOINTS}
             for kind, _ in self._held:
-                self._drops[({"pose": EXO_POSE_TOPIC, "handle": topics.BOX_HANDLE}[kind], "no usable /recording/info")] += 1
+                self._drops[(kinds[kind], "no usable /recording/info")] += 1
             self._held = []
             self._ended = True
             self._release()
             self._in.ack()
             extra = {"frames_estimated": str(self._estimated),
-                     "frames_without_handle_force": str(self._stream.stats.without_handle)}
+                     "frames_without_handle_force": str(self._stream.stats.without_handle),
+                     "frames_without_exo_encoders": str(self._stream.stats.without_encoders)}
             self._out.send_end(self._all_drops(), extra)
             self._diag.publish(convert.diagnostics_to_msg([self._summary_status()], self._last_stamp_ns))
             self._in.announce_done()
@@ -245,7 +265,8 @@ class LiftEstimatorNode(SuiteNode):
     def _all_drops(self) -> dict[tuple[str, str], int]:
         drops = Counter(self._drops)
         for reason, n in self._stream.stats.dropped.items():
-            drops[(EXO_POSE_TOPIC if "fitted" in reason else topics.BOX_HANDLE, reason)] += n
+            topic = EXO_POSE_TOPIC if "fitted" in reason else topics.EXO_JOINTS if "encoder" in reason else topics.BOX_HANDLE
+            drops[(topic, reason)] += n
         return dict(drops)
 
     def _status(self, e: LiftEstimate):
@@ -265,6 +286,7 @@ class LiftEstimatorNode(SuiteNode):
         values = {"frames_estimated": self._estimated,
                   "mean_solve_time_s": f"{self._solve_time_s / max(self._estimated, 1):.6f}",
                   "frames_without_handle_force": self._stream.stats.without_handle,
+                  "frames_without_exo_encoders": self._stream.stats.without_encoders,
                   "clbl": f"{self._meter.clbl:.3f}", "plbl": f"{self._meter.plbl:.3f}"}
         values |= {f"table4_exceeded:{k}": n for k, n in self._limits.items()}
         values |= report_values(self._out.sent, self._all_drops(), {})

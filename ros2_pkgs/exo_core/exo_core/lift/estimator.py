@@ -18,7 +18,8 @@ Per fitted marker frame (human q, qd, qdd; the box handle wrench at that stamp):
    (config/spinal_exo.yaml `contact_limits`), and the total exo support on the human.
 
 Sides of the sagittal model are symmetric (seed 001 3.1): the regression uses the mean of the
-two hip flexions.
+two hip flexions. A frame with the measured passive-hip angle (`exo_hip`, the exo's encoders)
+drives the passive hip elements with it instead of eq. (23)'s prediction.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ class LiftFrameInput:
     a: np.ndarray  # (nv,)
     handle_force: np.ndarray | None = None  # (3,) hands on the box, world; None = hands unloaded
     handle_moment: np.ndarray | None = None  # (3,) about the world origin
+    exo_hip: float | None = None  # measured passive-hip angle (rad, encoders); None = eq. (23)
 
 
 @dataclass(frozen=True)
@@ -128,7 +130,7 @@ class LiftEstimator:
         lumbar = frame.q[h.idx_q["lumbar_flexion"]]
 
         def device(motion):
-            return self.passive.forces(motion.q, float(lumbar), float(hips))
+            return self.passive.forces(motion.q, float(lumbar), float(hips), frame.exo_hip)
 
         motion, lam, targets = self.coupling.solve(frame.q, frame.v, frame.a, device)
         attach = self.coupling.attachment_poses()

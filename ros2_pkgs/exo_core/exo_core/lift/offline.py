@@ -2,8 +2,8 @@
 
 Input as numpy (the CLI decodes the MCAP): the offline fit of the markers
 (kinematics.fit_session.fit_offline: zero-lag q, qd, qdd per marker frame; plate poses tell
-whether the exoskeleton is worn) and the `/box/handle_force` samples, linearly interpolated to
-each marker stamp. Output: one `LiftSeries` of everything the node publishes, per frame.
+whether the exoskeleton is worn), the `/box/handle_force` samples and the passive-hip encoders
+of `/exo/joint_states`, linearly interpolated to each marker stamp. Output: one `LiftSeries` of everything the node publishes, per frame.
 """
 
 from __future__ import annotations
@@ -20,18 +20,30 @@ from exo_core.models.spinal import INTERFACES
 
 
 @dataclass(frozen=True)
-class HandleSamples:
-    stamps_ns: np.ndarray  # (P,)
-    force: np.ndarray  # (P, 3) hands on the box, world
-    moment: np.ndarray  # (P, 3) about the world origin
+class Samples:
+    """A recorded signal (the handle wrench: force then moment about the world origin; the
+    passive-hip encoders' mean angle), linearly interpolated to the marker stamps."""
 
-    def at(self, stamps_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    stamps_ns: np.ndarray  # (P,)
+    values: np.ndarray  # (P, k)
+
+    def at(self, stamps_ns: np.ndarray) -> np.ndarray | None:
         if self.stamps_ns.size == 0:
             return None
         t = (self.stamps_ns - self.stamps_ns[0]).astype(float)
         x = (np.asarray(stamps_ns) - self.stamps_ns[0]).astype(float)
-        interp = lambda values: np.column_stack([np.interp(x, t, values[:, k]) for k in range(3)])  # noqa: E731
-        return interp(self.force), interp(self.moment)
+        return np.column_stack([np.interp(x, t, self.values[:, k]) for k in range(self.values.shape[1])])
+
+
+def frames_of(stamps_ns: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, handle: Samples | None,
+              exo_hip: Samples | None) -> list[LiftFrameInput]:
+    """Estimator inputs per fitted frame with the handle wrench and encoders at its stamp."""
+    wrench = handle.at(stamps_ns) if handle is not None else None
+    hip = exo_hip.at(stamps_ns) if exo_hip is not None else None
+    return [LiftFrameInput(int(s), q[k], v[k], a[k],
+                           None if wrench is None else wrench[k, :3], None if wrench is None else wrench[k, 3:],
+                           None if hip is None else float(hip[k, 0]))
+            for k, s in enumerate(stamps_ns)]
 
 
 @dataclass(frozen=True)
@@ -72,15 +84,12 @@ def trunk_flexion(human: HumanModel, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def estimate_series(human: HumanModel, stamps_ns: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray,
-                    handle: HandleSamples | None, exo_worn: bool, estimator: LiftEstimator | None = None) -> LiftSeries:
+def estimate_series(human: HumanModel, frames: list[LiftFrameInput], exo_worn: bool,
+                    estimator: LiftEstimator | None = None) -> LiftSeries:
     est = estimator or LiftEstimator(human, exo_worn=exo_worn)
-    loads = handle.at(stamps_ns) if handle is not None else None
-    estimates: list[LiftEstimate] = []
-    for k, stamp in enumerate(stamps_ns):
-        f, m = (loads[0][k], loads[1][k]) if loads is not None else (None, None)
-        estimates.append(est.estimate(LiftFrameInput(int(stamp), q[k], v[k], a[k], f, m)))
-    return series_of(human, stamps_ns, q, v, estimates, exo_worn)
+    estimates = [est.estimate(f) for f in frames]
+    q, v = np.array([f.q for f in frames]), np.array([f.v for f in frames])
+    return series_of(human, np.array([f.stamp_ns for f in frames]), q, v, estimates, exo_worn)
 
 
 def series_of(human: HumanModel, stamps_ns: np.ndarray, q: np.ndarray, v: np.ndarray, estimates: list[LiftEstimate],
@@ -105,4 +114,4 @@ def series_of(human: HumanModel, stamps_ns: np.ndarray, q: np.ndarray, v: np.nda
         solve_times_s=np.array([e.solve_time_s for e in estimates]), exo_worn=exo_worn)
 
 
-__all__ = ["HandleSamples", "LiftSeries", "estimate_series", "series_of", "trunk_flexion"]
+__all__ = ["LiftSeries", "Samples", "estimate_series", "frames_of", "series_of", "trunk_flexion"]

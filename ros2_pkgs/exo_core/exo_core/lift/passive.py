@@ -3,7 +3,8 @@
 - Passive hip element, seed 001 eqs. (6)-(8) (devices/passive_hip.py), at the exo hip angle of
   the misalignment regression, eq. (23) with Table 3 (devices/misalignment.py): the rigid
   coupling leaves misalignment out of the kinematics, the regression puts it back into the
-  state of the passive element, as the paper does. Both sides act on the lumped `exo_hip`
+  state of the passive element, as the paper does. Where the exo's encoders measured that
+  angle, the measurement is used instead (the paper's optimal control had no such data). Both sides act on the lumped `exo_hip`
   coordinate (2 x one side's counter torque, resisting flexion).
 - Beams, seed 001 eqs. (13)-(16) with N = 8 (devices/beam.py): the beam end at the loop-closed
   connector position (L_x = L0 + exo_beam_axial along the unloaded beams, L_y =
@@ -66,7 +67,7 @@ class PassiveSettings:
 class PassiveState:
     """One frame of the passive elements (SI; torques >= 0 resist flexion)."""
 
-    exo_hip_angle: float  # eq. (23), rad
+    exo_hip_angle: float  # rad: measured (encoders) or eq. (23)
     hip_torque: float  # one side, N m
     beam_end: tuple[float, float]  # (L_x, L_y), m
     beam_deflection: float  # theta_T^E, rad
@@ -184,11 +185,13 @@ class PassiveElements:
         value = self.direct.load(l_x, l_y)
         return value, self.direct.solves, self.direct.fallback
 
-    def forces(self, q_e: np.ndarray, lumbar_flexion: float, hip_flexion: float) -> np.ndarray:
-        """(nv_e,) generalized forces at exo coordinates q_e and the human angles of eqs. 22-23."""
+    def forces(self, q_e: np.ndarray, lumbar_flexion: float, hip_flexion: float,
+               measured_hip: float | None = None) -> np.ndarray:
+        """(nv_e,) generalized forces at exo coordinates q_e and the human angles of eqs. 22-23;
+        `measured_hip` (rad, the exo's encoders) replaces eq. (23)'s exo hip angle when given."""
         idx = self.exo.idx_v
         regression = exo_state(self.s.regression, lumbar_flexion, hip_flexion)
-        alpha_hip = float(regression.exo_hip)
+        alpha_hip = float(regression.exo_hip) if measured_hip is None else float(measured_hip)
         tau_hip = float(hip_torque(alpha_hip, self.s.hip))
         l_x = self.exo.geometry.beam_length + q_e[self.exo.idx_q["exo_beam_axial"]]
         l_y = q_e[self.exo.idx_q["exo_beam_transverse"]]

@@ -3,10 +3,11 @@
 Each fitted marker frame becomes one `LiftFrameInput` once
 - the next fitted frame is there (acceleration: central difference of the neighbours' rates,
   one-sided at the ends, as the chair's pairing does), and
-- a handle sample at or after its stamp is there, the handle wrench then linearly interpolated
-  to the frame's stamp (the hands' load at the marker instant). A recording without
-  `/box/handle_force` is recognised once the fitted frames run `NO_HANDLE_AFTER_NS` ahead with no
-  handle sample ever seen: its frames go out with the hands unloaded, counted.
+- a handle sample and an exo-encoder sample at or after its stamp are there, each then linearly
+  interpolated to the frame's stamp (the hands' load and the passive hip angle at the marker
+  instant). A recording without `/box/handle_force` (or without the encoders) is recognised once
+  the fitted frames run `NO_HANDLE_AFTER_NS` ahead with no sample ever seen: its frames go out
+  with the hands unloaded (the passive hip from eq. 23), counted.
 Nothing is dropped: `flush()` at the end of the stream releases what is left.
 """
 
@@ -15,10 +16,12 @@ from __future__ import annotations
 import bisect
 from collections import Counter, deque
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
 
+from exo_core.config import load
 from exo_core.kinematics.fitted_state import BASE_FRAME, PoseState
 from exo_core.lift.estimator import LiftFrameInput
 from exo_core.models.human import HumanModel
@@ -43,19 +46,73 @@ def state_vector(human: HumanModel, state: PoseState) -> tuple[np.ndarray, np.nd
     return q, v
 
 
+@lru_cache(maxsize=1)
+def exo_hip_encoders() -> tuple[str, ...]:
+    """Encoder names of the passive hip angles (config/spinal_exo.yaml `encoders.exo_hip`)."""
+    return tuple(load("spinal_exo", ("encoders",))["encoders"]["exo_hip"])
+
+
+def measured_exo_hip(names, positions) -> float | None:
+    """Mean of the passive-hip encoders present in one /exo/joint_states message (rad)."""
+    at = {n: i for i, n in enumerate(names)}
+    values = [float(positions[at[n]]) for n in exo_hip_encoders() if n in at and np.isfinite(positions[at[n]])]
+    return float(np.mean(values)) if values else None
+
+
 @dataclass
 class StreamStats:
     frames: int = 0
     without_handle: int = 0
+    without_encoders: int = 0
     dropped: Counter = field(default_factory=Counter)  # reason -> messages
+
+
+class SampledSignal:
+    """A sampled input (handle wrench, exo encoders): linear interpolation to a frame's stamp;
+    `covers(stamp, newest_frame)` once a sample at or after the stamp is in, or once the frames
+    run `NO_HANDLE_AFTER_NS` ahead with no sample ever (the recording lacks the channel)."""
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+        self.t: list[int] = []
+        self.w: list[np.ndarray] = []
+
+    def push(self, stamp_ns: int, value: np.ndarray, stats: StreamStats) -> None:
+        if self.t and stamp_ns <= self.t[-1]:
+            stats.dropped[f"{self.what} sample stamp not after the previous one"] += 1
+            return
+        self.t.append(int(stamp_ns))
+        self.w.append(np.asarray(value, float))
+
+    def covers(self, stamp: int, newest_frame: int) -> bool:
+        return self.t[-1] >= stamp if self.t else newest_frame - stamp > NO_HANDLE_AFTER_NS
+
+    def at(self, stamp: int) -> np.ndarray | None:
+        t = self.t
+        if not t:
+            return None
+        k = bisect.bisect_left(t, stamp)
+        if k < len(t) and t[k] == stamp:
+            return self.w[k]
+        if k == 0:
+            return self.w[0]
+        if k == len(t):
+            return self.w[-1]
+        x = (stamp - t[k - 1]) / (t[k] - t[k - 1])
+        return (1.0 - x) * self.w[k - 1] + x * self.w[k]
+
+    def forget_before(self, stamp: int) -> None:
+        k = bisect.bisect_left(self.t, stamp)
+        if k > 1:
+            del self.t[:k - 1], self.w[:k - 1]
 
 
 class LiftStream:
     def __init__(self) -> None:
-        self._poses: deque[tuple[int, np.ndarray, np.ndarray]] = deque()  # pending + one before
+        self._poses: deque[tuple[int, np.ndarray, np.ndarray]] = deque()  # pending
         self._released_last: tuple[int, np.ndarray] | None = None  # (stamp, v) of the last released
-        self._handle_t: list[int] = []
-        self._handle_w: list[np.ndarray] = []
+        self._handle = SampledSignal("handle")
+        self._encoders = SampledSignal("encoder")
         self.stats = StreamStats()
 
     def push_pose(self, stamp_ns: int, q: np.ndarray, v: np.ndarray) -> None:
@@ -66,30 +123,15 @@ class LiftStream:
         self._poses.append((int(stamp_ns), np.asarray(q, float), np.asarray(v, float)))
 
     def push_handle(self, stamp_ns: int, force: np.ndarray, moment: np.ndarray) -> None:
-        if self._handle_t and stamp_ns <= self._handle_t[-1]:
-            self.stats.dropped["handle sample stamp not after the previous one"] += 1
-            return
-        self._handle_t.append(int(stamp_ns))
-        self._handle_w.append(np.concatenate([force, moment]).astype(float))
+        self._handle.push(stamp_ns, np.concatenate([force, moment]), self.stats)
 
-    def _handle_at(self, stamp: int) -> np.ndarray | None:
-        t = self._handle_t
-        if not t:
-            return None
-        k = bisect.bisect_left(t, stamp)
-        if k < len(t) and t[k] == stamp:
-            return self._handle_w[k]
-        if k == 0:
-            return self._handle_w[0]
-        if k == len(t):
-            return self._handle_w[-1]
-        w = (stamp - t[k - 1]) / (t[k] - t[k - 1])
-        return (1.0 - w) * self._handle_w[k - 1] + w * self._handle_w[k]
+    def push_exo_hip(self, stamp_ns: int, angle: float) -> None:
+        """The measured passive-hip angle (rad; mean of the sides' encoders)."""
+        self._encoders.push(stamp_ns, np.array([angle]), self.stats)
 
-    def _handle_ready(self, stamp: int) -> bool:
-        if self._handle_t:
-            return self._handle_t[-1] >= stamp
-        return self._poses[-1][0] - stamp > NO_HANDLE_AFTER_NS
+    def _ready(self, stamp: int) -> bool:
+        newest = self._poses[-1][0]
+        return self._handle.covers(stamp, newest) and self._encoders.covers(stamp, newest)
 
     def _release(self, index: int) -> LiftFrameInput:
         stamp, q, v = self._poses[index]
@@ -99,20 +141,22 @@ class LiftStream:
         hi = (nxt[0], nxt[2]) if nxt is not None else (stamp, v)
         dt = (hi[0] - lo[0]) * 1e-9
         a = (hi[1] - lo[1]) / dt if dt > 0 else np.zeros_like(v)
-        handle = self._handle_at(stamp)
+        handle, hip = self._handle.at(stamp), self._encoders.at(stamp)
         self.stats.frames += 1
-        if handle is None:
-            self.stats.without_handle += 1
+        self.stats.without_handle += handle is None
+        self.stats.without_encoders += hip is None
         self._released_last = (stamp, v)
         return LiftFrameInput(stamp, q, v, a, None if handle is None else handle[:3],
-                              None if handle is None else handle[3:])
+                              None if handle is None else handle[3:], None if hip is None else float(hip[0]))
 
     def pop_ready(self) -> list[LiftFrameInput]:
         out = []
-        while len(self._poses) >= 2 and self._handle_ready(self._poses[0][0]):
+        while len(self._poses) >= 2 and self._ready(self._poses[0][0]):
             out.append(self._release(0))
             self._poses.popleft()
-        self._forget_handles()
+        if self._poses:
+            for signal in (self._handle, self._encoders):
+                signal.forget_before(self._poses[0][0] - _KEEP_HANDLE_NS)
         return out
 
     def flush(self) -> list[LiftFrameInput]:
@@ -122,12 +166,6 @@ class LiftStream:
             self._poses.popleft()
         return out
 
-    def _forget_handles(self) -> None:
-        if not self._poses:
-            return
-        k = bisect.bisect_left(self._handle_t, self._poses[0][0] - _KEEP_HANDLE_NS)
-        if k > 1:
-            del self._handle_t[:k - 1], self._handle_w[:k - 1]
 
-
-__all__ = ["LiftStream", "NO_HANDLE_AFTER_NS", "StreamStats", "state_vector"]
+__all__ = ["LiftStream", "NO_HANDLE_AFTER_NS", "SampledSignal", "StreamStats", "exo_hip_encoders", "measured_exo_hip",
+           "state_vector"]

@@ -23,11 +23,12 @@ import typer
 
 from exo_core.lift.estimator import ContactLimits, LiftFrameInput
 from exo_core.lift.loads import reductions
-from exo_core.lift.offline import HandleSamples, LiftSeries, estimate_series
+from exo_core.lift.offline import LiftSeries, Samples, estimate_series, frames_of
+from exo_core.lift.stream import measured_exo_hip
 from exo_msgs_py import topics
 from exo_msgs_py.mcap_io import BagReader, InvalidRecording
 from exo_msgs_py.stamped_cdr import wrench_stamped_from_cdr
-from exo_msgs_py.validate import InvalidMessage, StampGuard, validate
+from exo_msgs_py.validate import InvalidMessage, StampGuard, validate, validate_joint_state
 from exo_nodes.cli.app import app, bench_app
 from exo_nodes.cli.fit_cmds import fit_markers, read_markers
 
@@ -40,9 +41,9 @@ def _error(message: str, code: int = 2) -> typer.Exit:
     return typer.Exit(code=code)
 
 
-def read_handle(path: Path) -> HandleSamples:
+def read_handle(path: Path) -> Samples:
     """`/box/handle_force`, checked as the player checks it (bad samples dropped)."""
-    guard, stamps, forces, moments = StampGuard(), [], [], []
+    guard, stamps, values = StampGuard(), [], []
     for message in BagReader(path).messages(topics=[topics.BOX_HANDLE]):
         try:
             checked = validate(topics.BOX_HANDLE, wrench_stamped_from_cdr(message.data))
@@ -51,9 +52,24 @@ def read_handle(path: Path) -> HandleSamples:
         if not guard.check(topics.BOX_HANDLE, checked.stamp_ns).accepted:
             continue
         stamps.append(checked.stamp_ns)
-        forces.append(checked.value[0])
-        moments.append(checked.value[1])
-    return HandleSamples(np.array(stamps, dtype=np.int64), np.array(forces).reshape(-1, 3), np.array(moments).reshape(-1, 3))
+        values.append(np.concatenate(checked.value))
+    return Samples(np.array(stamps, dtype=np.int64), np.array(values).reshape(-1, 6))
+
+
+def read_exo_hip(path: Path) -> Samples:
+    """The passive-hip encoders of `/exo/joint_states` (mean of the sides), checked."""
+    guard, stamps, values = StampGuard(), [], []
+    for message in BagReader(path).messages(topics=[topics.EXO_JOINTS]):
+        try:
+            checked = validate_joint_state(topics.EXO_JOINTS, message.decode())
+        except InvalidMessage:
+            continue
+        angle = measured_exo_hip(checked.value.names, checked.value.position)
+        if angle is None or not guard.check(topics.EXO_JOINTS, checked.stamp_ns).accepted:
+            continue
+        stamps.append(checked.stamp_ns)
+        values.append([angle])
+    return Samples(np.array(stamps, dtype=np.int64), np.array(values, float).reshape(-1, 1))
 
 
 @dataclass(frozen=True)
@@ -65,24 +81,22 @@ class LiftRecording:
     exo_worn: bool
 
 
-def lift_frames(path: Path) -> tuple[object, list[LiftFrameInput], bool, tuple]:
-    """Offline fit of a lift recording -> estimator inputs; worn = exo plates were fitted."""
+def lift_frames(path: Path, encoders: bool = True) -> tuple[object, list[LiftFrameInput], bool]:
+    """Offline fit of a lift recording -> estimator inputs; worn = exo plates were fitted.
+    `encoders=False` ignores /exo/joint_states (the passive hip then follows eq. 23)."""
     recording = read_markers(path)
     if recording.info.get("scenario") != "spinal_lift":
         raise InvalidRecording(path, f"scenario {recording.info.get('scenario')!r}, expected spinal_lift")
     human, _, fit = fit_markers(recording)
     worn = any(p is not None and any(n.startswith("exo_") for n in p.poses) for p in fit.plates)
-    handle = read_handle(path)
-    loads = handle.at(fit.stamps_ns)
-    frames = [LiftFrameInput(int(s), fit.q[k], fit.v[k], fit.a[k], *((loads[0][k], loads[1][k]) if loads else (None, None)))
-              for k, s in enumerate(fit.stamps_ns)]
-    return human, frames, worn, (fit, handle)
+    hip = read_exo_hip(path) if encoders else None
+    frames = frames_of(fit.stamps_ns, fit.q, fit.v, fit.a, read_handle(path), hip)
+    return human, frames, worn
 
 
-def estimate_recording(path: Path) -> LiftRecording:
-    human, frames, worn, (fit, handle) = lift_frames(path)
-    series = estimate_series(human, fit.stamps_ns, fit.q, fit.v, fit.a, handle if handle.stamps_ns.size else None, worn)
-    return LiftRecording(path, human, frames, series, worn)
+def estimate_recording(path: Path, encoders: bool = True) -> LiftRecording:
+    human, frames, worn = lift_frames(path, encoders)
+    return LiftRecording(path, human, frames, estimate_series(human, frames, worn), worn)
 
 
 def table5(with_exo: LiftSeries, without: LiftSeries) -> dict[str, float]:
@@ -160,10 +174,12 @@ def _report_lines(with_rec: LiftRecording, without_rec: LiftRecording, rows: dic
 @app.command("compare")
 def compare_command(with_exo: Path = typer.Argument(..., help="lift recording with the exoskeleton"),
                     without: Path = typer.Argument(..., help="the same lift without it"),
-                    out: Optional[Path] = typer.Option(None, help="folder for the figures and compare.md")) -> None:
+                    out: Optional[Path] = typer.Option(None, help="folder for the figures and compare.md"),
+                    encoders: bool = typer.Option(True, help="passive hip from /exo/joint_states when recorded "
+                                                            "(--no-encoders: eq. 23's regression)")) -> None:
     """Seed 001 Table 5 (reductions with vs without the exoskeleton) and Figs. 5-8 from the estimates."""
     try:
-        with_rec, without_rec = estimate_recording(with_exo), estimate_recording(without)
+        with_rec, without_rec = estimate_recording(with_exo, encoders), estimate_recording(without, encoders)
     except InvalidRecording as exc:
         raise _error(str(exc)) from exc
     if not with_rec.exo_worn:
@@ -188,7 +204,7 @@ def bench_lift_command(bag: Optional[Path] = typer.Argument(None, help="lift rec
 
     bag = bag or Path("bags") / "lift_stoop_exo.mcap"
     try:
-        human, frames, worn, _ = lift_frames(bag)
+        human, frames, worn = lift_frames(bag)
     except (InvalidRecording, FileNotFoundError) as exc:
         raise _error(str(exc)) from exc
     result = bench_lift(human, frames, worn, repeats)
