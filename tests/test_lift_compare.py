@@ -27,6 +27,7 @@ def pair(tmp_path_factory):
         bag, truth, _ = run_simulation(ScenarioRequest("spinal_lift", "stoop", "S3", Effects(), 21, None, exo=exo),
                                        folder / f"s3_{'exo' if exo else 'no_exo'}.mcap")
         out[exo] = (estimate_recording(bag), dict(np.load(truth)))
+    out["bags"] = (folder / "s3_exo.mcap", folder / "s3_no_exo.mcap")
     return out
 
 
@@ -73,3 +74,37 @@ def test_compare_figures(pair, tmp_path):
     assert [p.name for p in paths] == ["fig5_exo_torques.png", "fig6_moments.png", "fig7_mtg_torques.png",
                                        "fig8_activation.png"]
     assert all(p.stat().st_size > 10_000 for p in paths)
+
+
+def test_regression_alone_still_meets_the_bars(pair):
+    """Without the exo's encoders the passive hip follows eq. (23) from the fitted angles."""
+    import dataclasses
+
+    from exo_core.lift.offline import estimate_series
+    from exo_nodes.cli.compare_cmds import table5
+
+    (with_rec, truth), (without_rec, _) = pair[True], pair[False]
+    frames = [dataclasses.replace(f, exo_hip=None) for f in with_rec.frames]
+    assert any(f.exo_hip is not None for f in with_rec.frames)  # the recording has encoders
+    series = estimate_series(with_rec.human, frames, True)
+    for name in INTERFACES:
+        true_peak = np.max(np.abs(truth[f"contact_{name}_force"][:, 0]))
+        assert abs(np.max(np.abs(series.contacts[name][:, 0])) / true_peak - 1.0) < 0.10, name
+    rows = table5(series, without_rec.series)
+    for key in ("lumbar_clbl", "hip", "lumbar_plbl"):
+        assert abs(rows[key] - float(truth[f"reduction_{key}"])) < 0.02, key
+
+
+def test_compare_command_prints_table5_and_writes_the_report(pair, tmp_path):
+    from typer.testing import CliRunner
+
+    from exo_nodes.cli import compare_cmds  # noqa: F401  (registers the command)
+    from exo_nodes.cli.app import app
+
+    with_bag, without_bag = pair["bags"]
+    result = CliRunner().invoke(app, ["compare", str(with_bag), str(without_bag), "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert "Lumbar (CLBL) moment reduction" in result.output and "Table 4" in result.output
+    assert (tmp_path / "compare.md").exists() and (tmp_path / "fig8_activation.png").exists()
+    bad = CliRunner().invoke(app, ["compare", str(without_bag), str(with_bag), "--out", str(tmp_path)])
+    assert bad.exit_code == 2 and "no exoskeleton plate" in bad.output
