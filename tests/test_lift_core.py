@@ -212,3 +212,16 @@ def test_bare_human_needs_no_exo():
     col = list(sim.human.joint_names).index("lumbar_flexion")
     ours = np.array([est.estimate(f).joint_moments[col] for f in inputs])
     assert np.max(np.abs(ours - tau[:, sim.human.idx_v["lumbar_flexion"]])) < 1e-6 * np.max(np.abs(ours))
+
+
+def test_bench_baseline_gives_the_same_forces():
+    """`exo bench lift` compares two estimators; they must agree (the table's price), whatever
+    the timings (not asserted: tests never time anything)."""
+    from exo_core.lift.bench import bench_lift
+
+    sim = LiftSimulation(LiftTrialSpec("stoop", subject_by_id("S3")))
+    _, inputs = frames_of(sim, np.arange(2.5, 6.5, 0.1))
+    result = bench_lift(sim.human, inputs)
+    assert result.frames == len(inputs)
+    assert result.max_force_difference_n < 1e-3
+    assert result.median_ms > 0 and result.baseline_median_ms > 0
