@@ -1,5 +1,5 @@
 """LiftStream (exo_core.lift.stream): every fitted frame comes out once, with the handle wrench
-at its stamp and a central-difference acceleration; frames wait for what they need; a stream
+at its stamp and the rates' least-squares slope as acceleration; frames wait for what they need; a stream
 without handle samples is recognised; bad stamps are dropped and counted."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exo_core.lift.stream import NO_HANDLE_AFTER_NS, LiftStream
+from exo_core.lift.stream import ACCELERATION_HALF_WINDOW, NO_HANDLE_AFTER_NS, LiftStream
 
 MS = 1_000_000
 
@@ -18,8 +18,9 @@ def _pose(k: int, nq: int = 3):
     return 10 * k * MS, np.full(nq, t * t), np.full(nq, 2 * t)
 
 
-def test_frames_wait_for_the_next_frame_and_the_handle_and_none_is_lost():
-    stream = LiftStream()
+@pytest.mark.parametrize("half_window", [1, ACCELERATION_HALF_WINDOW])
+def test_frames_wait_for_the_next_frames_and_the_handle_and_none_is_lost(half_window):
+    stream = LiftStream(half_window)
     out = []
     for k in range(50):
         stream.push_pose(*_pose(k))
@@ -28,18 +29,17 @@ def test_frames_wait_for_the_next_frame_and_the_handle_and_none_is_lost():
             stream.push_handle(stamp, np.array([stamp / MS, 0.0, -50.0]), np.zeros(3))
         stream.push_exo_hip(10 * k * MS + 3 * MS, 0.001 * k)  # 100 Hz encoders, 3 ms after each frame
         out += stream.pop_ready()
-    assert len(out) == 49  # the newest frame waits for its successor
+    assert len(out) == 50 - half_window  # the newest frames wait for their successors
     out += stream.flush()
     assert [f.stamp_ns for f in out] == [10 * k * MS for k in range(50)]
     assert all(f.handle_force[0] == pytest.approx(f.stamp_ns / MS) for f in out)
     # encoders interpolated to the frame stamp: k ms-frames -> 0.001 (k - 0.3), clamped at the first
     assert [f.exo_hip for f in out[1:]] == pytest.approx([0.001 * (k - 0.3) for k in range(1, 50)])
-    inner = np.array([f.a for f in out[1:-1]])
-    assert np.allclose(inner, 2.0)  # central difference of qd = 2t
+    assert np.allclose(np.array([f.a for f in out]), 2.0)  # slope of qd = 2t, ends included
 
 
 def test_handle_interpolated_between_samples_and_frame_held_until_covered():
-    stream = LiftStream()
+    stream = LiftStream(half_window=1)
     stream.push_handle(0, np.array([0.0, 0.0, 0.0]), np.zeros(3))
     stream.push_exo_hip(30 * MS, 0.2)
     for k in range(3):

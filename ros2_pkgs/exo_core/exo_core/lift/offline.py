@@ -1,7 +1,7 @@
 """The lift estimator over a whole recording, offline (no ROS): `exo compare` and `exo bench lift`.
 
 Input as numpy (the CLI decodes the MCAP): the offline fit of the markers
-(kinematics.fit_session.fit_offline: zero-lag q, qd, qdd per marker frame; plate poses tell
+(kinematics.fit_session.fit_offline: zero-lag q, qd per marker frame; plate poses tell
 whether the exoskeleton is worn), the `/box/handle_force` samples and the passive-hip encoders
 of `/exo/joint_states`, linearly interpolated to each marker stamp. Output: one `LiftSeries` of everything the node publishes, per frame.
 """
@@ -15,6 +15,7 @@ import pinocchio as pin
 
 from exo_core.lift.estimator import LiftEstimate, LiftEstimator, LiftFrameInput
 from exo_core.lift.loads import LiftLoads, lift_loads, lift_window
+from exo_core.lift.stream import LiftStream
 from exo_core.models.human import HumanModel
 from exo_core.models.spinal import INTERFACES
 
@@ -35,15 +36,22 @@ class Samples:
         return np.column_stack([np.interp(x, t, self.values[:, k]) for k in range(self.values.shape[1])])
 
 
-def frames_of(stamps_ns: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, handle: Samples | None,
+def frames_of(stamps_ns: np.ndarray, q: np.ndarray, v: np.ndarray, handle: Samples | None,
               exo_hip: Samples | None) -> list[LiftFrameInput]:
-    """Estimator inputs per fitted frame with the handle wrench and encoders at its stamp."""
-    wrench = handle.at(stamps_ns) if handle is not None else None
-    hip = exo_hip.at(stamps_ns) if exo_hip is not None else None
-    return [LiftFrameInput(int(s), q[k], v[k], a[k],
-                           None if wrench is None else wrench[k, :3], None if wrench is None else wrench[k, 3:],
-                           None if hip is None else float(hip[k, 0]))
-            for k, s in enumerate(stamps_ns)]
+    """Estimator inputs per fitted frame, built by the live node's rule (lift/stream.py): the
+    accelerations from the rates' least-squares slope, the handle wrench and the encoders
+    interpolated to each stamp. (The offline fit's own second derivative is not used: on the
+    lab lifts it left ~4 N m RMS of lumbar-moment noise, the rates' slope ~0.7.)"""
+    stream = LiftStream()
+    for k, stamp in enumerate(stamps_ns):
+        stream.push_pose(int(stamp), q[k], v[k])
+    if handle is not None:
+        for stamp, value in zip(handle.stamps_ns, handle.values):
+            stream.push_handle(int(stamp), value[:3], value[3:])
+    if exo_hip is not None:
+        for stamp, value in zip(exo_hip.stamps_ns, exo_hip.values):
+            stream.push_exo_hip(int(stamp), float(value[0]))
+    return stream.flush()
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,9 @@
 """Live pairing of the lift estimator's inputs: fitted states with the box handle wrench.
 
 Each fitted marker frame becomes one `LiftFrameInput` once
-- the next fitted frame is there (acceleration: central difference of the neighbours' rates,
-  one-sided at the ends, as the chair's pairing does), and
+- the next `half_window` fitted frames are there (acceleration: least-squares slope of the rates
+  over the frame and `half_window` frames either side; 1 = the central difference the chair's
+  pairing uses; one-sided at the ends), and
 - a handle sample and an exo-encoder sample at or after its stamp are there, each then linearly
   interpolated to the frame's stamp (the hands' load and the passive hip angle at the marker
   instant). A recording without `/box/handle_force` (or without the encoders) is recognised once
@@ -27,6 +28,12 @@ from exo_core.lift.estimator import LiftFrameInput
 from exo_core.models.human import HumanModel
 
 NO_HANDLE_AFTER_NS = 500_000_000
+# Frames either side of the rates' least-squares slope (the acceleration; 1 = central
+# difference). 6 at 100 Hz: a 120 ms span, whose response falls to zero near 8 Hz, just above
+# seed 001's 5 Hz marker filter; 60 ms of latency live. Measured live (node on the fitter's
+# causal states; lumbar RMS vs truth, S3/21 stoop, S4/12 stoop, S1/40 free inertia 1.5):
+# half-window 1: 6.8, 7.4, 9.9 N m; 3: 4.7 (S3); 6: 3.0, 3.4, 5.2 N m.
+ACCELERATION_HALF_WINDOW = 6
 _KEEP_HANDLE_NS = 200_000_000  # handle samples kept before the oldest pending frame
 
 
@@ -108,15 +115,16 @@ class SampledSignal:
 
 
 class LiftStream:
-    def __init__(self) -> None:
+    def __init__(self, half_window: int = ACCELERATION_HALF_WINDOW) -> None:
+        self.half_window = half_window
         self._poses: deque[tuple[int, np.ndarray, np.ndarray]] = deque()  # pending
-        self._released_last: tuple[int, np.ndarray] | None = None  # (stamp, v) of the last released
+        self._past: deque[tuple[int, np.ndarray]] = deque(maxlen=half_window)  # (stamp, v) released
         self._handle = SampledSignal("handle")
         self._encoders = SampledSignal("encoder")
         self.stats = StreamStats()
 
     def push_pose(self, stamp_ns: int, q: np.ndarray, v: np.ndarray) -> None:
-        last = self._poses[-1][0] if self._poses else (self._released_last[0] if self._released_last else None)
+        last = self._poses[-1][0] if self._poses else (self._past[-1][0] if self._past else None)
         if last is not None and stamp_ns <= last:
             self.stats.dropped["fitted frame stamp not after the previous one"] += 1
             return
@@ -133,25 +141,32 @@ class LiftStream:
         newest = self._poses[-1][0]
         return self._handle.covers(stamp, newest) and self._encoders.covers(stamp, newest)
 
+    def _acceleration(self, index: int) -> np.ndarray:
+        """Least-squares slope of the rates over up to `half_window` frames either side."""
+        stamp, _, v = self._poses[index]
+        future = [(s, r) for s, _, r in list(self._poses)[index + 1:index + 1 + self.half_window]]
+        points = [*self._past, (stamp, v), *future]
+        if len(points) < 2:
+            return np.zeros_like(v)
+        t = np.array([p[0] for p in points], float) * 1e-9
+        t -= t.mean()
+        rates = np.array([p[1] for p in points])
+        return (t @ (rates - rates.mean(axis=0))) / (t @ t)
+
     def _release(self, index: int) -> LiftFrameInput:
         stamp, q, v = self._poses[index]
-        prev = self._released_last
-        nxt = self._poses[index + 1] if index + 1 < len(self._poses) else None
-        lo = prev if prev is not None else (stamp, v)
-        hi = (nxt[0], nxt[2]) if nxt is not None else (stamp, v)
-        dt = (hi[0] - lo[0]) * 1e-9
-        a = (hi[1] - lo[1]) / dt if dt > 0 else np.zeros_like(v)
+        a = self._acceleration(index)
         handle, hip = self._handle.at(stamp), self._encoders.at(stamp)
         self.stats.frames += 1
         self.stats.without_handle += handle is None
         self.stats.without_encoders += hip is None
-        self._released_last = (stamp, v)
+        self._past.append((stamp, v))
         return LiftFrameInput(stamp, q, v, a, None if handle is None else handle[:3],
                               None if handle is None else handle[3:], None if hip is None else float(hip[0]))
 
     def pop_ready(self) -> list[LiftFrameInput]:
         out = []
-        while len(self._poses) >= 2 and self._ready(self._poses[0][0]):
+        while len(self._poses) > self.half_window and self._ready(self._poses[0][0]):
             out.append(self._release(0))
             self._poses.popleft()
         if self._poses:

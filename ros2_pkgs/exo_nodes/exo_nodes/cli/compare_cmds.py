@@ -90,7 +90,7 @@ def lift_frames(path: Path, encoders: bool = True) -> tuple[object, list[LiftFra
     human, _, fit = fit_markers(recording)
     worn = any(p is not None and any(n.startswith("exo_") for n in p.poses) for p in fit.plates)
     hip = read_exo_hip(path) if encoders else None
-    frames = frames_of(fit.stamps_ns, fit.q, fit.v, fit.a, read_handle(path), hip)
+    frames = frames_of(fit.stamps_ns, fit.q, fit.v, read_handle(path), hip)
     return human, frames, worn
 
 
