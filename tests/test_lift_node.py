@@ -16,7 +16,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 BAGS = Path(__file__).resolve().parents[1] / "bags"
 
 
-def lift_specs(recording: Path, out: Path):
+def lift_specs(recording: Path, out: Path, parameters: dict | None = None):
     """What pipelines.lift_pipeline will build (the graph engineer's); the fitted-state topic is
     recorded too, so the test can count the estimator's inputs."""
     from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC
@@ -27,7 +27,8 @@ def lift_specs(recording: Path, out: Path):
     fitter = NodeSpec("exo_nodes.kinematic_fitter", "kinematic_fitter",
                       {"joint_states_topic": fitted, "model_dir": str(out.parent)},
                       subscribes=(topics.MARKERS,), publishes=(fitted, topics.MARKERS_FITTED, EXO_POSE_TOPIC))
-    estimator = NodeSpec("exo_nodes.lift_estimator", "lift_estimator", {}, subscribes=le.INPUTS, publishes=le.OUTPUTS)
+    estimator = NodeSpec("exo_nodes.lift_estimator", "lift_estimator", dict(parameters or {}), subscribes=le.INPUTS,
+                         publishes=le.OUTPUTS)
     recorded = [fitted, EXO_POSE_TOPIC, *le.OUTPUTS, topics.DIAGNOSTICS]
     return default_graph(recording, out, recorded, processing=[fitter, estimator])
 
@@ -85,3 +86,24 @@ def test_outputs_carry_the_lift(run):
     plbl = np.array([m.effort[2] for m in load])
     assert np.all(np.diff(clbl) >= 0) and np.all(np.diff(plbl) >= 0)
     assert plbl[-1] == pytest.approx(np.max(np.abs(lumbar)))
+
+
+def test_live_estimates_follow_the_labs_truth(run):
+    """The live path (the fitter's causal states, slope accelerations) against the truth beside
+    the bundled recording: lumbar flexion moment within 5 N m RMS (measured 2-3.5 N m on lab
+    lifts; the offline path of `exo compare` reaches ~0.7), pelvis normal force within 10 % at
+    its truth peak's instant."""
+    recording, out, _ = run
+    truth = np.load(recording.with_name(f"{recording.stem}.truth.npz"))
+    first = min(m.log_time_ns for m in BagReader(recording).messages([topics.MARKERS]))
+    joints = _messages(out, topics.HUMAN_JOINTS)
+    t = (np.array([convert.header_stamp_ns(m) for m in joints]) - first) * 1e-9
+    at = np.clip(np.searchsorted(truth["time"] - truth["time"][0], t - 1e-6), 0, truth["time"].size - 1)
+    names = list(joints[0].name)
+    est = np.array([m.effort[names.index("lumbar_flexion")] for m in joints])
+    true = truth["tau"][:, list(truth["joint_names"]).index("lumbar_flexion")][at]
+    assert np.sqrt(np.mean((est - true) ** 2)) < 5.0
+    pelvis = np.array([m.wrench.force.x for m in _messages(out, topics.contact_topic("pelvis"))])
+    true_pelvis = truth["contact_pelvis_force"][:, 0][at]
+    k = int(np.argmax(np.abs(true_pelvis)))
+    assert abs(pelvis[k] / true_pelvis[k] - 1.0) < 0.10

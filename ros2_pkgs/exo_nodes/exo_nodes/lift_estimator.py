@@ -11,7 +11,9 @@ Inputs:
   fitter fits the exo's marker plates on a spinal_lift), `true` / `false` force it;
 - under flow control: the fitter's `/exo/pose_fitted`, `/box/handle_force` and the exo's
   encoders `/exo/joint_states` (the passive hip angles, config/spinal_exo.yaml `encoders`: they
-  drive the passive hip elements when present; eq. (23) otherwise).
+  drive the passive hip elements when present, unless parameter `use_encoders` is false; eq. (23)
+  otherwise). Parameter `acceleration_half_window` (frames; exo_core.lift.stream) sets the
+  acceleration's slope window and with it the output latency (6 frames = 60 ms at 100 Hz).
 Outputs, each stamped with the fitted frame's stamp: `/human/joint_states` (angles, rates, net
 joint moments), `/muscles/state` (MTG activations; effort = tau^MTG, N m, in the generator's own
 direction), `/exo/support`, `/exo/contact/<pelvis,torso,r_thigh,l_thigh>` (interface frame
@@ -39,7 +41,7 @@ from std_msgs.msg import String
 from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC, unpack_pose_state
 from exo_core.lift.estimator import LiftEstimate, LiftEstimationError, LiftEstimator
 from exo_core.lift.loads import LumbarLoadMeter
-from exo_core.lift.stream import LiftStream, measured_exo_hip, state_vector
+from exo_core.lift.stream import ACCELERATION_HALF_WINDOW, LiftStream, measured_exo_hip, state_vector
 from exo_core.models.human import build_human
 from exo_core.models.spinal import INTERFACES
 from exo_core.subject import subject_from_info
@@ -75,7 +77,8 @@ class LiftEstimatorNode(SuiteNode):
         self._producers = tuple(p("producers", Parameter.Type.STRING_ARRAY).value or ())
         self._window = int(p("window", DEFAULT_WINDOW).value)
         self._exo_param = str(p("exo_worn", "auto").value)
-        self._stream = LiftStream()
+        self._use_encoders = bool(p("use_encoders", True).value)
+        self._stream = LiftStream(int(p("acceleration_half_window", ACCELERATION_HALF_WINDOW).value))
         self._human = None
         self._estimator: LiftEstimator | None = None
         self._meter = LumbarLoadMeter()
@@ -164,6 +167,8 @@ class LiftEstimatorNode(SuiteNode):
             self._stream.push_handle(msg.stamp_ns, np.asarray(force), np.asarray(moment))
             return
         if kind == "encoders":
+            if not self._use_encoders:
+                return  # parameter use_encoders false: the passive hip follows eq. (23)
             angle = measured_exo_hip(msg.value.names, msg.value.position)
             if angle is None:
                 self._drops[(topics.EXO_JOINTS, "no passive-hip encoder in the message")] += 1
