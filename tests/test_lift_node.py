@@ -107,3 +107,21 @@ def test_live_estimates_follow_the_labs_truth(run):
     true_pelvis = truth["contact_pelvis_force"][:, 0][at]
     k = int(np.argmax(np.abs(true_pelvis)))
     assert abs(pelvis[k] / true_pelvis[k] - 1.0) < 0.10
+
+
+def test_without_the_exo_the_human_outputs_only(tmp_path):
+    """The bundled lift without the exoskeleton: no exo plate is fitted, so the node estimates
+    the human alone: joint states, MTGs and lumbar load for every fitted frame, no contacts."""
+    from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC
+    from exo_nodes.launcher import Launcher
+
+    recording = BAGS / "lift_stoop_no_exo.mcap"
+    out = tmp_path / "bare.mcap"
+    result = Launcher(lift_specs(recording, out), out).run(in_process=True)
+    assert result.ok and result.summary()["dropped"] == {}
+    fitted = sorted(convert.header_stamp_ns(m) for m in _messages(out, EXO_POSE_TOPIC))
+    assert len(fitted) > 500
+    for topic in (topics.HUMAN_JOINTS, topics.MUSCLES, topics.LUMBAR_LOAD):
+        assert sorted(convert.header_stamp_ns(m) for m in _messages(out, topic)) == fitted, topic
+    for topic in (topics.EXO_SUPPORT, topics.contact_topic("pelvis")):
+        assert _messages(out, topic) == [], topic
