@@ -192,7 +192,7 @@ def _one(stack, j):
 
 def test_beam_table_against_direct_solves():
     settings = PassiveSettings.prototype()
-    table, direct = beam_table(settings), TipNormalBeam(settings)
+    table, direct = beam_table(settings), TipNormalBeam(settings.beam, settings.order)
     rng = np.random.default_rng(8)
     worst = 0.0
     for _ in range(40):
@@ -225,3 +225,37 @@ def test_bench_baseline_gives_the_same_forces():
     assert result.frames == len(inputs)
     assert result.max_force_difference_n < 1e-3
     assert result.median_ms > 0 and result.baseline_median_ms > 0
+
+
+def test_table4_limits_are_reported_when_exceeded():
+    """Each limit of Table 4 that a frame's force passes is named; with the paper's limits this
+    stoop stays inside them (its peaks are well below)."""
+    from exo_core.lift.estimator import ContactLimits
+
+    sim = LiftSimulation(LiftTrialSpec("stoop", subject_by_id("S3")))
+    _, inputs = frames_of(sim, np.array([4.5]))
+    table4 = LiftEstimator(sim.human).estimate(inputs[0])
+    assert table4.limits_exceeded == ()
+    tight = ContactLimits({n: 10.0 for n in INTERFACES}, {n: 1000.0 for n in INTERFACES})
+    e = LiftEstimator(sim.human, limits=tight).estimate(inputs[0])
+    over = {n for n in INTERFACES if abs(e.contacts[n][0][0]) > 10.0}
+    assert over and set(e.limits_exceeded) == {f"{n}:normal" for n in over}
+
+
+def test_regression_deflection_puts_the_beam_end_at_eq22():
+    """`deflection: regression`: the beams' end at eq. (22)'s connector deflection, at the
+    loop-closed distance from the clamp."""
+    from exo_core.devices.misalignment import MisalignmentModel, exo_state
+
+    sim = LiftSimulation(LiftTrialSpec("stoop", subject_by_id("S3")))
+    _, inputs = frames_of(sim, np.array([4.5]))
+    f = inputs[0]
+    est = LiftEstimator(sim.human, passive=PassiveSettings.prototype(deflection="regression"))
+    e = est.estimate(f)
+    h = sim.human
+    hip = 0.5 * (f.q[h.idx_q["hip_flexion_r"]] + f.q[h.idx_q["hip_flexion_l"]])
+    expected = float(exo_state(MisalignmentModel.table3(), f.q[h.idx_q["lumbar_flexion"]], hip).torso_connector)
+    assert e.passive.beam_deflection == pytest.approx(expected, abs=1e-12)
+    kinematic = LiftEstimator(sim.human).estimate(f).passive
+    assert np.hypot(*e.passive.beam_end) == pytest.approx(np.hypot(*kinematic.beam_end), rel=1e-12)
+    assert abs(e.passive.beam_deflection - kinematic.beam_deflection) > 0.05  # the two readings differ

@@ -74,7 +74,7 @@ class PassiveState:
     beam_force: float  # one beam, N, along alpha
     beam_alpha: float  # rad
     beam_torque: float  # all beams at the clamp, N m (positive pushes the trunk into extension)
-    beam_iterations: int  # polynomial solves this frame
+    beam_iterations: int  # polynomial solves this frame (0: read from the table)
     elastica_fallback: bool
 
 
@@ -100,7 +100,7 @@ class BeamLoadValue:
 class BeamTable:
     """Tip-normal beam loads solved exactly (polynomial N, eqs. 13-16) on a polar grid of end
     positions, interpolated by bicubic splines: the per-frame cost of the beam becomes a few
-    microseconds. `tests/test_lift_passive.py` bounds its error against direct solves."""
+    microseconds. `tests/test_lift_core.py` bounds its error against direct solves."""
 
     def __init__(self, solver: "TipNormalBeam") -> None:
         from scipy.interpolate import RectBivariateSpline
@@ -124,15 +124,15 @@ class BeamTable:
 class TipNormalBeam:
     """All beams with their end at (l_x, l_y), loaded normal to the end tangent."""
 
-    def __init__(self, s: PassiveSettings) -> None:
-        self.s = s
+    def __init__(self, beam: BeamParameters, order: int) -> None:
+        self.beam, self.order = beam, order
         self._alpha = 0.5 * np.pi
         self.solves = 0
         self.fallback = False
 
     def load(self, l_x: float, l_y: float) -> BeamLoadValue:
         sol, alpha = self.solve(l_x, l_y)
-        n = self.s.beam.count
+        n = self.beam.count
         # beams -> connector: n F (-sin a, cos a) in (pelvis x = transverse, pelvis z = axial)
         return BeamLoadValue(-n * sol.force * np.sin(alpha), n * sol.force * np.cos(alpha), n * sol.base_torque,
                              sol.force, alpha)
@@ -143,9 +143,9 @@ class TipNormalBeam:
         alpha, self.fallback = self._alpha, False
         previous: tuple[float, float] | None = None  # (alpha, g(alpha)) of the last solve
         for k in range(1, _TIP_ITERATIONS + 1):
-            sol = solve_polynomial(l_x, l_y, alpha, self.s.beam, self.s.order)
+            sol = solve_polynomial(l_x, l_y, alpha, self.beam, self.order)
             if not sol.converged:  # Newton's stop test can stall on near-zero coefficients
-                sol, self.fallback = solve_elastica(l_x, l_y, alpha, self.s.beam), True
+                sol, self.fallback = solve_elastica(l_x, l_y, alpha, self.beam), True
             if not sol.converged:
                 raise PassiveElementError(sol.message, l_x, l_y)
             g = 0.5 * np.pi - sol.tip_angle - alpha  # fixed-point residual
@@ -160,10 +160,14 @@ class TipNormalBeam:
         raise PassiveElementError("load direction did not settle", l_x, l_y)
 
 
-@lru_cache(maxsize=4)
 def beam_table(settings: PassiveSettings) -> BeamTable:
-    """One table per beam setting per process (built in about a second)."""
-    return BeamTable(TipNormalBeam(settings))
+    """One table per beam and polynomial order per process (built in 1-3 s)."""
+    return _table(settings.beam, settings.order)
+
+
+@lru_cache(maxsize=4)
+def _table(beam: BeamParameters, order: int) -> BeamTable:
+    return BeamTable(TipNormalBeam(beam, order))
 
 
 class PassiveElements:
@@ -171,7 +175,7 @@ class PassiveElements:
 
     def __init__(self, exo: SpinalModel, settings: PassiveSettings | None = None) -> None:
         self.exo, self.s = exo, settings or PassiveSettings.prototype()
-        self.direct = TipNormalBeam(self.s)
+        self.direct = TipNormalBeam(self.s.beam, self.s.order)
         self.table = beam_table(self.s) if self.s.table else None
         self.outside_table = 0  # frames whose beam end lay outside the table (solved directly)
         self.last: PassiveState | None = None
