@@ -56,6 +56,7 @@ class ExoMotion:
     a: np.ndarray
     iterations: int
     residual: float  # max |constraint residual| after Newton (m or rad)
+    jacobian: np.ndarray  # G_e (9, 9): the closed welds' planar rows at q
 
 
 @dataclass(frozen=True)
@@ -146,25 +147,24 @@ class Coupling:
             drift.append([acc.linear[0], acc.linear[2], acc.angular[1]])
         rhs = np.concatenate([targets[n][2] for n in CLOSED]) - np.concatenate(drift)
         a_e = np.linalg.solve(jac, rhs)
-        self._jac = jac
-        return ExoMotion(q_e, v_e, a_e, iteration, float(np.max(np.abs(res))))
+        return ExoMotion(q_e, v_e, a_e, iteration, float(np.max(np.abs(res))), jac)
 
     def constraint_forces(self, motion: ExoMotion, device_forces: np.ndarray) -> ConstraintForces:
         """lam = G_e^-T (M_e qdd_e + C_e - tau_dev): eq. (21) with the exo motion known."""
         tau = pin.rnea(self.emodel, self.edata, motion.q, motion.v, motion.a)
-        lam = np.linalg.solve(self._jac.T, tau - device_forces)
+        lam = np.linalg.solve(motion.jacobian.T, tau - device_forces)
         pin.updateFramePlacements(self.emodel, self.edata)
         planar = {name: lam[3 * k:3 * k + 3] for k, name in enumerate(CLOSED)}
         origins = {n: self.edata.oMf[self._exo_frames[n]].translation.copy() for n in INTERFACES}
         rotations = {n: self.edata.oMf[self._exo_frames[n]].rotation.copy() for n in INTERFACES}
         return ConstraintForces(planar, origins, rotations)
 
-    def solve(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, device_forces) -> tuple[ExoMotion, ConstraintForces, dict]:
+    def solve(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, device_forces) -> tuple[ExoMotion, ConstraintForces]:
         """One frame: close the loops at the human state and solve for the constraint forces.
         `device_forces(motion) -> (nv_e,)` gives the passive elements' generalized forces."""
         targets = self.human_targets(q, v, a)
         motion = self.close(targets, v)
-        return motion, self.constraint_forces(motion, device_forces(motion)), targets
+        return motion, self.constraint_forces(motion, device_forces(motion))
 
 
 __all__ = ["CLOSED", "INTERFACE_SEGMENT", "ConstraintForces", "Coupling", "CouplingError", "ExoMotion"]

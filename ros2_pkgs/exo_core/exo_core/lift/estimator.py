@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from exo_core.config import load
-from exo_core.lift.coupling import CLOSED, Coupling, CouplingError
+from exo_core.lift.coupling import CLOSED, Coupling, CouplingError, ExoMotion
 from exo_core.lift.mtg_recruitment import MTGRecruiter, MTGRecruitment
 from exo_core.lift.passive import PassiveElementError, PassiveElements, PassiveSettings, PassiveState
 from exo_core.models.human import SIDES, HumanModel
@@ -124,7 +124,8 @@ class LiftEstimator:
         self._nj = self.model.njoints
 
     # ------------------------------------------------------------------ stages
-    def _exo_contacts(self, frame: LiftFrameInput) -> tuple[dict[str, Wrench], dict[str, Wrench], object]:
+    def _exo_contacts(self, frame: LiftFrameInput) -> tuple[dict[str, Wrench], dict[str, Wrench], ExoMotion]:
+        """The exo's loads on the human per interface: world (about the origin) and local."""
         h = self.human
         hips = 0.5 * (frame.q[h.idx_q["hip_flexion_r"]] + frame.q[h.idx_q["hip_flexion_l"]])
         lumbar = frame.q[h.idx_q["lumbar_flexion"]]
@@ -132,7 +133,7 @@ class LiftEstimator:
         def device(motion):
             return self.passive.forces(motion.q, float(lumbar), float(hips), frame.exo_hip)
 
-        motion, lam, targets = self.coupling.solve(frame.q, frame.v, frame.a, device)
+        motion, lam = self.coupling.solve(frame.q, frame.v, frame.a, device)
         attach = self.coupling.attachment_poses()
         world: dict[str, Wrench] = {}
         for name in INTERFACES:
