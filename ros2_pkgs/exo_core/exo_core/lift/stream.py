@@ -1,0 +1,186 @@
+"""Live pairing of the lift estimator's inputs: fitted states with the box handle wrench.
+
+Each fitted marker frame becomes one `LiftFrameInput` once
+- the next `half_window` fitted frames are there (acceleration: least-squares slope of the rates
+  over the frame and `half_window` frames either side; 1 = the central difference the chair's
+  pairing uses; one-sided at the ends), and
+- a handle sample and an exo-encoder sample at or after its stamp are there, each then linearly
+  interpolated to the frame's stamp (the hands' load and the passive hip angle at the marker
+  instant). A recording without `/box/handle_force` (or without the encoders) is recognised once
+  the fitted frames run `NO_HANDLE_AFTER_NS` ahead with no sample ever seen: its frames go out
+  with the hands unloaded (the passive hip from eq. 23), counted.
+Nothing is dropped: `flush()` at the end of the stream releases what is left.
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+import pinocchio as pin
+
+from exo_core.config import load
+from exo_core.kinematics.fitted_state import BASE_FRAME, PoseState
+from exo_core.lift.estimator import LiftFrameInput
+from exo_core.models.human import HumanModel
+
+NO_HANDLE_AFTER_NS = 500_000_000
+# Frames either side of the rates' least-squares slope (the acceleration; 1 = central
+# difference). 6 at 100 Hz: a 120 ms span, whose response falls to zero near 8 Hz, just above
+# seed 001's 5 Hz marker filter; 60 ms of latency live. Measured live (node on the fitter's
+# causal states; lumbar RMS vs truth, S3/21 stoop, S4/12 stoop, S1/40 free inertia 1.5):
+# half-window 1: 6.8, 7.4, 9.9 N m; 3: 4.7 (S3); 6: 3.0, 3.4, 5.2 N m.
+ACCELERATION_HALF_WINDOW = 6
+_KEEP_HANDLE_NS = 200_000_000  # handle samples kept before the oldest pending frame
+
+
+def state_vector(human: HumanModel, state: PoseState) -> tuple[np.ndarray, np.ndarray] | None:
+    """The model's (q, v) from a fitted-state message (None without the base pose)."""
+    if BASE_FRAME not in state.poses:
+        return None
+    q, v = human.q_neutral(), np.zeros(human.model.nv)
+    base = state.poses[BASE_FRAME]
+    q[:7] = pin.SE3ToXYZQUAT(pin.SE3(base[:3, :3], base[:3, 3]))
+    if state.base_velocity is not None:
+        v[:6] = state.base_velocity
+    for name, angle in state.joint_positions.items():
+        if name in human.idx_q:
+            q[human.idx_q[name]] = angle
+            v[human.idx_v[name]] = state.joint_velocities[name]
+    return q, v
+
+
+@lru_cache(maxsize=1)
+def exo_hip_encoders() -> tuple[str, ...]:
+    """Encoder names of the passive hip angles (config/spinal_exo.yaml `encoders.exo_hip`)."""
+    return tuple(load("spinal_exo", ("encoders",))["encoders"]["exo_hip"])
+
+
+def measured_exo_hip(names, positions) -> float | None:
+    """Mean of the passive-hip encoders present in one /exo/joint_states message (rad)."""
+    at = {n: i for i, n in enumerate(names)}
+    values = [float(positions[at[n]]) for n in exo_hip_encoders() if n in at and np.isfinite(positions[at[n]])]
+    return float(np.mean(values)) if values else None
+
+
+@dataclass
+class StreamStats:
+    frames: int = 0
+    without_handle: int = 0
+    without_encoders: int = 0
+    dropped: Counter = field(default_factory=Counter)  # reason -> messages
+
+
+class SampledSignal:
+    """A sampled input (handle wrench, exo encoders): linear interpolation to a frame's stamp;
+    `covers(stamp, newest_frame)` once a sample at or after the stamp is in, or once the frames
+    run `NO_HANDLE_AFTER_NS` ahead with no sample ever (the recording lacks the channel)."""
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+        self.t: list[int] = []
+        self.w: list[np.ndarray] = []
+
+    def push(self, stamp_ns: int, value: np.ndarray, stats: StreamStats) -> None:
+        if self.t and stamp_ns <= self.t[-1]:
+            stats.dropped[f"{self.what} sample stamp not after the previous one"] += 1
+            return
+        self.t.append(int(stamp_ns))
+        self.w.append(np.asarray(value, float))
+
+    def covers(self, stamp: int, newest_frame: int) -> bool:
+        return self.t[-1] >= stamp if self.t else newest_frame - stamp > NO_HANDLE_AFTER_NS
+
+    def at(self, stamp: int) -> np.ndarray | None:
+        t = self.t
+        if not t:
+            return None
+        k = bisect.bisect_left(t, stamp)
+        if k < len(t) and t[k] == stamp:
+            return self.w[k]
+        if k == 0:
+            return self.w[0]
+        if k == len(t):
+            return self.w[-1]
+        x = (stamp - t[k - 1]) / (t[k] - t[k - 1])
+        return (1.0 - x) * self.w[k - 1] + x * self.w[k]
+
+    def forget_before(self, stamp: int) -> None:
+        k = bisect.bisect_left(self.t, stamp)
+        if k > 1:
+            del self.t[:k - 1], self.w[:k - 1]
+
+
+class LiftStream:
+    def __init__(self, half_window: int = ACCELERATION_HALF_WINDOW) -> None:
+        self.half_window = half_window
+        self._poses: deque[tuple[int, np.ndarray, np.ndarray]] = deque()  # pending
+        self._past: deque[tuple[int, np.ndarray]] = deque(maxlen=half_window)  # (stamp, v) released
+        self._handle = SampledSignal("handle")
+        self._encoders = SampledSignal("encoder")
+        self.stats = StreamStats()
+
+    def push_pose(self, stamp_ns: int, q: np.ndarray, v: np.ndarray) -> None:
+        last = self._poses[-1][0] if self._poses else (self._past[-1][0] if self._past else None)
+        if last is not None and stamp_ns <= last:
+            self.stats.dropped["fitted frame stamp not after the previous one"] += 1
+            return
+        self._poses.append((int(stamp_ns), np.asarray(q, float), np.asarray(v, float)))
+
+    def push_handle(self, stamp_ns: int, force: np.ndarray, moment: np.ndarray) -> None:
+        self._handle.push(stamp_ns, np.concatenate([force, moment]), self.stats)
+
+    def push_exo_hip(self, stamp_ns: int, angle: float) -> None:
+        """The measured passive-hip angle (rad; mean of the sides' encoders)."""
+        self._encoders.push(stamp_ns, np.array([angle]), self.stats)
+
+    def _ready(self, stamp: int) -> bool:
+        newest = self._poses[-1][0]
+        return self._handle.covers(stamp, newest) and self._encoders.covers(stamp, newest)
+
+    def _acceleration(self, index: int) -> np.ndarray:
+        """Least-squares slope of the rates over up to `half_window` frames either side."""
+        stamp, _, v = self._poses[index]
+        future = [(s, r) for s, _, r in list(self._poses)[index + 1:index + 1 + self.half_window]]
+        points = [*self._past, (stamp, v), *future]
+        if len(points) < 2:
+            return np.zeros_like(v)
+        t = np.array([p[0] for p in points], float) * 1e-9
+        t -= t.mean()
+        rates = np.array([p[1] for p in points])
+        return (t @ (rates - rates.mean(axis=0))) / (t @ t)
+
+    def _release(self, index: int) -> LiftFrameInput:
+        stamp, q, v = self._poses[index]
+        a = self._acceleration(index)
+        handle, hip = self._handle.at(stamp), self._encoders.at(stamp)
+        self.stats.frames += 1
+        self.stats.without_handle += handle is None
+        self.stats.without_encoders += hip is None
+        self._past.append((stamp, v))
+        return LiftFrameInput(stamp, q, v, a, None if handle is None else handle[:3],
+                              None if handle is None else handle[3:], None if hip is None else float(hip[0]))
+
+    def pop_ready(self) -> list[LiftFrameInput]:
+        out = []
+        while len(self._poses) > self.half_window and self._ready(self._poses[0][0]):
+            out.append(self._release(0))
+            self._poses.popleft()
+        if self._poses:
+            for signal in (self._handle, self._encoders):
+                signal.forget_before(self._poses[0][0] - _KEEP_HANDLE_NS)
+        return out
+
+    def flush(self) -> list[LiftFrameInput]:
+        out = []
+        while self._poses:
+            out.append(self._release(0))
+            self._poses.popleft()
+        return out
+
+
+__all__ = ["LiftStream", "NO_HANDLE_AFTER_NS", "SampledSignal", "StreamStats", "exo_hip_encoders", "measured_exo_hip",
+           "state_vector"]
