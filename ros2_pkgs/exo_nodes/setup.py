@@ -23,6 +23,7 @@ setup(
             "exo_recorder = exo_nodes.recorder:main",
             "exo_kinematic_fitter = exo_nodes.kinematic_fitter:main",
             "exo_interface_estimator = exo_nodes.interface_estimator:main",
+            "exo_lift_estimator = exo_nodes.lift_estimator:main",
         ],
     },
 )
