@@ -94,3 +94,48 @@ mtg:
       {max_isometric_torque: 211.65, max_velocity: 19.2310, optimal_angle: 0.0,
        active_width: 6.28319, eccentric_multiplier: 1.1, half_velocity_multiplier: 0.150907,
        passive_zero_angle: 0.0, passive_one_angle: -0.785398, passive_damping: 0.1}
+
+# Design study by optimal control (seed 001 section 4; exo_core.design, `exo design`).
+design:
+  # Bounds of the optimised parameters of PO and DC. Seed 001 states only R >= 5 mm (section 5,
+  # "the specified minimum value of 5 mm"); the others are our choice, set so that every
+  # optimum of Table 6 (P 29-35 %, C 23.7-28.8 mm, B 10.3-16.0 mm, R 5.0-7.7 mm, r 2.17-2.57 mm)
+  # lies well inside, about +-50 % around the prototype.
+  bounds:
+    pretension: [0.10, 0.60]          # P, fraction of spring_travel
+    lever_arm: [0.005, 0.020]         # B, m
+    roller_distance: [0.015, 0.045]   # C, m
+    profile_radius: [0.005, 0.012]    # R, m (min: seed 001 section 5)
+    beam_radius: [0.0015, 0.0030]     # r, m
+  roller_clearance: 0.001   # m, C >= B + this (our choice; passive_hip.py needs C > B)
+  fabricable_e_min: 0.001   # m, E >= this on [0, alpha_max] (eq. 8 with a margin, our choice)
+  # Beam end deflection theta_T^E: `kinematic` = direction of the clamp-connector line under the
+  # rigid coupling (seed 001 3.3), or `regression` = eq. (22). With the suite's joint angles eq.
+  # (22) stays within a few degrees of zero in a stoop (0.355 lumbar - 0.196 hip cancel), so the
+  # beams would give ~0 N m and no lumbar support at all (measured: S1 O, beam torque -1.4..-0.6
+  # N m); the exo hip angle always comes from eq. (23). Same finding as config/lab_lift.yaml.
+  beam_deflection: kinematic
+  dc_added_mass: 3.0        # kg on the pelvis module (seed 001 section 3.2: motors, +3 kg)
+  motor_torque_max: 60.0    # N m, both hip motors together (our choice; seed 001 gives none)
+  activation_time: 0.05     # s, T_m of eq. (27) (our choice within the 10-60 ms range usual for it)
+  residual_torque_ref: 100.0  # N m; ankle, thoracic, neck, shoulder, elbow have ideal actuators
+                              # (no MTG parameters in this config), costed as c_a (tau / ref)^2 (our choice)
+  # Objective (eq. 33 and section 4.1): c_x = value / T, T the motion's duration.
+  weights: {tracking_rotational: 30.0, c_a: 0.2, c_p: 0.4, c_alpha: 2.0e-4, c_m: 2.0e-4, c_t: 2.0e-5,
+            c_u: 2.0e-7, lumbar: 2.0}
+  nodes: 81                 # collocation nodes over the three phases (our choice)
+  # Seed 001 Tables 5 and 6 for the report (percent; mm; %): DC, PO, O per subject.
+  table5_paper:
+    S1: {clbl: [15.3, 18.2, 9.2], hip: [11.3, 12.6, 8.0], plbl: [18.0, 18.9, 11.9]}
+    S2: {clbl: [15.3, 18.2, 10.3], hip: [12.9, 13.7, 9.3], plbl: [14.4, 16.6, 11.0]}
+    S3: {clbl: [12.8, 15.9, 8.8], hip: [8.4, 9.4, 6.0], plbl: [10.5, 13.7, 6.4]}
+    S4: {clbl: [13.4, 15.9, 4.4], hip: [9.9, 11.3, 4.1], plbl: [13.7, 16.3, 4.5]}
+    S5: {clbl: [19.7, 23.8, 12.9], hip: [12.9, 15.0, 10.1], plbl: [15.6, 19.3, 9.7]}
+  table6_paper:   # [DC, PO]; O is the prototype above
+    S1: {beam_radius: [2.23, 2.32], pretension: [34, 29], roller_distance: [28.6, 27.9], lever_arm: [10.4, 16.0], profile_radius: [7.3, 5.0]}
+    S2: {beam_radius: [2.19, 2.29], pretension: [33, 34], roller_distance: [28.8, 26.1], lever_arm: [10.3, 14.0], profile_radius: [7.3, 5.0]}
+    S3: {beam_radius: [2.17, 2.28], pretension: [32, 33], roller_distance: [23.7, 25.4], lever_arm: [11.2, 13.4], profile_radius: [5.0, 5.0]}
+    S4: {beam_radius: [2.47, 2.57], pretension: [33, 35], roller_distance: [26.3, 27.2], lever_arm: [11.3, 15.1], profile_radius: [7.7, 5.0]}
+    S5: {beam_radius: [2.19, 2.29], pretension: [33, 32], roller_distance: [23.8, 25.8], lever_arm: [11.6, 13.7], profile_radius: [5.0, 5.0]}
+  pelvis_moment_paper: {DC: [-3.3, 4.3], PO: [-5.4, 6.6], O: [-12.3, 5.5]}   # N m, section 5
+  lumbar_activation_reduction_paper: {DC: 16.9, PO: 19.0, O: 11.0}   # % mean, section 5

@@ -171,13 +171,14 @@ def _axis_sign(human: HumanModel, joint: str, inverted: bool) -> float:
 def _exo_points(subject: Subject, human: HumanModel) -> dict[str, tuple[str, np.ndarray]]:
     exo = build_spinal(subject, human)
     poses = exo.frame_poses(exo.q_neutral(), ["exo_interface_pelvis", "exo_interface_torso", "exo_interface_r_thigh",
-                                              "exo_pelvis"])
+                                              "exo_pelvis", "exo_torso_connector"])
     from exo_core.models.device_params import spinal_params
     clamp = poses["exo_pelvis"].act(spinal_params().beam_root)
     return {"pelvis_interface": ("pelvis", _xz(poses["exo_interface_pelvis"].translation)),
             "torso_interface": ("trunk_upper", _xz(poses["exo_interface_torso"].translation)),
             "thigh_interface": ("thigh", _xz(poses["exo_interface_r_thigh"].translation)),
             "beam_clamp": ("pelvis", _xz(clamp)),
+            "beam_end": ("trunk_upper", _xz(poses["exo_torso_connector"].translation)),
             "pelvis_module_com": ("pelvis", _xz(poses["exo_pelvis"].act(spinal_params().pelvis_com)))}
 
 

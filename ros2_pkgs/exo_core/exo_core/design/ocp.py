@@ -1,0 +1,410 @@
+"""Seed 001's optimal-control problem (eqs. 24-33) on the planar chain, by direct collocation.
+
+Scenarios (seed 001 section 4): H human alone; O with the prototype (Table 6 column O); PO
+with the passive parameters p = (P, B, C, R, r) optimised within config bounds; DC = PO plus
+hip motors under torque-rate control (eq. 28) and +3 kg on the pelvis module.
+
+Transcription (our choices, stated): one grid over the three phases (bend, build-up, lift)
+with the box schedule of reference.py instead of three phases joined by an impulse: the lab's
+reference reaches the handles at rest (no grasp impact), so eq. (26) is not needed; the box
+is a point mass at the grip point carrying `box_share` of its weight (in the build-up the box
+rests, in the lift the hands carry m (g + a_grip)). Trapezoidal collocation of q, qd, the MTG
+activations a (eq. 27 written with adot as the control and the excitation u = a + T_m adot
+bounded to [0, 1]) and, in DC, the motor torque (eq. 28); the accelerations qdd are node
+variables and the equations of motion (25) are imposed in inverse-dynamics form
+M qdd + C = tau at every node. The feet are fixed (planar.py), so the foot contact needs no
+force variables; the exo is welded (rigid coupling, seed 001 section 3.3) and its device
+loads are distributed to the three interfaces by the static equilibrium of its massless
+parts (interfaces.py below). MTGs act at hip, knee (both sides lumped: 2 x) and lumbar; the
+ankle, thoracic, neck, shoulder and elbow have ideal torque actuators costed like active MTG
+torque against a reference torque (config). Solver: IPOPT (MUMPS) through CasADi's Opti.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from exo_core import config
+from exo_core.design.planar import GRAVITY, JOINTS, PlanarChain, build_chain, dynamics, kinematics
+from exo_core.design.reference import Reference
+from exo_core.design.symbolic import (BeamShape, HipDesign, beam_bending_stiffness, e_squared, mtg_output,
+                                      passive_hip_torque, regression)
+from exo_core.devices.beam import BeamParameters
+from exo_core.devices.misalignment import MisalignmentModel
+from exo_core.devices.mtg import MTGParameters, joint_damping, load_mtgs
+from exo_core.devices.passive_hip import PassiveHipParameters
+from exo_core.subject import Subject
+
+SCENARIOS: tuple[str, ...] = ("H", "O", "PO", "DC")
+DESIGN: tuple[str, ...] = ("pretension", "lever_arm", "roller_distance", "profile_radius", "beam_radius")
+# Scaling of the design variables inside the NLP (unit of each decision variable).
+_DESIGN_UNIT = {"pretension": 0.01, "lever_arm": 1e-3, "roller_distance": 1e-3, "profile_radius": 1e-3, "beam_radius": 1e-3}
+MTG_JOINTS: tuple[tuple[str, int, float], ...] = (("hip", 2, 2.0), ("knee", 1, 2.0), ("lumbar", 3, 1.0))  # (joint, q index, sides)
+RESIDUAL_JOINTS: tuple[int, ...] = (0, 4, 5, 6, 7)  # ankle, thoracic, neck, shoulder, elbow
+INTERFACE_NAMES: tuple[str, ...] = ("pelvis", "thigh", "torso")
+PH_COUNT = 2  # one passive hip element per side (seed 001 section 3.2.1)
+
+
+class DesignSetupError(ValueError):
+    """A scenario or subject the study cannot set up; says which and why."""
+
+    def __init__(self, item: str, problem: str) -> None:
+        super().__init__(f"{item}: {problem}")
+        self.item, self.problem = item, problem
+
+
+@dataclass(frozen=True)
+class DesignSettings:
+    bounds: dict[str, tuple[float, float]]
+    roller_clearance: float
+    fabricable_e_min: float
+    dc_added_mass: float
+    motor_torque_max: float
+    activation_time: float
+    residual_torque_ref: float
+    weights: dict[str, float]
+    nodes: int
+    contact_limits: dict[str, dict[str, float]]
+    alpha_max: float
+    eta: float
+    beam_deflection: str  # "kinematic" (rigid coupling) or "regression" (eq. 22)
+
+    @classmethod
+    def load(cls) -> "DesignSettings":
+        raw = config.load("spinal_exo", ("design", "contact_limits", "passive_hip"))
+        d = raw["design"]
+        return cls({k: (float(v[0]), float(v[1])) for k, v in d["bounds"].items()}, float(d["roller_clearance"]),
+                   float(d["fabricable_e_min"]), float(d["dc_added_mass"]), float(d["motor_torque_max"]),
+                   float(d["activation_time"]), float(d["residual_torque_ref"]),
+                   {k: float(v) for k, v in d["weights"].items()}, int(d["nodes"]),
+                   {k: {"normal": float(v["normal"]), "shear": float(v["shear"])}
+                    for k, v in raw["contact_limits"].items() if isinstance(v, dict)},
+                   float(raw["passive_hip"]["alpha_max"]), float(raw.get("joint_damping_eta", 0.1)),
+                   str(d["beam_deflection"]))
+
+
+def prototype_design() -> dict[str, float]:
+    """Table 6 column O as config/spinal_exo.yaml holds it (SI; P as a fraction)."""
+    ph, beam = PassiveHipParameters.prototype(), BeamParameters.prototype()
+    return {"pretension": ph.pretension, "lever_arm": ph.lever_arm, "roller_distance": ph.roller_distance,
+            "profile_radius": ph.profile_radius, "beam_radius": beam.radius}
+
+
+# ----------------------------------------------------------------------------- node model
+
+@dataclass
+class NodeModel:
+    """Everything evaluated at one node, as one CasADi Function (mapped over the grid)."""
+
+    function: ca.Function
+    outputs: tuple[str, ...]
+
+
+def _cross(a, b):
+    """Moment about +y of force b (x, z) at arm a (x, z): M_y = a_z b_x - a_x b_z."""
+    return a[1] * b[0] - a[0] * b[1]
+
+
+def _axes(pitch):
+    """Body x and z axes in the world (x, z) for a body pitched by `pitch` about +y."""
+    return ca.vertcat(ca.cos(pitch), -ca.sin(pitch)), ca.vertcat(ca.sin(pitch), ca.cos(pitch))
+
+
+def _interfaces(chain: PlanarChain, kin, q, hip_exo_torque, beam_force):
+    """Static distribution of the device loads over the three interfaces (massless exo parts).
+
+    Thigh part: the exo hip torque (extension, on the thigh bar) balanced about the hip by the
+    cuff's normal force (slider and cuff revolute carry no shear or moment). Torso part: the
+    beams push the connector back along the pelvis-module x axis; the plate passes that to the
+    trunk. Pelvis module: what closes the exo. Returns human-on-exo forces (x, z) and the pelvis
+    moment, and the generalised forces the exo puts on the human."""
+    r_h = kin.origin["pelvis"]
+    r_t, r_p, r_c = (kin.named(n) for n in ("thigh_interface", "pelvis_interface", "beam_clamp"))
+    x_th, _ = _axes(kin.pitch["thigh"])
+    x_p, _ = _axes(kin.pitch["pelvis"])
+    f_t = (-hip_exo_torque / _cross(r_t - r_h, x_th)) * x_th  # human on the thigh cuff
+    f_bt = -beam_force * x_p  # beams on the connector
+    f_tor = -f_bt  # human on the torso plate
+    f_p = -(f_t + f_tor)  # human on the pelvis module
+    m_clamp = _cross(kin.named("beam_end") - r_c, f_bt)  # beams' clamp moment balancing the connector load
+    m_p = hip_exo_torque - _cross(r_h - r_p, f_t) + _cross(r_c - r_p, f_bt) + m_clamp
+    loads = [(r_t, -f_t), (kin.named("beam_end"), -f_tor), (r_p, -f_p)]
+    tau = sum(ca.jacobian(r, q).T @ f for r, f in loads) + ca.jacobian(kin.pitch["pelvis"], q).T @ (-m_p)
+    return f_p, f_t, f_tor, m_p, tau
+
+
+def _reported(chain: PlanarChain, kin, f_p, f_t, f_tor, m_p):
+    """Interface normal and shear (in each segment's axes) and the pelvis moment, with the
+    weights of the exo parts added to what the human carries at their interface."""
+    up = ca.vertcat(0.0, 1.0)
+    out = {}
+    com = kin.named("pelvis_module_com")
+    r_p = kin.named("pelvis_interface")
+    m_pel = chain.exo_masses.get("pelvis", 0.0)
+    f_p = f_p + m_pel * GRAVITY * up
+    m_p = m_p - (com[0] - r_p[0]) * m_pel * GRAVITY
+    for name, f, body in (("pelvis", f_p, "pelvis"), ("thigh", f_t + chain.exo_masses.get("thigh", 0.0) * GRAVITY * up, "thigh"),
+                          ("torso", f_tor + chain.exo_masses.get("trunk_upper", 0.0) * GRAVITY * up, "trunk_upper")):
+        x, z = _axes(kin.pitch[body])
+        out[f"{name}_normal"] = ca.dot(f, x)
+        out[f"{name}_shear"] = ca.dot(f, z)
+    out["pelvis_moment"] = m_p
+    return out
+
+
+def node_model(chain: PlanarChain, scenario: str, settings: DesignSettings, mtgs: dict[str, MTGParameters],
+               box_mass: float, shape: BeamShape | None) -> NodeModel:
+    n = chain.nq
+    q, qd, qdd = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
+    act, adot = ca.SX.sym("a", 2 * len(MTG_JOINTS)), ca.SX.sym("adot", 2 * len(MTG_JOINTS))
+    res = ca.SX.sym("res", len(RESIDUAL_JOINTS))
+    motor, motor_rate = ca.SX.sym("tm"), ca.SX.sym("tmdot")
+    share = ca.SX.sym("share")
+    p = ca.SX.sym("p", len(DESIGN))
+    kin = kinematics(chain, q)
+    dyn = dynamics(chain)
+    w = settings.weights
+    # box: point mass at the grip, share of its weight (build-up), full dynamics (lift)
+    grip = kin.named("grip")
+    jg = ca.jacobian(grip, q)
+    a_grip = jg @ qdd + ca.jacobian(jg @ qd, q) @ qd
+    f_box = -share * box_mass * (a_grip + ca.vertcat(0.0, GRAVITY))
+    tau = ca.SX.zeros(n)
+    tau[list(RESIDUAL_JOINTS)] = settings.residual_torque_ref * res
+    active_cost, passive_cost = 0, 0
+    joint_moment = {}
+    for k, (joint, iq, sides) in enumerate(MTG_JOINTS):
+        fl, ex = mtgs[f"{joint}_flexion_mtg"], mtgs[f"{joint}_extension_mtg"]
+        o_fl = mtg_output(fl, act[2 * k], q[iq], qd[iq])
+        o_ex = mtg_output(ex, act[2 * k + 1], q[iq], qd[iq])
+        moment = sides * (o_fl.torque(fl) - o_ex.torque(ex) - joint_damping(fl, ex, settings.eta) * qd[iq])
+        joint_moment[joint] = moment
+        tau[iq] += moment
+        wj = w["lumbar"] if joint == "lumbar" else 1.0
+        active_cost += wj**2 * (o_fl.active**2 + o_ex.active**2)
+        passive_cost += wj**2 * (o_fl.passive**2 + o_ex.passive**2)
+    outputs = {"lumbar_moment": joint_moment["lumbar"], "hip_moment": joint_moment["hip"],
+               "knee_moment": joint_moment["knee"]}
+    zero = 0 * q[0]
+    hip_exo = beam_torque = m_p = zero
+    if scenario != "H":
+        design = {name: p[i] for i, name in enumerate(DESIGN)}
+        hip_params = PassiveHipParameters.prototype()
+        hd = HipDesign(design["pretension"], design["lever_arm"], design["roller_distance"], design["profile_radius"],
+                       hip_params.stiffness, hip_params.spring_travel)
+        th_reg, th_h = regression(MisalignmentModel.table3(), q[3], q[2])
+        rel = kin.named("beam_end") - kin.named("beam_clamp")
+        x_p, z_p = _axes(kin.pitch["pelvis"])
+        th_kin = ca.atan2(ca.dot(rel, x_p), ca.dot(rel, z_p))
+        th_t = th_kin if settings.beam_deflection == "kinematic" else th_reg
+        hip_exo = PH_COUNT * passive_hip_torque(th_h, hd) + (motor if scenario == "DC" else 0)
+        beam = BeamParameters.prototype()
+        length = ca.norm_2(rel)
+        force_fn, moment_fn = shape.functions()
+        ei = beam_bending_stiffness(beam.youngs_modulus, design["beam_radius"]) * beam.count
+        beam_force = ei * force_fn(th_t) / length**2
+        beam_torque = ei * moment_fn(th_t) / length
+        f_p, f_t, f_tor, m_p, tau_dev = _interfaces(chain, kin, q, hip_exo, beam_force)
+        tau += tau_dev
+        outputs.update(_reported(chain, kin, f_p, f_t, f_tor, m_p))
+        m_p = outputs["pelvis_moment"]
+        outputs.update({"exo_hip_angle": th_h, "beam_deflection": th_t})
+    outputs.update({"hip_exo_torque": hip_exo, "beam_torque": beam_torque})
+    residual = (dyn.inverse(q, qd, qdd) - jg.T @ f_box - tau) / settings.residual_torque_ref
+    cost = (w["c_a"] * (active_cost + ca.sumsqr(res)) + w["c_p"] * passive_cost) if scenario != "H" else 0
+    cost += w["c_alpha"] * ca.sumsqr(adot)
+    if scenario in ("PO", "DC"):
+        cost += w["c_m"] * m_p**2
+    if scenario == "DC":
+        cost += w["c_t"] * motor**2 + w["c_u"] * motor_rate**2
+    if scenario == "H":
+        # H's objective is only eq. 33's third term; its MTG co-contraction and residuals are
+        # then undetermined, so we add 1 % of the active-torque term (our regularisation)
+        cost += 0.01 * w["c_a"] * (active_cost + ca.sumsqr(res))
+    outputs["excitation"] = act + settings.activation_time * adot
+    outputs["activation"] = act
+    outputs["residual"] = residual
+    outputs["cost"] = cost
+    names = tuple(outputs)
+    fn = ca.Function("node", [q, qd, qdd, act, adot, res, motor, motor_rate, share, p], [outputs[k] for k in names],
+                     ["q", "qd", "qdd", "a", "adot", "res", "tm", "tmdot", "share", "p"], list(names))
+    return NodeModel(fn, names)
+
+
+# ----------------------------------------------------------------------------- problem & result
+
+@dataclass
+class SolveStats:
+    status: str
+    success: bool
+    iterations: int
+    seconds: float
+    objective: float
+    nlp_variables: int
+    nlp_constraints: int
+
+
+@dataclass
+class DesignResult:
+    """A solved (or failed: `stats.success` False) scenario; arrays are (N,) or (N, k)."""
+
+    scenario: str
+    subject_id: str
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    q_ref: np.ndarray
+    activation: np.ndarray
+    motor: np.ndarray
+    design: dict[str, float]
+    series: dict[str, np.ndarray]
+    objective_terms: dict[str, float]
+    violations: dict[str, float]
+    stats: SolveStats
+    bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+    @property
+    def tracking_error_deg(self) -> float:
+        return float(np.degrees(np.mean(np.abs(self.q - self.q_ref))))
+
+
+Progress = Callable[[int, float, float], None]  # (iteration, objective, infeasibility)
+
+
+class DesignProblem:
+    """One scenario for one subject: build the NLP, solve it, return a DesignResult."""
+
+    def __init__(self, subject: Subject, scenario: str, reference: Reference, settings: DesignSettings | None = None,
+                 warm: DesignResult | None = None) -> None:
+        if scenario not in SCENARIOS:
+            raise DesignSetupError("scenario", f"unknown {scenario!r}; known: {', '.join(SCENARIOS)}")
+        self.subject, self.scenario, self.ref = subject, scenario, reference
+        self.settings = settings or DesignSettings.load()
+        self.warm = warm
+        chain = build_chain(subject, exo=scenario != "H")
+        if scenario == "DC":
+            chain = chain.with_extra_mass("pelvis", self.settings.dc_added_mass)
+        self.chain = chain
+        self.mtgs = load_mtgs()
+        self.shape = BeamShape.solve(int(config.load("spinal_exo", ("beam",))["beam"]["polynomial_order"])) \
+            if scenario != "H" else None
+        self.node = node_model(chain, scenario, self.settings, self.mtgs, reference.box_mass, self.shape)
+
+    def _design_vars(self, opti: ca.Opti):
+        proto = prototype_design()
+        if self.scenario in ("PO", "DC"):
+            scaled = opti.variable(len(DESIGN))
+            p = ca.vertcat(*[scaled[i] * _DESIGN_UNIT[n] for i, n in enumerate(DESIGN)])
+            for i, n in enumerate(DESIGN):
+                lo, hi = self.settings.bounds[n]
+                opti.subject_to(opti.bounded(lo / _DESIGN_UNIT[n], scaled[i], hi / _DESIGN_UNIT[n]))
+                start = self.warm.design[n] if self.warm and self.warm.design else proto[n]
+                opti.set_initial(scaled[i], start / _DESIGN_UNIT[n])
+            self._fabricable(opti, p)
+            return p, scaled
+        return ca.DM([proto[n] for n in DESIGN]), None
+
+    def _fabricable(self, opti: ca.Opti, p) -> None:
+        """Eq. (8) E > 0 on [0, alpha_max] (with a margin) and C > B (passive_hip.py)."""
+        s = self.settings
+        hd = HipDesign(p[0], p[1], p[2], p[3], 1.0, 1.0)
+        opti.subject_to(p[2] - p[1] >= s.roller_clearance)
+        for alpha in np.linspace(0.0, s.alpha_max, 25)[1:]:
+            opti.subject_to(e_squared(alpha, hd) * 1e6 >= (s.fabricable_e_min ** 2) * 1e6)
+
+    def solve(self, progress: Progress | None = None, max_iter: int = 600, print_level: int = 0) -> DesignResult:
+        s, ref, n = self.settings, self.ref, self.chain.nq
+        N = ref.t.size
+        h = float(ref.t[1] - ref.t[0])
+        nm = 2 * len(MTG_JOINTS)
+        opti = ca.Opti()
+        Q, QD, QDD = opti.variable(n, N), opti.variable(n, N), opti.variable(n, N)
+        A, AD = opti.variable(nm, N), opti.variable(nm, N)
+        R = opti.variable(len(RESIDUAL_JOINTS), N)
+        dc = self.scenario == "DC"
+        TM = opti.variable(1, N) if dc else ca.DM.zeros(1, N)
+        TMD = opti.variable(1, N) if dc else ca.DM.zeros(1, N)
+        p, p_scaled = self._design_vars(opti)
+        node = self.node.function.map(N)
+        out = node(q=Q, qd=QD, qdd=QDD, a=A, adot=AD, res=R, tm=TM, tmdot=TMD, share=ca.DM(ref.box_share).T,
+                   p=ca.repmat(p, 1, N))
+        # equations of motion (25) at every node, collocation (trapezoidal) of the states
+        opti.subject_to(ca.vec(out["residual"]) == 0)
+        trap = lambda x, xd: x[:, 1:] - x[:, :-1] - 0.5 * h * (xd[:, 1:] + xd[:, :-1])  # noqa: E731
+        opti.subject_to(ca.vec(trap(Q, QD)) == 0)
+        opti.subject_to(ca.vec(trap(QD, QDD)) == 0)
+        opti.subject_to(ca.vec(trap(A, AD)) == 0)
+        if dc:
+            opti.subject_to(ca.vec(trap(TM, TMD)) == 0)
+            opti.subject_to(opti.bounded(-s.motor_torque_max / 10, ca.vec(TM) / 10, s.motor_torque_max / 10))
+        opti.subject_to(opti.bounded(0.0, ca.vec(A), 1.0))
+        opti.subject_to(opti.bounded(0.0, ca.vec(out["excitation"]), 1.0))
+        if self.scenario != "H":
+            for name in INTERFACE_NAMES:
+                lim = s.contact_limits[name]
+                for comp in ("normal", "shear"):
+                    opti.subject_to(opti.bounded(-lim[comp] / 100, ca.vec(out[f"{name}_{comp}"]) / 100, lim[comp] / 100))
+        # objective (24) with (33): tracking at every node + the Lagrange term (trapezoid)
+        w_track = s.weights["tracking_rotational"] / N
+        tracking = w_track * ca.sumsqr(Q - ca.DM(ref.q.T))
+        wts = np.full(N, h)
+        wts[[0, -1]] *= 0.5
+        lagrange = ca.dot(ca.vec(out["cost"]), ca.DM(wts)) / ref.duration
+        opti.minimize(tracking + lagrange)
+        self._initial(opti, Q, QD, QDD, A, h)
+        opti.solver("ipopt", {"print_time": False, "expand": True}, {"max_iter": max_iter, "print_level": print_level, "tol": 1e-8,
+                                                       "acceptable_tol": 1e-6, "mu_strategy": "adaptive"})
+        if progress is not None:
+            opti.callback(lambda it: progress(it, float(opti.debug.value(opti.f)), 0.0))
+        start = time.perf_counter()
+        try:
+            sol = opti.solve()
+            value, status, success = sol.value, opti.stats()["return_status"], True
+        except RuntimeError:
+            value, status, success = opti.debug.value, opti.stats()["return_status"], False
+        seconds = time.perf_counter() - start
+        stats = opti.stats()
+        st = SolveStats(status, success and stats.get("success", True), int(stats.get("iter_count", -1)), seconds,
+                        float(value(opti.f)), int(opti.nx), int(opti.ng))
+        return self._result(value, Q, QD, QDD, A, TM, p, out, tracking, lagrange, st, opti)
+
+    def _initial(self, opti, Q, QD, QDD, A, h) -> None:
+        ref = self.ref
+        if self.warm is not None:
+            opti.set_initial(Q, self.warm.q.T)
+            opti.set_initial(QD, self.warm.qd.T)
+            opti.set_initial(QDD, self.warm.qdd.T)
+            opti.set_initial(A, self.warm.activation.T)
+            return
+        qd = np.gradient(ref.q, h, axis=0)
+        opti.set_initial(Q, ref.q.T)
+        opti.set_initial(QD, qd.T)
+        opti.set_initial(QDD, np.gradient(qd, h, axis=0).T)
+        opti.set_initial(A, 0.05)
+
+    def _result(self, value, Q, QD, QDD, A, TM, p, out, tracking, lagrange, stats: SolveStats, opti) -> DesignResult:
+        series = {k: np.asarray(value(out[k])).T.squeeze() for k in self.node.outputs
+                  if k not in ("residual", "cost")}
+        residual = np.asarray(value(out["residual"])) * self.settings.residual_torque_ref
+        violations = {"equations_of_motion_Nm": float(np.abs(residual).max())}
+        if self.scenario != "H":
+            for name in INTERFACE_NAMES:
+                for comp in ("normal", "shear"):
+                    lim = self.settings.contact_limits[name][comp]
+                    violations[f"{name}_{comp}_N"] = float(max(0.0, np.abs(series[f"{name}_{comp}"]).max() - lim))
+        exc = series["excitation"]
+        violations["excitation"] = float(max(0.0, -exc.min(), exc.max() - 1.0))
+        pv = np.asarray(value(p)).ravel()
+        design = {n: float(pv[i]) for i, n in enumerate(DESIGN)} if self.scenario != "H" else {}
+        bounds = {n: self.settings.bounds[n] for n in DESIGN} if self.scenario in ("PO", "DC") else {}
+        return DesignResult(self.scenario, self.subject.id, self.ref.t, np.asarray(value(Q)).T, np.asarray(value(QD)).T,
+                            np.asarray(value(QDD)).T, self.ref.q, np.asarray(value(A)).T,
+                            np.asarray(value(TM)).ravel(), design, series,
+                            {"tracking": float(value(tracking)), "lagrange": float(value(lagrange))},
+                            violations, stats, bounds)
