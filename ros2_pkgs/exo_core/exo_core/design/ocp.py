@@ -358,7 +358,7 @@ class DesignProblem:
         lagrange = ca.dot(ca.vec(out["cost"]), ca.DM(wts)) / ref.duration
         opti.minimize(tracking + lagrange)
         self._initial(opti, Q, QD, QDD, A, h)
-        opti.solver("ipopt", {"print_time": False, "expand": True}, {"max_iter": max_iter, "print_level": print_level, "tol": 1e-8,
+        opti.solver("ipopt", {"print_time": False, "expand": True}, {"max_iter": max_iter, "print_level": print_level, "sb": "yes", "tol": 1e-8,
                                                        "acceptable_tol": 1e-6, "mu_strategy": "adaptive"})
         if progress is not None:
             opti.callback(lambda it: progress(it, float(opti.debug.value(opti.f)), 0.0))

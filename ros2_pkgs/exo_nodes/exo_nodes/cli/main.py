@@ -2,6 +2,7 @@
 
 from exo_nodes.cli import (  # noqa: F401  (imported for their command registrations)
     bag_cmds,
+    design_cmds,
     demo_cmds,
     estimate_cmds,
     fit_cmds,

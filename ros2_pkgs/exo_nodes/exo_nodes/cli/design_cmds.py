@@ -1,0 +1,92 @@
+"""`exo design`: seed 001 section 4's design study by optimal control (exo_core.design).
+
+Solves the human-alone H (the reductions need it) and the requested scenario for a subject,
+warm-started from the subject's reference lift (the lab's lift motion), with a progress bar of
+IPOPT iterations, and reports Table 5 and 6 rows beside seed 001's, the pelvis interface loads,
+the constraint violations and solver statistics. With --out DIR: report.json, motion.png,
+loads.png and, per scenario, the optimal motion as a recording (optimal_<SC>.mcap).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from exo_nodes.cli.app import app
+
+SCENARIO_HELP = "H, O, PO or DC (repeatable; 'all' for the four)"
+
+
+def _progress_factory(enabled: bool):
+    from tqdm import tqdm
+
+    bars: dict = {}
+
+    def factory(scenario: str):
+        if not enabled:
+            return None
+        bar = tqdm(desc=f"{scenario} IPOPT", unit="it", file=sys.stderr, leave=False)
+        bars[scenario] = bar
+
+        def progress(iteration: int, objective: float, _inf: float) -> None:
+            bar.update(1)
+            bar.set_postfix(objective=f"{objective:.4g}")
+        return progress
+    return factory, bars
+
+
+@app.command("design")
+def design(scenario: List[str] = typer.Option(["all"], "--scenario", help=SCENARIO_HELP),
+           subject: List[str] = typer.Option(["S1"], "--subject", help="S1..S5 (repeatable)"),
+           out: Optional[Path] = typer.Option(None, "--out", help="directory for report.json, plots, recordings"),
+           nodes: Optional[int] = typer.Option(None, "--nodes", help="collocation nodes (default: config design.nodes)"),
+           as_json: bool = typer.Option(False, "--json", help="print the report as JSON")) -> None:
+    """Seed 001's design study (H, O, PO, DC) for one or more subjects."""
+    from exo_core.design.ocp import SCENARIOS, DesignSetupError
+    from exo_core.design.report import format_report, plot_study, study_report
+    from exo_core.design.study import run_study
+    from exo_core.subject import BUILTIN_SUBJECTS
+
+    wanted = SCENARIOS if "all" in scenario else tuple(s.upper() for s in scenario)
+    for s in wanted:
+        if s not in SCENARIOS:
+            raise typer.BadParameter(f"scenario {s!r}: expected one of {', '.join(SCENARIOS)} or all")
+    for s in subject:
+        if s not in BUILTIN_SUBJECTS:
+            raise typer.BadParameter(f"subject {s!r}: expected one of {', '.join(BUILTIN_SUBJECTS)}")
+    reports = []
+    for subj in subject:
+        factory, _ = _progress_factory(sys.stderr.isatty() and not as_json)
+        try:
+            study = run_study(subj, wanted, nodes=nodes, progress=factory)
+        except DesignSetupError as err:
+            typer.echo(f"error: {err}", err=True)
+            raise typer.Exit(code=2)
+        rep = study_report(study)
+        if out is not None:
+            target = out / subj
+            rep["files"] = [str(p) for p in plot_study(study, target)]
+            rep["files"] += [str(p) for p in _write_recordings(study, target)]
+            (target / "report.json").write_text(json.dumps(rep, indent=2, default=float))
+        reports.append(rep)
+        if not as_json:
+            typer.echo(format_report(rep))
+    if as_json:
+        typer.echo(json.dumps(reports if len(reports) > 1 else reports[0], indent=2, default=float))
+    failed = [f"{r['subject']} {sc}" for r in reports for sc, e in r["scenarios"].items() if not e["solver"]["success"]]
+    if failed:
+        typer.echo(f"warning: not converged: {', '.join(failed)}", err=True)
+        raise typer.Exit(code=1)
+
+
+def _write_recordings(study, target: Path) -> list[Path]:
+    """The optimal motions as recordings (exo_core.design.recording), when that module exists."""
+    try:
+        from exo_nodes.design_recording import write_optimal_recording
+    except ImportError:
+        return []
+    return [write_optimal_recording(study, sc, target / f"optimal_{sc}.mcap") for sc in study.results]
