@@ -50,6 +50,36 @@ INTERFACE_NAMES: tuple[str, ...] = ("pelvis", "thigh", "torso")
 PH_COUNT = 2  # one passive hip element per side (seed 001 section 3.2.1)
 
 
+TRANSCRIPTIONS: tuple[str, ...] = ("trapezoidal", "hermite_simpson")
+
+
+def _collocation(x, xd, t: np.ndarray, hermite_simpson: bool) -> list:
+    """Defects of x' = xd on the grid t: trapezoidal between consecutive points, or separated
+    Hermite-Simpson on intervals [t_2i, t_2i+2] with the midpoint t_2i+1."""
+    if not hermite_simpson:
+        h = float(t[1] - t[0])
+        return [x[:, 1:] - x[:, :-1] - 0.5 * h * (xd[:, 1:] + xd[:, :-1])]
+    h = float(t[2] - t[0])
+    k, m, k1 = slice(0, -2, 2), slice(1, -1, 2), slice(2, None, 2)
+    return [x[:, m] - 0.5 * (x[:, k] + x[:, k1]) - h / 8.0 * (xd[:, k] - xd[:, k1]),
+            x[:, k1] - x[:, k] - h / 6.0 * (xd[:, k] + 4.0 * xd[:, m] + xd[:, k1])]
+
+
+def _quadrature(t: np.ndarray, hermite_simpson: bool) -> np.ndarray:
+    """Weights of the integral over the grid: trapezoid, or Simpson on the HS intervals."""
+    w = np.zeros(t.size)
+    if hermite_simpson:
+        h = float(t[2] - t[0])
+        w[0:-2:2] += h / 6.0
+        w[1:-1:2] += 4.0 * h / 6.0
+        w[2::2] += h / 6.0
+    else:
+        h = float(t[1] - t[0])
+        w[:] = h
+        w[[0, -1]] *= 0.5
+    return w
+
+
 class DesignSetupError(ValueError):
     """A scenario or subject the study cannot set up; says which and why."""
 
@@ -281,9 +311,14 @@ class DesignProblem:
     """One scenario for one subject: build the NLP, solve it, return a DesignResult."""
 
     def __init__(self, subject: Subject, scenario: str, reference: Reference, settings: DesignSettings | None = None,
-                 warm: DesignResult | None = None) -> None:
+                 warm: DesignResult | None = None, transcription: str = "trapezoidal") -> None:
         if scenario not in SCENARIOS:
             raise DesignSetupError("scenario", f"unknown {scenario!r}; known: {', '.join(SCENARIOS)}")
+        if transcription not in TRANSCRIPTIONS:
+            raise DesignSetupError("transcription", f"unknown {transcription!r}; known: {', '.join(TRANSCRIPTIONS)}")
+        if transcription == "hermite_simpson" and reference.t.size % 2 == 0:
+            raise DesignSetupError("reference", "Hermite-Simpson needs nodes and midpoints: an odd number of grid points")
+        self.transcription = transcription
         self.subject, self.scenario, self.ref = subject, scenario, reference
         self.settings = settings or DesignSettings.load()
         self.warm = warm
@@ -320,28 +355,28 @@ class DesignProblem:
 
     def solve(self, progress: Progress | None = None, max_iter: int = 600, print_level: int = 0) -> DesignResult:
         s, ref, n = self.settings, self.ref, self.chain.nq
-        N = ref.t.size
-        h = float(ref.t[1] - ref.t[0])
+        P = ref.t.size  # grid points: the nodes (trapezoidal) or nodes and interval midpoints (Hermite-Simpson)
+        hs = self.transcription == "hermite_simpson"
+        nodes = np.arange(0, P, 2) if hs else np.arange(P)
         nm = 2 * len(MTG_JOINTS)
         opti = ca.Opti()
-        Q, QD, QDD = opti.variable(n, N), opti.variable(n, N), opti.variable(n, N)
-        A, AD = opti.variable(nm, N), opti.variable(nm, N)
-        R = opti.variable(len(RESIDUAL_JOINTS), N)
+        Q, QD, QDD = opti.variable(n, P), opti.variable(n, P), opti.variable(n, P)
+        A, AD = opti.variable(nm, P), opti.variable(nm, P)
+        R = opti.variable(len(RESIDUAL_JOINTS), P)
         dc = self.scenario == "DC"
-        TM = opti.variable(1, N) if dc else ca.DM.zeros(1, N)
-        TMD = opti.variable(1, N) if dc else ca.DM.zeros(1, N)
+        TM = opti.variable(1, P) if dc else ca.DM.zeros(1, P)
+        TMD = opti.variable(1, P) if dc else ca.DM.zeros(1, P)
         p, p_scaled = self._design_vars(opti)
-        node = self.node.function.map(N)
+        node = self.node.function.map(P)
         out = node(q=Q, qd=QD, qdd=QDD, a=A, adot=AD, res=R, tm=TM, tmdot=TMD, share=ca.DM(ref.box_share).T,
-                   p=ca.repmat(p, 1, N))
-        # equations of motion (25) at every node, collocation (trapezoidal) of the states
+                   p=ca.repmat(p, 1, P))
+        # equations of motion (25) at every grid point, collocation of the states
         opti.subject_to(ca.vec(out["residual"]) == 0)
-        trap = lambda x, xd: x[:, 1:] - x[:, :-1] - 0.5 * h * (xd[:, 1:] + xd[:, :-1])  # noqa: E731
-        opti.subject_to(ca.vec(trap(Q, QD)) == 0)
-        opti.subject_to(ca.vec(trap(QD, QDD)) == 0)
-        opti.subject_to(ca.vec(trap(A, AD)) == 0)
+        pairs = [(Q, QD), (QD, QDD), (A, AD)] + ([(TM, TMD)] if dc else [])
+        for x, xd in pairs:
+            for c in _collocation(x, xd, ref.t, hs):
+                opti.subject_to(ca.vec(c) == 0)
         if dc:
-            opti.subject_to(ca.vec(trap(TM, TMD)) == 0)
             opti.subject_to(opti.bounded(-s.motor_torque_max / 10, ca.vec(TM) / 10, s.motor_torque_max / 10))
         opti.subject_to(opti.bounded(0.0, ca.vec(A), 1.0))
         opti.subject_to(opti.bounded(0.0, ca.vec(out["excitation"]), 1.0))
@@ -350,32 +385,32 @@ class DesignProblem:
                 lim = s.contact_limits[name]
                 for comp in ("normal", "shear"):
                     opti.subject_to(opti.bounded(-lim[comp] / 100, ca.vec(out[f"{name}_{comp}"]) / 100, lim[comp] / 100))
-        # objective (24) with (33): tracking at every node + the Lagrange term (trapezoid)
-        w_track = s.weights["tracking_rotational"] / N
-        tracking = w_track * ca.sumsqr(Q - ca.DM(ref.q.T))
-        wts = np.full(N, h)
-        wts[[0, -1]] *= 0.5
-        lagrange = ca.dot(ca.vec(out["cost"]), ca.DM(wts)) / ref.duration
+        # objective (24) with (33): tracking at the nodes + the Lagrange term by quadrature
+        w_track = s.weights["tracking_rotational"] / nodes.size
+        tracking = w_track * ca.sumsqr(Q[:, nodes] - ca.DM(ref.q[nodes].T))
+        lagrange = ca.dot(ca.vec(out["cost"]), ca.DM(_quadrature(ref.t, hs))) / ref.duration
         opti.minimize(tracking + lagrange)
-        self._initial(opti, Q, QD, QDD, A, h)
-        opti.solver("ipopt", {"print_time": False, "expand": True}, {"max_iter": max_iter, "print_level": print_level, "sb": "yes", "tol": 1e-8,
-                                                       "acceptable_tol": 1e-6, "mu_strategy": "adaptive"})
+        self._initial(opti, Q, QD, QDD, A)
+        opti.solver("ipopt", {"print_time": False, "expand": True}, {"max_iter": max_iter, "print_level": print_level,
+                                                                     "sb": "yes", "tol": 1e-8, "acceptable_tol": 1e-6,
+                                                                     "mu_strategy": "adaptive"})
         if progress is not None:
             opti.callback(lambda it: progress(it, float(opti.debug.value(opti.f)), 0.0))
         start = time.perf_counter()
         try:
             sol = opti.solve()
-            value, status, success = sol.value, opti.stats()["return_status"], True
+            value, success = sol.value, True
         except RuntimeError:
-            value, status, success = opti.debug.value, opti.stats()["return_status"], False
+            value, success = opti.debug.value, False
         seconds = time.perf_counter() - start
         stats = opti.stats()
-        st = SolveStats(status, success and stats.get("success", True), int(stats.get("iter_count", -1)), seconds,
-                        float(value(opti.f)), int(opti.nx), int(opti.ng))
+        st = SolveStats(stats["return_status"], success and stats.get("success", True), int(stats.get("iter_count", -1)),
+                        seconds, float(value(opti.f)), int(opti.nx), int(opti.ng))
         return self._result(value, Q, QD, QDD, A, TM, p, out, tracking, lagrange, st, opti)
 
-    def _initial(self, opti, Q, QD, QDD, A, h) -> None:
+    def _initial(self, opti, Q, QD, QDD, A) -> None:
         ref = self.ref
+        h = float(ref.t[1] - ref.t[0])
         if self.warm is not None:
             opti.set_initial(Q, self.warm.q.T)
             opti.set_initial(QD, self.warm.qd.T)
