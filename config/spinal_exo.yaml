@@ -122,7 +122,8 @@ design:
                               # (no MTG parameters in this config), costed as c_a (tau / ref)^2 (our choice)
   # Objective (eq. 33 and section 4.1): c_x = value / T, T the motion's duration.
   weights: {tracking_rotational: 30.0, c_a: 0.2, c_p: 0.4, c_alpha: 2.0e-4, c_m: 2.0e-4, c_t: 2.0e-5,
-            c_u: 2.0e-7, lumbar: 2.0}
+            c_u: 2.0e-7, lumbar: 2.0,
+            c_jerk: 1.0e-7}   # ours, not eq. 33: (sum of squared qdd differences / h) / T, see ocp.py
   nodes: 81                 # collocation nodes over the three phases (our choice)
   # Seed 001 Tables 5 and 6 for the report (percent; mm; %): DC, PO, O per subject.
   table5_paper:

@@ -376,6 +376,9 @@ class DesignProblem:
         for x, xd in pairs:
             for c in _collocation(x, xd, ref.t, hs):
                 opti.subject_to(ca.vec(c) == 0)
+        # the lift starts and ends standing at rest (seed 001 section 4: upright at both ends)
+        opti.subject_to(QD[:, 0] == 0)
+        opti.subject_to(QD[:, -1] == 0)
         if dc:
             opti.subject_to(opti.bounded(-s.motor_torque_max / 10, ca.vec(TM) / 10, s.motor_torque_max / 10))
         opti.subject_to(opti.bounded(0.0, ca.vec(A), 1.0))
@@ -389,7 +392,10 @@ class DesignProblem:
         w_track = s.weights["tracking_rotational"] / nodes.size
         tracking = w_track * ca.sumsqr(Q[:, nodes] - ca.DM(ref.q[nodes].T))
         lagrange = ca.dot(ca.vec(out["cost"]), ca.DM(_quadrature(ref.t, hs))) / ref.duration
-        opti.minimize(tracking + lagrange)
+        # jerk regularisation (ours): node accelerations enter the trapezoidal defects only through
+        # neighbour averages, so an alternating qdd pattern would cost nothing without it
+        jerk = s.weights["c_jerk"] * ca.sumsqr(ca.diff(QDD, 1, 1)) / float(ref.t[1] - ref.t[0]) / ref.duration
+        opti.minimize(tracking + lagrange + jerk)
         self._initial(opti, Q, QD, QDD, A)
         opti.solver("ipopt", {"print_time": False, "expand": True}, {"max_iter": max_iter, "print_level": print_level,
                                                                      "sb": "yes", "tol": 1e-8, "acceptable_tol": 1e-6,
@@ -406,7 +412,7 @@ class DesignProblem:
         stats = opti.stats()
         st = SolveStats(stats["return_status"], success and stats.get("success", True), int(stats.get("iter_count", -1)),
                         seconds, float(value(opti.f)), int(opti.nx), int(opti.ng))
-        return self._result(value, Q, QD, QDD, A, TM, p, out, tracking, lagrange, st, opti)
+        return self._result(value, Q, QD, QDD, A, TM, p, out, tracking, lagrange, jerk, st, opti)
 
     def _initial(self, opti, Q, QD, QDD, A) -> None:
         ref = self.ref
@@ -423,7 +429,7 @@ class DesignProblem:
         opti.set_initial(QDD, np.gradient(qd, h, axis=0).T)
         opti.set_initial(A, 0.05)
 
-    def _result(self, value, Q, QD, QDD, A, TM, p, out, tracking, lagrange, stats: SolveStats, opti) -> DesignResult:
+    def _result(self, value, Q, QD, QDD, A, TM, p, out, tracking, lagrange, jerk, stats: SolveStats, opti) -> DesignResult:
         series = {k: np.asarray(value(out[k])).T.squeeze() for k in self.node.outputs
                   if k not in ("residual", "cost")}
         residual = np.asarray(value(out["residual"])) * self.settings.residual_torque_ref
@@ -441,5 +447,6 @@ class DesignProblem:
         return DesignResult(self.scenario, self.subject.id, self.ref.t, np.asarray(value(Q)).T, np.asarray(value(QD)).T,
                             np.asarray(value(QDD)).T, self.ref.q, np.asarray(value(A)).T,
                             np.asarray(value(TM)).ravel(), design, series,
-                            {"tracking": float(value(tracking)), "lagrange": float(value(lagrange))},
+                            {"tracking": float(value(tracking)), "lagrange": float(value(lagrange)),
+                             "jerk": float(value(jerk))},
                             violations, stats, bounds)

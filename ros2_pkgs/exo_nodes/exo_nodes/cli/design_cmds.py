@@ -84,9 +84,16 @@ def design(scenario: List[str] = typer.Option(["all"], "--scenario", help=SCENAR
 
 
 def _write_recordings(study, target: Path) -> list[Path]:
-    """The optimal motions as recordings (exo_core.design.recording), when that module exists."""
-    try:
-        from exo_nodes.design_recording import write_optimal_recording
-    except ImportError:
-        return []
-    return [write_optimal_recording(study, sc, target / f"optimal_{sc}.mcap") for sc in study.results]
+    """The optimal motions as recordings (CONTRACT.md), one MCAP per scenario."""
+    from exo_core.design.recording import optimal_recording
+    from exo_nodes.cli.sim_cmds import write_recording
+
+    paths = []
+    for sc, res in study.results.items():
+        if not res.stats.success:
+            continue
+        path = target / f"optimal_{sc}.mcap"
+        path.unlink(missing_ok=True)
+        write_recording(optimal_recording(res, study.reference), path)
+        paths.append(path)
+    return paths
