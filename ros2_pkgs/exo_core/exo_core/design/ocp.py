@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from exo_core import config
-from exo_core.design.planar import GRAVITY, JOINTS, PlanarChain, build_chain, dynamics, kinematics
+from exo_core.design.planar import GRAVITY, PlanarChain, build_chain, dynamics, kinematics
 from exo_core.design.reference import Reference
 from exo_core.design.symbolic import (BeamShape, HipDesign, beam_bending_stiffness, e_squared, mtg_output,
                                       passive_hip_torque, regression)

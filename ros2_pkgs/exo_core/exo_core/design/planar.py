@@ -27,7 +27,7 @@ C(q, qd) = sum m J_b^T (dJ_b/dt qd) + gravity, all closed forms CasADi different
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -74,13 +74,6 @@ class Body:
 
 
 @dataclass(frozen=True)
-class ChainPoints:
-    """Named points (neutral world (x, z)) on chain bodies: grips, exo interfaces, beam clamp."""
-
-    points: dict[str, tuple[str, np.ndarray]] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
 class PlanarChain:
     subject_id: str
     bodies: tuple[Body, ...]
@@ -103,7 +96,7 @@ class PlanarChain:
 
     def with_extra_mass(self, body: str, mass: float) -> "PlanarChain":
         """The chain with `mass` added at `body`'s COM (seed 001 DC: +3 kg pelvis module, COM shift neglected)."""
-        bodies = tuple(replace(b, mass=b.mass + mass, inertia_yy=b.inertia_yy) if b.name == body else b
+        bodies = tuple(replace(b, mass=b.mass + mass) if b.name == body else b
                        for b in self.bodies)
         masses = dict(self.exo_masses)
         masses[body] = masses.get(body, 0.0) + mass

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-import pinocchio as pin
 from scipy.interpolate import CubicHermiteSpline
 
 from exo_core.design.ocp import DesignResult, DesignSettings
@@ -34,7 +33,6 @@ from exo_core.lab.marker_layout import human_layout
 from exo_core.lab.recording import JointStream, MarkerStream, RecordingStreams, WrenchStream
 from exo_core.lab.settings import lab_settings
 from exo_core.lab.timeline import min_jerk
-from exo_core.models.human import build_human
 from exo_core.models.spinal import build_spinal
 
 CALIBRATION_S, QUIET_S = 2.0, 0.5
