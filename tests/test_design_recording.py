@@ -67,3 +67,22 @@ def test_mcap_reads_back_every_message(solved, tmp_path):
     assert reader.info["subject"]["id"] == "S2"
     assert count == 1 + sum(s.stamps.size for s in rec.streams.values())
     assert reader.summary().message_count == count
+
+
+def test_the_suites_fitter_recovers_the_optimal_motion_from_the_markers(solved):
+    """The first stage of the lift graph (exo_core.kinematics.fit_session, offline) on the
+    recording's human clusters gives back the OCP's joint angles within 0.5 deg."""
+    from exo_core.design.planar import JOINTS
+    from exo_core.design.recording import motion_at
+    from exo_core.kinematics.fit_session import SessionSettings, fit_offline
+
+    result, _, rec = solved
+    m = rec.streams["/mocap/markers"]
+    keep = [k for k, label in enumerate(m.labels) if not label.startswith("exo_")]
+    labels = tuple(m.labels[k] for k in keep)
+    frames = [(int(s), labels, m.positions[i][keep]) for i, s in enumerate(m.stamps)]
+    human = build_human(BUILTIN_SUBJECTS["S2"])
+    off = fit_offline(human.model, human.q_neutral(), (0.0, CALIBRATION_S), frames, None, SessionSettings.load())
+    q = motion_at(result, (m.stamps - m.stamps[0]) / 1e9)[0]
+    for k, joint in enumerate(JOINTS):
+        assert np.degrees(np.max(np.abs(off.q[:, human.idx_q[joint]] - q[:, k]))) < 0.5, joint

@@ -83,7 +83,7 @@ def _exo_function(chain: PlanarChain, settings: DesignSettings) -> ca.Function:
     return ca.Function("exo", [q], [th_hip, th, ca.norm_2(rel)])
 
 
-def _motion(result: DesignResult, times: np.ndarray):
+def motion_at(result: DesignResult, times: np.ndarray):
     """q, qd, qdd (T, 8) at recording times: neutral before the motion, the spline during it."""
     t0 = CALIBRATION_S + QUIET_S
     spline = CubicHermiteSpline(result.t + t0, result.q, result.qd)
@@ -139,7 +139,7 @@ def optimal_recording(result: DesignResult, ref: Reference) -> RecordingStreams:
     stamp = lambda t: (lab.start_ns + np.round(t * 1e9)).astype(np.int64)  # noqa: E731
     # plates and handle
     t = grids["plates"]
-    q, qd, qdd = _motion(result, t)
+    q, qd, qdd = motion_at(result, t)
     share = _share(ref, t)
     out = loads.map(t.size)(q.T, qd.T, qdd.T, share[None, :])
     floor_f, floor_m, on_box, grip = (np.asarray(o).T for o in out[:4])
@@ -160,7 +160,7 @@ def optimal_recording(result: DesignResult, ref: Reference) -> RecordingStreams:
     streams["/box/handle_force"] = WrenchStream(stamp(t), "world", f, m)
     # markers
     t = grids["markers"]
-    q, qd, qdd = _motion(result, t)
+    q, qd, qdd = motion_at(result, t)
     out = loads.map(t.size)(q.T, qd.T, qdd.T, np.zeros((1, t.size)))
     pelvis, pitch = np.asarray(out[4]).T, np.asarray(out[5]).ravel()
     q3 = _human_q(human, pelvis, pitch, q)
@@ -173,7 +173,7 @@ def optimal_recording(result: DesignResult, ref: Reference) -> RecordingStreams:
     streams["/mocap/markers"] = MarkerStream(stamp(t), labels, pos, np.ones(pos.shape[:2], bool))
     if exo:
         t = grids["encoders"]
-        q = _motion(result, t)[0]
+        q = motion_at(result, t)[0]
         hip, beam, length = (np.asarray(o).ravel() for o in _exo_function(chain, settings).map(t.size)(q.T))
         streams["/exo/joint_states"] = JointStream(stamp(t), ENCODERS,
                                                    np.column_stack([hip, hip, beam, length - length[0]]))
