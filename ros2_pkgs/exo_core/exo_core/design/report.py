@@ -17,6 +17,7 @@ from exo_core.design.planar import JOINTS
 from exo_core.design.study import LUMBAR_EXTENSION, StudyResult, table6_row
 
 _T5_INDEX = {"DC": 0, "PO": 1, "O": 2}
+_COLOUR = {"H": "C0", "O": "C1", "PO": "C2", "DC": "C3"}
 
 
 def paper_values() -> dict:
@@ -106,7 +107,7 @@ def plot_study(study: StudyResult, out: Path) -> list[Path]:
     for k, ax in enumerate(axes.flat):
         ax.plot(t, np.degrees(study.reference.q[:, k]), "k--", label="reference")
         for sc, res in study.results.items():
-            ax.plot(t, np.degrees(res.q[:, k]), label=sc)
+            ax.plot(t, np.degrees(res.q[:, k]), color=_COLOUR[sc], label=sc)
         ax.set_title(JOINTS[k], fontsize=9)
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(f"{study.subject_id}: optimal joint angles (deg)")
@@ -121,7 +122,7 @@ def plot_study(study: StudyResult, out: Path) -> list[Path]:
         for sc, res in study.results.items():
             y = res.activation[:, LUMBAR_EXTENSION] if key == "activation" else res.series.get(key)
             if y is not None and np.ndim(y) == 1:
-                ax.plot(t, y, label=sc)
+                ax.plot(t, y, color=_COLOUR[sc], label=sc)
         if key in ("pelvis_normal", "pelvis_shear"):
             v = lim["normal" if key == "pelvis_normal" else "shear"]
             ax.axhline(v, ls="--", c="grey")
