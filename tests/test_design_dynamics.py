@@ -73,3 +73,28 @@ def test_planar_lift_moments_match_the_3d_model(subject):
     for name, value in expect.items():
         err = np.max(np.abs(ours[:, JOINTS.index(name)] - value))
         assert err < 0.005 * np.max(np.abs(value)), (name, err, np.max(np.abs(value)))
+
+
+def test_exo_interface_loads_are_self_equilibrated():
+    """The massless exo's interface loads (ocp._interfaces) sum to zero force and moment for any
+    posture and device torques, so they load the hip and lumbar joints only, never the knee or
+    ankle; the exo hip torque reaches the human hip in full."""
+    from exo_core.design.ocp import _cross, _interfaces
+
+    chain = build_chain(BUILTIN_SUBJECTS["S1"], True)
+    q, hip, beam = ca.SX.sym("q", chain.nq), ca.SX.sym("hip"), ca.SX.sym("beam")
+    kin = kinematics(chain, q)
+    f_p, f_t, f_tor, m_p, tau = _interfaces(chain, kin, q, hip, beam)
+    r_p, r_t, r_b = kin.named("pelvis_interface"), kin.named("thigh_interface"), kin.named("beam_end")
+    net_f = f_p + f_t + f_tor
+    net_m = _cross(r_p, f_p) + m_p + _cross(r_t, f_t) + _cross(r_b, f_tor)
+    fn = ca.Function("eq", [q, hip, beam], [net_f, net_m, tau])
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        qv = rng.uniform(-0.3, 1.2, chain.nq)
+        f, m, t = (np.asarray(v).ravel() for v in fn(qv, rng.uniform(-40, 40), rng.uniform(-200, 200)))
+        assert np.allclose(f, 0.0, atol=1e-9) and abs(m[0]) < 1e-9
+        assert np.allclose(t[[0, 1]], 0.0, atol=1e-9)  # ankle, knee
+    t = np.asarray(fn(rng.uniform(-0.3, 1.2, chain.nq), 25.0, 0.0)[2]).ravel()
+    assert t[JOINTS.index("hip_flexion_r")] == pytest.approx(-25.0, abs=1e-9)  # extension on the hip
+    assert np.allclose(t[[3, 4, 5, 6, 7]], 0.0, atol=1e-9)  # no beam force: nothing above the pelvis
