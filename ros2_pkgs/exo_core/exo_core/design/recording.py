@@ -32,7 +32,6 @@ from exo_core.lab.lift_exo import wear
 from exo_core.lab.marker_layout import human_layout
 from exo_core.lab.recording import JointStream, MarkerStream, RecordingStreams, WrenchStream
 from exo_core.lab.settings import lab_settings
-from exo_core.lab.timeline import min_jerk
 from exo_core.models.spinal import build_spinal
 
 CALIBRATION_S, QUIET_S = 2.0, 0.5
@@ -96,9 +95,9 @@ def motion_at(result: DesignResult, times: np.ndarray):
 
 
 def _share(ref: Reference, times: np.ndarray) -> np.ndarray:
+    """The reference's box share between its nodes (linear), 0 before the motion."""
     t = times - CALIBRATION_S - QUIET_S
-    build, lift = ref.phases["build_up"], ref.phases["lift"]
-    return np.where(t > lift[0], 1.0, min_jerk(t, build[0], build[1]))
+    return np.where(t < 0.0, 0.0, np.interp(t, ref.t, ref.box_share))
 
 
 def _human_q(human, pelvis_xz: np.ndarray, pitch: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -152,8 +151,8 @@ def optimal_recording(result: DesignResult, ref: Reference) -> RecordingStreams:
     resting = rel_t <= ref.phases["lift"][0]
     support = np.column_stack([np.zeros(t.size), np.where(resting, ref.box_mass * GRAVITY - on_box[:, 1], 0.0)])
     support[:, 0] = np.where(resting, -on_box[:, 0], 0.0)
-    handle = sim.motion.handle
-    box_pos = np.where(resting[:, None], handle[[0, 2]][None, :], grip)
+    rest = grip[np.searchsorted(rel_t, ref.phases["lift"][0])]  # the box rests where the hands grasp it
+    box_pos = np.where(resting[:, None], rest[None, :], grip)
     f, m = _wrench3(support, (box_pos[:, 1] - box_origin[2]) * support[:, 0] - (box_pos[:, 0] - box_origin[0]) * support[:, 1])
     streams["/force_plate/box"] = WrenchStream(stamp(t), "force_plate_box", f, m)
     f, m = _wrench3(on_box, box_pos[:, 1] * on_box[:, 0] - box_pos[:, 0] * on_box[:, 1])

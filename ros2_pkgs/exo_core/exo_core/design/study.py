@@ -68,11 +68,13 @@ class StudyResult:
 
 
 def run_study(subject: str, scenarios: tuple[str, ...], nodes: int | None = None,
-              progress: Callable[[str], Progress | None] | None = None, settings: DesignSettings | None = None) -> StudyResult:
+              progress: Callable[[str], Progress | None] | None = None, settings: DesignSettings | None = None,
+              reference: Reference | None = None) -> StudyResult:
     """Solve H (always: the reductions need it) and `scenarios` for `subject`, each warm-started
-    from the reference motion."""
+    from the reference motion: `reference` (e.g. a recording's, reference.recorded_reference)
+    or the lab's lift of the subject."""
     settings = settings or DesignSettings.load()
-    ref = lab_reference(subject, nodes or settings.nodes)
+    ref = reference or lab_reference(subject, nodes or settings.nodes)
     subj = subject_by_id(subject)
     wanted = ("H",) + tuple(s for s in SCENARIOS if s in scenarios and s != "H")
     results: dict[str, DesignResult] = {}

@@ -44,6 +44,8 @@ def design(scenario: List[str] = typer.Option(["all"], "--scenario", help=SCENAR
            subject: List[str] = typer.Option(["S1"], "--subject", help="S1..S5 (repeatable)"),
            out: Optional[Path] = typer.Option(None, "--out", help="directory for report.json, plots, recordings"),
            nodes: Optional[int] = typer.Option(None, "--nodes", help="collocation nodes (default: config design.nodes)"),
+           reference: Optional[Path] = typer.Option(None, "--reference", help="a lift recording (MCAP): track its fitted "
+                                                     "joint angles and box forces instead of the lab's lift (its subject)"),
            as_json: bool = typer.Option(False, "--json", help="print the report as JSON")) -> None:
     """Seed 001's design study (H, O, PO, DC) for one or more subjects."""
     from exo_core.design.ocp import SCENARIOS, DesignSetupError
@@ -58,11 +60,24 @@ def design(scenario: List[str] = typer.Option(["all"], "--scenario", help=SCENAR
     for s in subject:
         if s not in BUILTIN_SUBJECTS:
             raise typer.BadParameter(f"subject {s!r}: expected one of {', '.join(BUILTIN_SUBJECTS)}")
+    from exo_core.design.reference import ReferenceError
+
+    recorded = None
+    if reference is not None:
+        from exo_core.design.ocp import DesignSettings
+        from exo_core.design.reference import recorded_reference
+        try:
+            lift = read_recorded_lift(reference)
+            recorded = recorded_reference(lift, nodes or DesignSettings.load().nodes)
+        except (ReferenceError, OSError, ValueError, KeyError) as err:
+            typer.echo(f"error: reference {reference}: {err}", err=True)
+            raise typer.Exit(code=2)
+        subject = [recorded.subject_id]
     reports = []
     for subj in subject:
         factory, _ = _progress_factory(sys.stderr.isatty() and not as_json)
         try:
-            study = run_study(subj, wanted, nodes=nodes, progress=factory)
+            study = run_study(subj, wanted, nodes=nodes, progress=factory, reference=recorded)
         except DesignSetupError as err:
             typer.echo(f"error: {err}", err=True)
             raise typer.Exit(code=2)
@@ -81,6 +96,37 @@ def design(scenario: List[str] = typer.Option(["all"], "--scenario", help=SCENAR
     if failed:
         typer.echo(f"warning: not converged: {', '.join(failed)}", err=True)
         raise typer.Exit(code=1)
+
+
+def read_recorded_lift(path: Path):
+    """A lift recording as exo_core.design.reference.RecordedLift: the suite's offline fit of
+    its markers (unscaled model, as the design chain) and its box forces."""
+    import numpy as np
+
+    from exo_core.design.planar import JOINTS
+    from exo_core.design.reference import RecordedLift
+    from exo_msgs_py import topics
+    from exo_msgs_py.mcap_io import BagReader
+    from exo_msgs_py.stamped_cdr import wrench_stamped_from_cdr
+    from exo_nodes.cli.fit_cmds import fit_recording
+
+    human, recording, fit = fit_recording(path, scale=False)
+    info = recording.info
+    if info.get("scenario") != "spinal_lift":
+        raise ValueError(f"scenario {info.get('scenario')!r}, not a spinal_lift recording")
+    start = int(recording.frames[0][0])
+    q = np.column_stack([0.5 * (fit.q[:, human.idx_q[j]] + fit.q[:, human.idx_q[j[:-2] + "_l"]]) if j.endswith("_r")
+                         else fit.q[:, human.idx_q[j]] for j in JOINTS])
+    forces: dict[str, list] = {topics.BOX_HANDLE: [], topics.FORCE_PLATE_PREFIX + "box": []}
+    for message in BagReader(path).messages(topics=list(forces)):
+        rec = wrench_stamped_from_cdr(message.data)
+        stamp = rec.header.stamp.sec * 1_000_000_000 + rec.header.stamp.nanosec
+        forces[message.topic].append((stamp, rec.wrench.force.z))
+    handle, plate = (np.array(forces[k], float).reshape(-1, 2) for k in forces)
+    if handle.shape[0] == 0 or plate.shape[0] != handle.shape[0]:
+        raise ValueError("the recording needs /box/handle_force and /force_plate/box on the same stamps")
+    return RecordedLift(str(info["subject"]["id"]), (fit.stamps_ns - start) / 1e9, q, (handle[:, 0] - start) / 1e9,
+                        handle[:, 1], plate[:, 1], float(info["box"]["mass"]))
 
 
 def _write_recordings(study, target: Path) -> list[Path]:
