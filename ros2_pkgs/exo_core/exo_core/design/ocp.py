@@ -187,6 +187,67 @@ def _reported(chain: PlanarChain, kin, f_p, f_t, f_tor, m_p):
     return out
 
 
+def exo_angles(kin, q, beam_deflection: str):
+    """(exo hip angle theta_H^E by eq. 23, beam deflection theta_T^E, clamp-connector length)
+    at coordinates q: the deflection from eq. (22) or from the clamp-connector line."""
+    th_reg, th_hip = regression(MisalignmentModel.table3(), q[3], q[2])
+    rel = kin.named("beam_end") - kin.named("beam_clamp")
+    x_p, z_p = _axes(kin.pitch["pelvis"])
+    th_kin = ca.atan2(ca.dot(rel, x_p), ca.dot(rel, z_p))
+    return th_hip, (th_kin if beam_deflection == "kinematic" else th_reg), ca.norm_2(rel)
+
+
+def _muscles(q, qd, act, mtgs: dict[str, MTGParameters], settings: DesignSettings):
+    """MTG joint torques (eq. 2) into a generalised-force vector, the joint moments, and the
+    weighted normalised active and passive squares of eq. (33)."""
+    tau = ca.SX.zeros(q.shape[0])
+    active, passive, moments = 0, 0, {}
+    for k, (joint, iq, sides) in enumerate(MTG_JOINTS):
+        fl, ex = mtgs[f"{joint}_flexion_mtg"], mtgs[f"{joint}_extension_mtg"]
+        o_fl = mtg_output(fl, act[2 * k], q[iq], qd[iq])
+        o_ex = mtg_output(ex, act[2 * k + 1], q[iq], qd[iq])
+        moments[joint] = sides * (o_fl.torque(fl) - o_ex.torque(ex) - joint_damping(fl, ex, settings.eta) * qd[iq])
+        tau[iq] += moments[joint]
+        wj = settings.weights["lumbar"] if joint == "lumbar" else 1.0
+        active += wj**2 * (o_fl.active**2 + o_ex.active**2)
+        passive += wj**2 * (o_fl.passive**2 + o_ex.passive**2)
+    return tau, moments, active, passive
+
+
+def _exoskeleton(chain: PlanarChain, kin, q, p, motor, scenario: str, settings: DesignSettings, shape: BeamShape):
+    """Generalised forces of the exo on the human and the reported exo quantities."""
+    design = {name: p[i] for i, name in enumerate(DESIGN)}
+    ph = PassiveHipParameters.prototype()
+    hd = HipDesign(design["pretension"], design["lever_arm"], design["roller_distance"], design["profile_radius"],
+                   ph.stiffness, ph.spring_travel)
+    th_h, th_t, length = exo_angles(kin, q, settings.beam_deflection)
+    hip_exo = PH_COUNT * passive_hip_torque(th_h, hd) + (motor if scenario == "DC" else 0)
+    beam = BeamParameters.prototype()
+    force_fn, moment_fn = shape.functions()
+    ei = beam_bending_stiffness(beam.youngs_modulus, design["beam_radius"]) * beam.count
+    f_p, f_t, f_tor, m_p, tau = _interfaces(chain, kin, q, hip_exo, ei * force_fn(th_t) / length**2)
+    out = _reported(chain, kin, f_p, f_t, f_tor, m_p)
+    out.update({"exo_hip_angle": th_h, "beam_deflection": th_t, "hip_exo_torque": hip_exo,
+                "beam_torque": ei * moment_fn(th_t) / length})
+    return tau, out
+
+
+def _lagrange(scenario: str, w: dict[str, float], active, passive, res, adot, pelvis_moment, motor, motor_rate):
+    """phi of eq. (33) with the terms section 4.1 gives each scenario."""
+    if scenario == "H":
+        # H's objective is only eq. 33's third term; its MTG co-contraction and residuals are
+        # then undetermined, so we add 1 % of the active-torque term (our regularisation)
+        cost = 0.01 * w["c_a"] * (active + ca.sumsqr(res))
+    else:
+        cost = w["c_a"] * (active + ca.sumsqr(res)) + w["c_p"] * passive
+    cost += w["c_alpha"] * ca.sumsqr(adot)
+    if scenario in ("PO", "DC"):
+        cost += w["c_m"] * pelvis_moment**2
+    if scenario == "DC":
+        cost += w["c_t"] * motor**2 + w["c_u"] * motor_rate**2
+    return cost
+
+
 def node_model(chain: PlanarChain, scenario: str, settings: DesignSettings, mtgs: dict[str, MTGParameters],
                box_mass: float, shape: BeamShape | None) -> NodeModel:
     n = chain.nq
@@ -197,69 +258,26 @@ def node_model(chain: PlanarChain, scenario: str, settings: DesignSettings, mtgs
     share = ca.SX.sym("share")
     p = ca.SX.sym("p", len(DESIGN))
     kin = kinematics(chain, q)
-    dyn = dynamics(chain)
-    w = settings.weights
     # box: point mass at the grip, share of its weight (build-up), full dynamics (lift)
-    grip = kin.named("grip")
-    jg = ca.jacobian(grip, q)
+    jg = ca.jacobian(kin.named("grip"), q)
     a_grip = jg @ qdd + ca.jacobian(jg @ qd, q) @ qd
     f_box = -share * box_mass * (a_grip + ca.vertcat(0.0, GRAVITY))
-    tau = ca.SX.zeros(n)
-    tau[list(RESIDUAL_JOINTS)] = settings.residual_torque_ref * res
-    active_cost, passive_cost = 0, 0
-    joint_moment = {}
-    for k, (joint, iq, sides) in enumerate(MTG_JOINTS):
-        fl, ex = mtgs[f"{joint}_flexion_mtg"], mtgs[f"{joint}_extension_mtg"]
-        o_fl = mtg_output(fl, act[2 * k], q[iq], qd[iq])
-        o_ex = mtg_output(ex, act[2 * k + 1], q[iq], qd[iq])
-        moment = sides * (o_fl.torque(fl) - o_ex.torque(ex) - joint_damping(fl, ex, settings.eta) * qd[iq])
-        joint_moment[joint] = moment
-        tau[iq] += moment
-        wj = w["lumbar"] if joint == "lumbar" else 1.0
-        active_cost += wj**2 * (o_fl.active**2 + o_ex.active**2)
-        passive_cost += wj**2 * (o_fl.passive**2 + o_ex.passive**2)
-    outputs = {"lumbar_moment": joint_moment["lumbar"], "hip_moment": joint_moment["hip"],
-               "knee_moment": joint_moment["knee"]}
+    tau, moments, active, passive = _muscles(q, qd, act, mtgs, settings)
+    tau[list(RESIDUAL_JOINTS)] += settings.residual_torque_ref * res
+    outputs = {"lumbar_moment": moments["lumbar"], "hip_moment": moments["hip"], "knee_moment": moments["knee"]}
     zero = 0 * q[0]
-    hip_exo = beam_torque = m_p = zero
+    pelvis_moment = zero
     if scenario != "H":
-        design = {name: p[i] for i, name in enumerate(DESIGN)}
-        hip_params = PassiveHipParameters.prototype()
-        hd = HipDesign(design["pretension"], design["lever_arm"], design["roller_distance"], design["profile_radius"],
-                       hip_params.stiffness, hip_params.spring_travel)
-        th_reg, th_h = regression(MisalignmentModel.table3(), q[3], q[2])
-        rel = kin.named("beam_end") - kin.named("beam_clamp")
-        x_p, z_p = _axes(kin.pitch["pelvis"])
-        th_kin = ca.atan2(ca.dot(rel, x_p), ca.dot(rel, z_p))
-        th_t = th_kin if settings.beam_deflection == "kinematic" else th_reg
-        hip_exo = PH_COUNT * passive_hip_torque(th_h, hd) + (motor if scenario == "DC" else 0)
-        beam = BeamParameters.prototype()
-        length = ca.norm_2(rel)
-        force_fn, moment_fn = shape.functions()
-        ei = beam_bending_stiffness(beam.youngs_modulus, design["beam_radius"]) * beam.count
-        beam_force = ei * force_fn(th_t) / length**2
-        beam_torque = ei * moment_fn(th_t) / length
-        f_p, f_t, f_tor, m_p, tau_dev = _interfaces(chain, kin, q, hip_exo, beam_force)
-        tau += tau_dev
-        outputs.update(_reported(chain, kin, f_p, f_t, f_tor, m_p))
-        m_p = outputs["pelvis_moment"]
-        outputs.update({"exo_hip_angle": th_h, "beam_deflection": th_t})
-    outputs.update({"hip_exo_torque": hip_exo, "beam_torque": beam_torque})
-    residual = (dyn.inverse(q, qd, qdd) - jg.T @ f_box - tau) / settings.residual_torque_ref
-    cost = (w["c_a"] * (active_cost + ca.sumsqr(res)) + w["c_p"] * passive_cost) if scenario != "H" else 0
-    cost += w["c_alpha"] * ca.sumsqr(adot)
-    if scenario in ("PO", "DC"):
-        cost += w["c_m"] * m_p**2
-    if scenario == "DC":
-        cost += w["c_t"] * motor**2 + w["c_u"] * motor_rate**2
-    if scenario == "H":
-        # H's objective is only eq. 33's third term; its MTG co-contraction and residuals are
-        # then undetermined, so we add 1 % of the active-torque term (our regularisation)
-        cost += 0.01 * w["c_a"] * (active_cost + ca.sumsqr(res))
+        tau_exo, exo_out = _exoskeleton(chain, kin, q, p, motor, scenario, settings, shape)
+        tau += tau_exo
+        outputs.update(exo_out)
+        pelvis_moment = exo_out["pelvis_moment"]
+    else:
+        outputs.update({"hip_exo_torque": zero, "beam_torque": zero})
     outputs["excitation"] = act + settings.activation_time * adot
     outputs["activation"] = act
-    outputs["residual"] = residual
-    outputs["cost"] = cost
+    outputs["residual"] = (dynamics(chain).inverse(q, qd, qdd) - jg.T @ f_box - tau) / settings.residual_torque_ref
+    outputs["cost"] = _lagrange(scenario, settings.weights, active, passive, res, adot, pelvis_moment, motor, motor_rate)
     names = tuple(outputs)
     fn = ca.Function("node", [q, qd, qdd, act, adot, res, motor, motor_rate, share, p], [outputs[k] for k in names],
                      ["q", "qd", "qdd", "a", "adot", "res", "tm", "tmdot", "share", "p"], list(names))

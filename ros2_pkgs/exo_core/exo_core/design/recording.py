@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
-from exo_core.design.ocp import DesignResult, DesignSettings
+from exo_core.design.ocp import DesignResult, DesignSettings, exo_angles
 from exo_core.design.planar import GRAVITY, JOINTS, PlanarChain, build_chain, kinematics
 from exo_core.design.reference import Reference
 from exo_core.lab.lift import LiftSimulation, LiftTrialSpec, subject_by_id
@@ -68,18 +68,8 @@ def _loads_function(chain: PlanarChain, box_mass: float) -> ca.Function:
 
 
 def _exo_function(chain: PlanarChain, settings: DesignSettings) -> ca.Function:
-    from exo_core.design.symbolic import regression
-    from exo_core.devices.misalignment import MisalignmentModel
-
     q = ca.SX.sym("q", chain.nq)
-    kin = kinematics(chain, q)
-    rel = kin.named("beam_end") - kin.named("beam_clamp")
-    p = kin.pitch["pelvis"]
-    x_p, z_p = ca.vertcat(ca.cos(p), -ca.sin(p)), ca.vertcat(ca.sin(p), ca.cos(p))
-    th_reg, th_hip = regression(MisalignmentModel.table3(), q[3], q[2])
-    th_kin = ca.atan2(ca.dot(rel, x_p), ca.dot(rel, z_p))
-    th = th_kin if settings.beam_deflection == "kinematic" else th_reg
-    return ca.Function("exo", [q], [th_hip, th, ca.norm_2(rel)])
+    return ca.Function("exo", [q], list(exo_angles(kinematics(chain, q), q, settings.beam_deflection)))
 
 
 def motion_at(result: DesignResult, times: np.ndarray):

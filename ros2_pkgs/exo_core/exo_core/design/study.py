@@ -33,7 +33,7 @@ def reductions(result: DesignResult, human: DesignResult) -> dict[str, float]:
     return {
         "clbl": 100.0 * (1.0 - _area(t, s["lumbar_moment"]) / _area(t, h["lumbar_moment"])),
         "hip": 100.0 * (1.0 - _area(t, s["hip_moment"]) / _area(t, h["hip_moment"])),
-        "plbl": 100.0 * (1.0 - np.max(np.abs(s["lumbar_moment"])) / np.max(np.abs(h["lumbar_moment"]))),
+        "plbl": float(100.0 * (1.0 - np.max(np.abs(s["lumbar_moment"])) / np.max(np.abs(h["lumbar_moment"])))),
         "lumbar_extension_activation": 100.0 * (1.0 - peak_act(result) / peak_act(human)),
     }
 
