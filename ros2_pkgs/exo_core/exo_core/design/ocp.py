@@ -15,7 +15,7 @@ variables and the equations of motion (25) are imposed in inverse-dynamics form
 M qdd + C = tau at every node. The feet are fixed (planar.py), so the foot contact needs no
 force variables; the exo is welded (rigid coupling, seed 001 section 3.3) and its device
 loads are distributed to the three interfaces by the static equilibrium of its massless
-parts (interfaces.py below). MTGs act at hip, knee (both sides lumped: 2 x) and lumbar; the
+parts (`_interfaces` below). MTGs act at hip, knee (both sides lumped: 2 x) and lumbar; the
 ankle, thoracic, neck, shoulder and elbow have ideal torque actuators costed like active MTG
 torque against a reference torque (config). Solver: IPOPT (MUMPS) through CasADi's Opti.
 """
