@@ -4,6 +4,7 @@ from exo_nodes.cli import (  # noqa: F401  (imported for their command registrat
     bag_cmds,
     compare_cmds,
     demo_cmds,
+    design_cmds,
     estimate_cmds,
     fit_cmds,
     io_cmds,
