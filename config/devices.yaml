@@ -21,6 +21,16 @@ chairless_chair:
                                 #   along the thigh (the seat sits under the buttock/upper thigh,
                                 #   so the 0.42 m upper half reaches the knee; our choice, the lab
                                 #   sets its own per seat condition)
+  foot:                         # the lower half's foot on the floor (estimation/chair_legs.py):
+                                #   contact muscles as under the soles, a 2 x 2 node grid centred
+                                #   on the floor point. Our choice: a small rubber foot, 5 cm along
+                                #   the leg plane and 4 cm across (noonee publishes no drawing);
+    rows: 2                     #   friction 0.6 (rubber on a hard floor is 0.6-0.8; the lower end
+    cols: 2                     #   so a slip is not hidden); strength per node 1 x body weight,
+    length: 0.05                #   so the foot's cost is small next to the seat's and the muscles'
+    width: 0.04                 #   (a strut carries what it must; the support limits it).
+    friction_coefficient: 0.6
+    node_strength_body_weight: 1.0
 
 # Spinal exoskeleton (seed 001 section 3.2), reduced to the sagittal plane: 9 DoF = planar base
 # (x, z, pitch) + 6 internal: hip passive element joint, thigh-interface slider (prismatic) and

@@ -30,6 +30,19 @@ torque_generator_strength_nm: 200.0
 # floor (quiet sitting keeps both feet flat; a lifted foot must not pull on the floor model).
 foot_contact_height_m: 0.05
 
+# Estimation mode (issue 10): predictive = seed 000's (no plate or mat force enters the solve;
+# `exo sweep` and design studies), measured = /force_plate/feet and /force_plate/exo enter the
+# recruitment objective as measurements weighted by their noise (estimation/measurements.py;
+# never hard constraints), auto = measured when the recording has plates.
+mode: auto
+measured:
+  plates:
+    # Plate noise sd used as the measurements' weights. Our choice, of the order of a strain-gauge
+    # plate's specified accuracy (AMTI OR6-7: ~0.1-0.2 % of a 2-4.4 kN range, i.e. 2-9 N; moments
+    # ~1 N m); not the lab's value. The exo plate carries two small feet: the same numbers.
+    feet: {force_sd_n: 3.0, moment_sd_nm: 1.0}
+    exo: {force_sd_n: 3.0, moment_sd_nm: 1.0}
+
 # Approximate-time pairing of mat frames with fitted joint states (exo_core.estimation.pairing).
 pairing:
   tolerance_ms: 6.0       # just over half the 100 Hz joint-state period

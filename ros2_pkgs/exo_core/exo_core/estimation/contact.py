@@ -207,15 +207,23 @@ def sole_contacts(side: Side, heel: np.ndarray, heading: float, body_mass: float
     """Ground contact muscles under one foot: a node grid on the floor from the heel point
     forward along `heading` (rad about world z), centred across the sole; normal world z,
     pyramid edges along and across the foot."""
-    nodes, directions, wrenches = _sole_actuators(config.feet, float(config.friction_coefficient))
+    strength = config.feet.node_strength_body_weight * body_mass * GRAVITY
+    return floor_contacts(f"sole_{side[0]}", heel, heading, strength, config.feet, float(config.friction_coefficient))
+
+
+def floor_contacts(kind: str, heel: np.ndarray, heading: float, strength: float, grid: FeetConfig,
+                   mu: float, floor_z: float = 0.0) -> ContactPoints:
+    """Contact muscles of a support on the floor (a sole, a chair foot): `grid`'s node grid from
+    `heel` (x, y) forward along `heading` (rad about world z) at height `floor_z`, normal world z,
+    each node of normal strength `strength` (N) and friction coefficient `mu`."""
+    nodes, directions, wrenches = _sole_actuators(grid, float(mu))
     c, s = np.cos(heading), np.sin(heading)
     rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    origin = np.array([heel[0], heel[1], 0.0])
-    strength = config.feet.node_strength_body_weight * body_mass * GRAVITY
+    origin = np.array([heel[0], heel[1], floor_z])
     k = len(nodes)
     return ContactPoints(
-        kind=f"sole_{side[0]}",
-        strength=np.full(k, strength),
+        kind=kind,
+        strength=np.full(k, float(strength)),
         index=np.arange(k),
         local_points=nodes,
         local_directions=directions,

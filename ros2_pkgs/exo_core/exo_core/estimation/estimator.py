@@ -30,6 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from exo_core import config
+from exo_core.estimation.chair_legs import ChairFootConfig, extend_rows, foot_contacts, gravity_rows, load_foot_config
 from exo_core.estimation.contact import (
     ContactConfig,
     ContactPoints,
@@ -39,7 +40,10 @@ from exo_core.estimation.contact import (
     seat_contacts,
     seat_pressure_image,
     sole_contacts,
+    surface_to_world,
 )
+from exo_core.estimation.measurements import PlateNoise, PlateReading, load_noise, residuals, slack_block
+from exo_core.models.chair import ChairLeg
 from exo_core.devices.seat_pad import MAT_COLS, MAT_ROWS, cell_centres_mat
 from exo_core.estimation.dynamics import KinematicState, inverse_dynamics
 from exo_core.models.human import HumanModel
@@ -56,6 +60,8 @@ from exo_core.estimation.recruitment import (
 )
 
 Criterion = Literal["quadratic", "cubic"]
+Mode = Literal["auto", "measured", "predictive"]
+MODES: tuple[str, ...] = ("auto", "measured", "predictive")
 SIDES: tuple[str, ...] = ("right", "left")
 GRAVITY = 9.81
 # A pad farther than this from its thigh's hip-knee segment cannot be under that thigh: the
@@ -89,6 +95,9 @@ class EstimatorSettings:
     backend: str = "fast"
     torque_generator_strength_nm: float = 200.0
     foot_contact_height_m: float = 0.05
+    # predictive: seed 000's (no plate or mat force in the solve); measured: the plates enter as
+    # measurements (estimation/measurements.py); auto: measured when the frame has plate readings.
+    mode: Mode = "auto"
 
     @staticmethod
     def from_config(**overrides) -> "EstimatorSettings":
@@ -102,6 +111,7 @@ class EstimatorSettings:
             backend=data["backend"],
             torque_generator_strength_nm=float(data.get("torque_generator_strength_nm", 200.0)),
             foot_contact_height_m=float(data.get("foot_contact_height_m", 0.05)),
+            mode=str(data.get("mode", "auto")),
         )
         return replace(settings, **overrides)
 
@@ -117,6 +127,8 @@ class FrameInput:
     pad_poses: Mapping[str, np.ndarray]  # side -> (4, 4) world-from-pad (models/chair.py)
     pressure: Mapping[str, np.ndarray]  # side -> (40, 20) Pa, the measured mats
     plate_origins: Mapping[str, np.ndarray] = field(default_factory=dict)  # /recording/info
+    legs: Mapping[str, ChairLeg] = field(default_factory=dict)  # side -> fitted chair leg (chair_legs.py)
+    plates: tuple[PlateReading, ...] = ()  # the plates over this frame (measured mode)
 
 
 @dataclass(frozen=True)
@@ -154,6 +166,9 @@ class EstimateDiagnostics:
     equality_residual: float
     criterion: str
     backend: str
+    mode: str = "predictive"  # the mode this frame was solved in
+    chair_legs: int = 0  # legs modelled as bodies (0: pads fixed to the world)
+    measurement_residuals: dict[str, np.ndarray] = field(default_factory=dict)  # plate -> (6,) measured - model
 
 
 @dataclass(frozen=True)
@@ -163,6 +178,7 @@ class FrameEstimate:
     support: Wrench  # total of both pads on the human, about the world origin
     feet: Wrench  # ground on both feet, about the world origin
     ground: dict[str, Wrench]  # side -> ground on that foot, about the world origin
+    chair_ground: dict[str, Wrench]  # side -> floor on that chair leg's foot, about the world origin
     support_pct: float
     joint_names: tuple[str, ...]
     joint_moments: np.ndarray  # (J,) N m, net internal moments in the contract's signs
@@ -185,7 +201,11 @@ class _Blocks:
     """The recruitment columns of one frame, with the contact geometry they came from."""
 
     columns: list[ColumnBlock]
-    contacts: dict[str, ContactPoints]  # kind ("seat_r", "sole_l", ...) -> active points
+    contacts: dict[str, ContactPoints]  # kind ("seat_r", "sole_l", "chair_r", ...) -> active points
+    d: np.ndarray  # right-hand side: human generalized forces, leg gravity rows, plate readings
+    mode: str
+    readings: tuple[PlateReading, ...]
+    legs: tuple[str, ...]
 
 
 class InterfaceEstimator:
@@ -198,6 +218,8 @@ class InterfaceEstimator:
         contact: ContactConfig | None = None,
         muscles: tuple[Muscle, ...] | None = None,
         solver: SolverSettings | None = None,
+        foot: ChairFootConfig | None = None,
+        noise: Mapping[str, PlateNoise] | None = None,
     ) -> None:
         self.human = human
         self.settings = settings
@@ -209,6 +231,10 @@ class InterfaceEstimator:
         self.contact = replace(base, seat=seat)
         self.muscles = muscles if muscles is not None else load_muscles()
         self.solver = solver or load_settings()
+        self.foot = foot or load_foot_config()
+        self.noise = dict(noise) if noise is not None else load_noise()
+        if settings.mode not in MODES:
+            raise ValueError(f"estimation mode {settings.mode!r}: use one of {', '.join(MODES)}")
         crossed = {arm.coordinate for m in self.muscles for arm in m.moment_arms}
         self.tg_coordinates = tuple(n for n in human.joint_names if n not in crossed)
         self._thigh = {s: human.frame_id(f"{s[0]}_thigh") for s in SIDES}
@@ -219,7 +245,7 @@ class InterfaceEstimator:
     def with_seat(self, seat: SeatStrength) -> "InterfaceEstimator":
         """The same model, configuration and warm start with other seat strengths (sweeps)."""
         other = InterfaceEstimator(self.human, replace(self.settings, seat=seat), self.contact, self.muscles,
-                                   self.solver)
+                                   self.solver, self.foot, self.noise)
         other._warm = self._warm
         return other
 
@@ -239,8 +265,8 @@ class InterfaceEstimator:
         self._check(frame)
         tau = inverse_dynamics(self.model, self.data, KinematicState(frame.q, frame.v, frame.a))
         self._check_pads(frame)
-        blocks = self._blocks(frame)
-        return tau, blocks, build_problem(tau, blocks.columns)
+        blocks = self._blocks(frame, tau)
+        return tau, blocks, build_problem(blocks.d, blocks.columns)
 
     def _check_pads(self, frame: FrameInput) -> None:
         """Each loaded pad must lie under its thigh (after inverse_dynamics placed the frames).
@@ -272,7 +298,7 @@ class InterfaceEstimator:
         J = pin.getFrameJacobian(self.model, self.data, frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         return J, self.data.oMf[frame_id].translation.copy()
 
-    def _blocks(self, frame: FrameInput) -> _Blocks:
+    def _blocks(self, frame: FrameInput, tau: np.ndarray) -> _Blocks:
         columns: list[ColumnBlock] = [self._muscles(frame.q)]
         if self.tg_coordinates:
             columns.append(self._torque_generators())
@@ -288,8 +314,50 @@ class InterfaceEstimator:
             if soles is not None:
                 contacts[soles.kind] = soles
                 columns.append(rigid_contact_block(soles, *self._frame_jacobian(self._foot[side])))
+        legs = tuple(s for s in SIDES if s in frame.legs)
+        for side in legs:
+            feet = foot_contacts(frame.legs[side], self.weight / GRAVITY, self.foot)
+            contacts[feet.kind] = feet
+            columns.append(rigid_contact_block(feet, np.zeros((6, self.model.nv)), feet.surface.origin))
         columns.append(residual_block(self._frame_jacobian(self._pelvis)[0], self.solver.residuals))
-        return _Blocks(columns, contacts)
+        mode = self._mode(frame)
+        readings = tuple(r for r in frame.plates if r.name in self.noise) if mode == "measured" else ()
+        return self._mechanism(_Blocks(columns, contacts, tau, mode, readings, legs), frame)
+
+    def _mode(self, frame: FrameInput) -> str:
+        if self.settings.mode == "auto":
+            return "measured" if any(r.name in self.noise for r in frame.plates) else "predictive"
+        return self.settings.mode
+
+    def _mechanism(self, blocks: _Blocks, frame: FrameInput) -> _Blocks:
+        """The chair legs' equilibrium rows and the plate measurement rows below the human's
+        (chair_legs.py, measurements.py); a no-op without legs and readings."""
+        nv = self.model.nv
+        leg_row = {s: nv + 6 * i for i, s in enumerate(blocks.legs)}
+        first_meas = nv + 6 * len(blocks.legs)
+        meas_row = {r.name: first_meas + 6 * i for i, r in enumerate(blocks.readings)}
+        n_rows = first_meas + 6 * len(blocks.readings)
+        if n_rows == nv:
+            return blocks
+        origin = {r.name: r.origin for r in blocks.readings}
+        columns = []
+        for column in blocks.columns:
+            extra: dict[int, np.ndarray] = {}
+            contacts = blocks.contacts.get(column.kind)
+            side = {"r": "right", "l": "left"}.get(column.kind[-1])
+            if contacts is not None and column.kind.startswith("seat") and side in leg_row:
+                extra[leg_row[side]] = -surface_to_world(contacts.surface, frame.legs[side].floor_point)
+            if contacts is not None and column.kind.startswith("chair"):
+                extra[leg_row[side]] = surface_to_world(contacts.surface, frame.legs[side].floor_point)
+            plate = "feet" if column.kind.startswith("sole") else "exo" if column.kind.startswith("chair") else None
+            if contacts is not None and plate in meas_row:
+                extra[meas_row[plate]] = surface_to_world(contacts.surface, origin[plate])
+            columns.append(extend_rows(column, n_rows, extra))
+        if blocks.readings:
+            columns.append(slack_block(blocks.readings, self.noise, n_rows, first_meas))
+        d = np.concatenate([blocks.d, *(gravity_rows(frame.legs[s]) for s in blocks.legs),
+                            *(r.wrench for r in blocks.readings)])
+        return replace(blocks, columns=columns, d=d)
 
     def _muscles(self, q: np.ndarray) -> ColumnBlock:
         angles = {n: float(q[self.human.idx_q[n]]) for n in self.human.joint_names}
@@ -317,15 +385,19 @@ class InterfaceEstimator:
                  blocks: _Blocks) -> FrameEstimate:
         f = result.forces
         origin = np.zeros(3)
-        tau_contact = np.zeros(self.model.nv)
+        nv = self.model.nv
+        tau_contact = np.zeros(nv)
         for column in blocks.columns:
             if column.kind in blocks.contacts:
-                tau_contact += column.C.matvec(f[problem.spans[column.kind]])
+                tau_contact += column.C.matvec(f[problem.spans[column.kind]])[:nv]
         pads = {s: self._pad(s, frame, blocks, problem, result) for s in SIDES}
         support = _sum_wrenches([p.wrench.shifted(origin) for p in pads.values()], origin)
         ground = {s: _wrench(blocks.contacts[f"sole_{s[0]}"], f[problem.spans[f"sole_{s[0]}"]], origin)
                   for s in SIDES if f"sole_{s[0]}" in blocks.contacts}
         feet = _sum_wrenches(list(ground.values()), origin)
+        chair_ground = {s: _wrench(blocks.contacts[f"chair_{s[0]}"], f[problem.spans[f"chair_{s[0]}"]], origin)
+                        for s in blocks.legs}
+        slack = f[problem.spans["measurement"]] if "measurement" in problem.spans else np.zeros(0)
         net = tau - tau_contact
         physio = [problem.spans[k] for k in ("muscle", "torque_generator") if k in problem.spans]
         index = np.concatenate([np.arange(sl.start, sl.stop) for sl in physio])
@@ -336,6 +408,7 @@ class InterfaceEstimator:
             support=support,
             feet=feet,
             ground=ground,
+            chair_ground=chair_ground,
             support_pct=100.0 * (1.0 - feet.force[2] / self.weight),
             joint_names=self.human.joint_names,
             joint_moments=np.array([net[self.human.idx_v[n]] for n in self.human.joint_names]),
@@ -343,7 +416,7 @@ class InterfaceEstimator:
             activations=result.activations[index],
             muscle_forces=f[index],
             contact_activation_max=max((p.contact_activation_max for p in pads.values()), default=0.0),
-            predicted=self._predicted(frame, pads, support, feet),
+            predicted=self._predicted(frame, pads, support, feet, chair_ground),
             diagnostics=EstimateDiagnostics(
                 status=result.status,
                 iterations=result.iterations,
@@ -354,6 +427,9 @@ class InterfaceEstimator:
                 equality_residual=result.equality_residual,
                 criterion=result.criterion,
                 backend=result.backend,
+                mode=blocks.mode,
+                chair_legs=len(blocks.legs),
+                measurement_residuals=residuals(blocks.readings, slack),
             ),
         )
 
@@ -377,7 +453,8 @@ class InterfaceEstimator:
             contact_activation_max=float(np.max(result.activations[problem.spans[kind]])),
         )
 
-    def _predicted(self, frame: FrameInput, pads, support: Wrench, feet: Wrench) -> dict[str, object]:
+    def _predicted(self, frame: FrameInput, pads, support: Wrench, feet: Wrench,
+                   chair_ground: dict[str, Wrench]) -> dict[str, object]:
         """Recorded channel -> its predicted twin, for the diagnosis stage.
 
         /force_plate/feet: the ground force on the feet, about the plate origin. /force_plate/exo:
@@ -391,7 +468,9 @@ class InterfaceEstimator:
         if feet_origin is not None:
             predicted["/force_plate/feet"] = feet.shifted(feet_origin)
         exo_origin = frame.plate_origins.get("exo")
-        if exo_origin is not None:
+        if exo_origin is not None and chair_ground:
+            predicted["/force_plate/exo"] = _sum_wrenches(list(chair_ground.values()), np.asarray(exo_origin, float))
+        elif exo_origin is not None:
             force = support.force + np.array([0.0, 0.0, 2 * 1.0 * GRAVITY])
             predicted["/force_plate/exo"] = Wrench(force, np.full(3, np.nan), np.asarray(exo_origin, float))
         return predicted
