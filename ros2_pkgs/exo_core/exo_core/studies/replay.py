@@ -4,9 +4,11 @@ The node graph does this live (kinematic_fitter -> interface_estimator); here th
 run in one process on a decoded recording (exo_core.studies.sweep.RecordingStreams), for benchmarks
 (`exo bench qp` solves the demo recording's frames) and for offline studies:
 
-  markers -> fit_session.fit_offline (zero-lag derivatives, plate fits of the pads)
+  markers -> fit_session.fit_offline (zero-lag derivatives, plate fits of the pads and legs)
           -> pairing.Pairer (the node's approximate-time rule and tolerances)
-          -> estimator.FrameInput per paired mat frame.
+          -> estimator.FrameInput per paired mat frame, with the chair legs closed from the
+             fitted pad and lower-half poses (estimation/chair_legs.py) and each plate's mean
+             wrench over the mat frame (+- half a mat period; measured mode uses them).
 
 A frame whose pads were not fitted (pad markers occluded) is skipped and counted: the live
 node carries a pad on its thigh for a while, which an offline study does not need.
@@ -19,13 +21,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from exo_core.estimation.chair_legs import ChairLegError, fitted_leg
 from exo_core.estimation.estimator import FrameInput
+from exo_core.estimation.measurements import PlateReading, mean_reading
 from exo_core.kinematics.fit_session import chair_plate_layout, fit_offline
 from exo_core.models.human import HumanModel, build_human
 from exo_core.estimation.pairing import JointSample, Pairer
 from exo_core.studies.sweep import RecordingStreams
 
 SIDES = ("right", "left")
+PLATE_HALF_WINDOW_NS = 8_333_333  # half the 60 Hz mat period: each plate sample serves one mat frame
 
 
 @dataclass
@@ -41,12 +46,15 @@ def estimator_frames(streams: RecordingStreams, human: HumanModel | None = None)
     fit = fit_offline(human.model, human.q_neutral(), streams.calibration_s, streams.marker_frames,
                       chair_plate_layout())
     pads_at: dict[int, dict[str, np.ndarray]] = {}
+    lower_at: dict[int, dict[str, np.ndarray]] = {}
     events: list[tuple[int, int, str, object]] = []  # (stamp, order, kind, payload), replayed in stamp order
     for k, stamp in enumerate(fit.stamps_ns):
         events.append((int(stamp), 0, "joints", JointSample(int(stamp), fit.q[k], fit.v[k])))
         plates = fit.plates[k]
         if plates is not None and all(f"exo_{s[0]}_seat" in plates.poses for s in SIDES):
             pads_at[int(stamp)] = {s: plates.poses[f"exo_{s[0]}_seat"] for s in SIDES}
+            lower_at[int(stamp)] = {s: plates.poses[f"exo_{s[0]}_lower"] for s in SIDES
+                                    if f"exo_{s[0]}_lower" in plates.poses}
     for side in SIDES:
         for stamp, image in zip(streams.mat_stamps.get(side, ()), streams.mats.get(side, ())):
             events.append((int(stamp), 1, side, image))
@@ -65,10 +73,28 @@ def estimator_frames(streams: RecordingStreams, human: HumanModel | None = None)
         if pads is None:
             out.skipped["pads not fitted"] += 1
             continue
+        legs = {}
+        for side, lower in lower_at.get(paired.joints.stamp_ns, {}).items():
+            try:
+                legs[side] = fitted_leg(side, pads[side], lower, streams.leg_lengths)
+            except ChairLegError:
+                out.skipped[f"{side} leg not closed (its pad is then fixed to the world)"] += 1
         out.frames.append(FrameInput(paired.stamp_ns, paired.joints.q, paired.joints.v, paired.qdd, pads,
-                                     {"right": paired.right, "left": paired.left}, streams.plate_origins))
+                                     {"right": paired.right, "left": paired.left}, streams.plate_origins,
+                                     legs=legs, plates=plate_readings(streams, paired.stamp_ns)))
     out.skipped.update(pairer.stats.dropped)
     return out
 
 
-__all__ = ["ReplayFrames", "estimator_frames"]
+def plate_readings(streams: RecordingStreams, stamp_ns: int) -> tuple[PlateReading, ...]:
+    """Each plate's mean wrench over one mat frame (plates without an origin or samples: none)."""
+    out = []
+    for name, (stamps, wrenches) in streams.plates.items():
+        if name in streams.plate_origins:
+            reading = mean_reading(name, stamps, wrenches, streams.plate_origins[name], stamp_ns, PLATE_HALF_WINDOW_NS)
+            if reading is not None:
+                out.append(reading)
+    return tuple(out)
+
+
+__all__ = ["ReplayFrames", "estimator_frames", "plate_readings"]

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
@@ -39,6 +39,8 @@ import numpy as np
 
 from exo_core.devices.seat_pad import MAT_X_OFFSET_M, PAD_LENGTH_M
 from exo_core.estimation.estimator import EstimatorSettings, FrameEstimate, FrameInput, InterfaceEstimator, SeatStrength
+from exo_core.estimation.chair_legs import ChairLegError, fitted_leg
+from exo_core.models.chair import LegLengths
 from exo_core.subject import Subject
 
 GRADIENTS: tuple[tuple[float, float], ...] = ((1.0, 1.0), (0.9, 1.1), (0.8, 1.2))
@@ -106,6 +108,8 @@ class RecordingStreams:
     mats: dict[str, np.ndarray]  # side -> (T, 40, 20) Pa
     feet_stamps: np.ndarray  # (P,) ns, empty without a feet plate
     feet_force: np.ndarray  # (P, 3) N, force of the plate on the feet
+    leg_lengths: LegLengths = LegLengths()  # /recording/info exo lengths
+    plates: Mapping[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # name -> (stamps, (P, 6) wrench)
 
 
 QUIET_WINDOW_S = 3.0  # seed 000 section 2.1: at least three seconds of static resting posture
@@ -142,8 +146,10 @@ def quiet_frame(streams: RecordingStreams, quiet_s: float = QUIET_WINDOW_S) -> Q
     """Seed 000's static model of one trial: the averaged last `quiet_s` seconds of quiet sitting.
 
     Kinematics: the fitter's offline pass (fit_session.fit_offline) over the whole trial (its
-    warm-started tracking must follow the sit-down to land on the seated posture), joint angles and pad poses (rigid plate fits) averaged over the quiet
-    window, velocities and accelerations zero (a static posture, as seed 000 models it).
+    warm-started tracking must follow the sit-down to land on the seated posture), joint angles,
+    pad and lower-half poses (rigid plate fits) averaged over the quiet window, the chair legs
+    closed from them (estimation/chair_legs.py), velocities and accelerations zero (a static
+    posture, as seed 000 models it); the plates do not enter (predictive, as seed 000).
     Mats: time-mean image per side (a right-only recording mirrors it to the left). Measured
     support: weight minus the feet plate's mean vertical force, % of body weight.
     """
@@ -165,13 +171,18 @@ def quiet_frame(streams: RecordingStreams, quiet_s: float = QUIET_WINDOW_S) -> Q
     if not np.any(quiet):
         raise SweepError(streams.condition, "no fitted frame in the quiet window")
     q = _mean_configuration(human.model, fit.q[quiet])
-    pads = {}
+    pads, legs = {}, {}
     for side in ("right", "left"):
-        seen = [p.poses[f"exo_{side[0]}_seat"] for p, keep in zip(fit.plates, quiet)
-                if keep and p is not None and f"exo_{side[0]}_seat" in p.poses]
+        seen = _quiet_poses(fit, quiet, f"exo_{side[0]}_seat")
         if not seen:
             raise SweepError(streams.condition, f"the {side} pad's markers are never seen in the quiet window")
         pads[side] = _mean_pose(seen)
+        lower = _quiet_poses(fit, quiet, f"exo_{side[0]}_lower")
+        if lower:
+            try:
+                legs[side] = fitted_leg(side, pads[side], _mean_pose(lower), streams.leg_lengths)
+            except ChairLegError as exc:
+                raise SweepError(streams.condition, str(exc)) from exc
     pressure = {}
     for side in ("right", "left"):
         if side in streams.mats and len(streams.mats[side]):
@@ -189,8 +200,12 @@ def quiet_frame(streams: RecordingStreams, quiet_s: float = QUIET_WINDOW_S) -> Q
     rows = (np.arange(40) + 0.5) * 0.0051
     cops = [cop_from_front(float(p.sum(axis=1) @ rows / p.sum())) for p in pressure.values()]
     zero = np.zeros(human.model.nv)
-    frame = FrameInput(int(t_end), q, zero, zero, pads, pressure, streams.plate_origins)
+    frame = FrameInput(int(t_end), q, zero, zero, pads, pressure, streams.plate_origins, legs=legs)
     return QuietFrame(streams.condition, streams.subject, frame, float(support), float(np.mean(cops)))
+
+
+def _quiet_poses(fit, quiet: np.ndarray, frame: str) -> list[np.ndarray]:
+    return [p.poses[frame] for p, keep in zip(fit.plates, quiet) if keep and p is not None and frame in p.poses]
 
 
 def cop_from_front(mat_x: float) -> float:
@@ -248,7 +263,7 @@ def run_sweep(
     from dask.distributed import Client, LocalCluster, as_completed
     from tqdm import tqdm
 
-    settings = settings or EstimatorSettings.from_config(criterion=SWEEP_CRITERION)
+    settings = settings or EstimatorSettings.from_config(criterion=SWEEP_CRITERION, mode="predictive")
     tasks = [(c, g) for c in frames for g in gradients]
     if not tasks:
         raise SweepError("input", "no recordings to sweep")

@@ -29,6 +29,7 @@ def _error(message: str, code: int = 2) -> typer.Exit:
 def read_recording(path: Path):
     """A chairless-chair recording as exo_core.studies.sweep.RecordingStreams (decoded here, in the
     ROS-aware layer)."""
+    from exo_core.models.chair import LegLengths
     from exo_core.subject import Subject
     from exo_core.studies.sweep import RecordingStreams
     from exo_msgs_py import convert, topics
@@ -41,7 +42,9 @@ def read_recording(path: Path):
     calibration = info.get("calibration") or {"start": 0.0, "end": 2.0}
     plates = {n: np.asarray(p["origin"], float) for n, p in (info.get("force_plates") or {}).items()}
     markers, mats, feet = [], {"right": [], "left": []}, []
-    wanted = [topics.MARKERS, topics.MAT_RIGHT, topics.MAT_LEFT, topics.force_plate_topic("feet")]
+    wrenches: dict[str, list] = {n: [] for n in plates}
+    plate_topics = {topics.force_plate_topic(n): n for n in plates}
+    wanted = [topics.MARKERS, topics.MAT_RIGHT, topics.MAT_LEFT, *plate_topics]
     for message in reader.messages([t for t in wanted if t in reader.topics]):
         msg = message.decode()
         if message.topic == topics.MARKERS:
@@ -52,7 +55,10 @@ def read_recording(path: Path):
             side = "right" if message.topic == topics.MAT_RIGHT else "left"
             mats[side].append((message.log_time_ns, convert.image_from_msg(msg)))
         else:
-            feet.append((message.log_time_ns, convert.wrench_from_msg(msg)[0]))
+            force, moment = convert.wrench_from_msg(msg)[:2]
+            wrenches[plate_topics[message.topic]].append((message.log_time_ns, np.concatenate([force, moment])))
+            if plate_topics[message.topic] == "feet":
+                feet.append((message.log_time_ns, force))
     return RecordingStreams(
         condition=str(info.get("condition", path.stem)),
         subject=subject,
@@ -63,6 +69,9 @@ def read_recording(path: Path):
         mats={k: np.array([m for _, m in v], dtype=float) for k, v in mats.items() if v},
         feet_stamps=np.array([t for t, _ in feet], dtype=np.int64),
         feet_force=np.array([f for _, f in feet], dtype=float).reshape(-1, 3),
+        leg_lengths=LegLengths.from_info(info) if "exo" in info else LegLengths(),
+        plates={n: (np.array([t for t, _ in w], dtype=np.int64), np.array([x for _, x in w], float).reshape(-1, 6))
+                for n, w in wrenches.items() if w},
     )
 
 
