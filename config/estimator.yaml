@@ -48,3 +48,7 @@ pairing:
   tolerance_ms: 6.0       # just over half the 100 Hz joint-state period
   mat_tolerance_ms: 2.0   # right/left frames of one acquisition
   left_mat: auto          # auto | required | mirror (CONTRACT.md: right only = mirrored left)
+  # Accelerations: slope of a local quadratic through the velocities of 2 h + 1 joint states
+  # around the paired one (estimation/pairing.py). h = 5 adds 5 joint states of latency (50 ms
+  # at 100 Hz) and cuts the derivative's noise sd ~7x against the central difference (h = 1).
+  acceleration_half_window: 5

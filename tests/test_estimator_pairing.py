@@ -153,3 +153,43 @@ def test_node_drops_and_counts_a_pose_with_nan_angles_or_wrong_rates(monkeypatch
     finally:
         node.destroy_node()
         context.try_shutdown()
+
+
+def _noisy_frames(half_window: int, rng_seed: int = 3) -> list:
+    """1 s of 100 Hz joints whose velocity is v = t^2 plus white noise (sd 0.01), 60 Hz mats."""
+    rng = np.random.default_rng(rng_seed)
+    pairer = Pairer(half_window=half_window)
+    events = [(k * 10 * MS, "j") for k in range(100)] + [(round(k * 1e9 / 60), "m") for k in range(60)]
+    out = []
+    for stamp, kind in sorted(events):
+        if kind == "j":
+            t = stamp * 1e-9
+            pairer.push_joints(JointSample(stamp, np.array([t]), np.array([t * t + rng.normal(scale=0.01)])))
+        else:
+            pairer.push_mat("right", stamp, _mat(stamp))
+            pairer.push_mat("left", stamp, _mat(stamp))
+        out += pairer.pop_ready()
+    return out + pairer.flush()
+
+
+def test_the_local_fit_cuts_the_acceleration_noise_of_the_central_difference():
+    """Same noisy velocities: the 11-sample local quadratic (h = 5) leaves the true slope 2 t
+    unbiased and its error sd at most a fifth of the central difference's (h = 1)."""
+    errors = {}
+    for h in (1, 5):
+        frames = [f for f in _noisy_frames(h) if 0.1 < f.joints.stamp_ns * 1e-9 < 0.9]
+        errors[h] = np.array([f.qdd[0] - 2 * f.joints.stamp_ns * 1e-9 for f in frames])
+    assert abs(errors[5].mean()) < 0.05
+    assert errors[5].std() < errors[1].std() / 5.0, (errors[1].std(), errors[5].std())
+
+
+def test_a_frame_waits_for_the_acceleration_window():
+    """A mat frame is released only once h joint states follow its paired one."""
+    pairer = Pairer(half_window=5)
+    for k in range(9):
+        pairer.push_joints(_joint(k * 10 * MS))
+    pairer.push_mat("right", 40 * MS, _mat(1.0))
+    pairer.push_mat("left", 40 * MS, _mat(1.0))
+    assert pairer.pop_ready() == []  # paired with joint 4 (40 ms): only joints 5..8 follow
+    pairer.push_joints(_joint(90 * MS))
+    assert len(pairer.pop_ready()) == 1

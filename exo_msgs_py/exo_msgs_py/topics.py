@@ -144,11 +144,23 @@ _FIXED_TYPES = {**INPUT_TOPICS, **OUTPUT_TOPICS, **INFRASTRUCTURE_TOPICS}
 _PREFIX_TYPES = ((FORCE_PLATE_PREFIX, WRENCH_STAMPED), (CONTACT_PREFIX, WRENCH_STAMPED))
 
 
+# Predicted twins (named by exo_core.estimation.twins.twin_topic): a recorded channel's name
+# under /twin, same type; `/twin/pressure_mat/<side>/cop` is the twin mat's CoP (PointStamped).
+TWIN_PREFIX = "/twin"
+
+
 def type_of(topic: str) -> str:
     """The contract's message type of `topic`, as `pkg/msg/Type`; raises UnknownTopic."""
     fixed = _FIXED_TYPES.get(topic)
     if fixed is not None:
         return fixed
+    if topic.startswith(TWIN_PREFIX + "/"):
+        channel = topic[len(TWIN_PREFIX):]
+        if channel.endswith("/cop") and channel[: -len("/cop")] in (MAT_RIGHT, MAT_LEFT):
+            return POINT_STAMPED
+        if channel in INPUT_TOPICS or channel.startswith(FORCE_PLATE_PREFIX):
+            return type_of(channel)
+        raise UnknownTopic(topic)
     for prefix, type_name in _PREFIX_TYPES:
         if topic.startswith(prefix) and len(topic) > len(prefix):
             return type_name

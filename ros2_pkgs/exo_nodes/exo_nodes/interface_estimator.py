@@ -10,10 +10,23 @@ Inputs:
   (60 Hz) and the fitter's `/exo/pose_fitted` (joint angles and rates, pelvis pose and
   velocity, pad poses of one fitted frame; exo_core.kinematics.fitted_state.pack_pose_state), which give
   the model's (q, v) and the pads' poses.
+- under flow control too, `/force_plate/feet` and `/force_plate/exo` when the estimation mode
+  is `auto` or `measured` (config/estimator.yaml `mode`, or the `mode` parameter): each mat
+  frame takes the mean of each plate's samples within half a mat period of its stamp, and the
+  frame is then solved in measured mode (exo_core.estimation.measurements); a frame without
+  plate samples is solved in predictive mode, and says so.
 Outputs, each stamped with the mat frame's stamp: `/interface/<side>/cop`, `/pressure`,
 `/wrench`, `/exo/support`, `/muscles/state`, `/human/joint_states` (position and velocity of
-the paired fitted state plus effort = net joint moments), and `/diagnostics` per frame (solver
-status, solve time, iterations, residual use, frames dropped and why) and once at the end.
+the paired fitted state plus effort = net joint moments), the predicted twins
+(exo_core.estimation.twins: `/twin/force_plate/<name>`, `/twin/pressure_mat/<side>`,
+`/twin/pressure_mat/<side>/cop`), and `/diagnostics` per frame (mode, solver status, solve
+time, iterations, residual use, each plate measurement's residual, frames dropped and why)
+and once at the end (with the loaded window's support and CoP medians and spread,
+exo_core.estimation.summary).
+
+Chair legs: the fitted lower-half pose of each leg closes the leg (exo_core.estimation.chair_legs,
+leg lengths from `/recording/info`); while a leg's markers are unseen its lower half is carried
+on its pad (knee locked) for up to PAD_HOLD_NS.
 
 This node is the one publisher of /human/joint_states in the chair graph (the fitter's own
 100 Hz kinematics go to /human/joint_states_fitted there).
@@ -40,12 +53,17 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
 from exo_core import config
+from exo_core.estimation.chair_legs import ChairLegError, fitted_leg
 from exo_core.estimation.contact import ContactInputError
 from exo_core.estimation.estimator import EstimationError, EstimatorSettings, FrameEstimate, FrameInput, InterfaceEstimator
+from exo_core.estimation.measurements import PlateReading, mean_reading
+from exo_core.estimation.summary import LoadedWindowSummary
+from exo_core.estimation.twins import frame_twins
+from exo_core.models.chair import LegLengths
 from exo_core.kinematics.fitted_state import BASE_FRAME, EXO_POSE_TOPIC, PoseState, unpack_pose_state
 from exo_core.models.human import HumanModel, build_human
 from exo_core.subject import subject_from_info
-from exo_core.estimation.pairing import JointSample, PairedFrame, Pairer
+from exo_core.estimation.pairing import DEFAULT_HALF_WINDOW, JointSample, PairedFrame, Pairer
 from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
 from exo_msgs_py.marker_cdr import CdrError
@@ -65,7 +83,16 @@ OUTPUTS: tuple[str, ...] = (
     topics.MUSCLES,
     topics.HUMAN_JOINTS,
 )
+PLATES: tuple[str, ...] = ("feet", "exo")
+TWINS: tuple[str, ...] = (
+    *(f"/twin/force_plate/{n}" for n in PLATES),
+    *(f"/twin/pressure_mat/{s}" for s in SIDES),
+    *(f"/twin/pressure_mat/{s}/cop" for s in SIDES),
+)
 INPUTS: tuple[str, ...] = (topics.MAT_RIGHT, topics.MAT_LEFT, EXO_POSE_TOPIC)
+PLATE_INPUTS: tuple[str, ...] = tuple(topics.force_plate_topic(n) for n in PLATES)
+PLATE_HALF_WINDOW_NS = 8_333_333  # half the 60 Hz mat period
+PLATE_KEEP_NS = 2_000_000_000  # plate samples older than this behind the newest are dropped
 # Fitted frames whose pad poses are kept for pairing: the fitter publishes its whole
 # calibration window (2 s, 200 frames) in one burst after calibrating.
 _JOIN_LIMIT = 3000
@@ -85,6 +112,7 @@ class NodeSettings:
     tolerance_ns: int
     mat_tolerance_ns: int
     left_mat: str
+    half_window: int
 
     @classmethod
     def declare(cls, node: SuiteNode) -> "NodeSettings":
@@ -95,7 +123,7 @@ class NodeSettings:
             value = p(key, -1.0).value
             if value >= 0:
                 overrides[key] = float(value)
-        for key in ("criterion", "backend"):
+        for key in ("criterion", "backend", "mode"):
             value = p(key, "").value
             if value:
                 overrides[key] = value
@@ -106,6 +134,7 @@ class NodeSettings:
             tolerance_ns=int(float(p("pairing_tolerance_ms", float(pairing.get("tolerance_ms", 6.0))).value) * 1e6),
             mat_tolerance_ns=int(float(pairing.get("mat_tolerance_ms", 2.0)) * 1e6),
             left_mat=str(pairing.get("left_mat", "auto")),
+            half_window=int(pairing.get("acceleration_half_window", DEFAULT_HALF_WINDOW)),
         )
 
 
@@ -115,12 +144,18 @@ class FittedStates:
     def __init__(self, human: HumanModel) -> None:
         self.human = human
         self.pads: OrderedDict[int, dict[str, np.ndarray]] = OrderedDict()
+        self.lowers: dict[int, dict[str, np.ndarray]] = {}  # stamp -> side -> lower-half pose (world)
         self._on_thigh: dict[str, tuple[int, np.ndarray]] = {}  # side -> (stamp, pad in thigh frame)
+        self._on_pad: dict[str, tuple[int, np.ndarray]] = {}  # side -> (stamp, lower half in pad frame)
         self._data = human.model.createData()
 
     def pads_near(self, stamp_ns: int) -> dict[str, np.ndarray] | None:
         """Pad poses of the fitted frame at `stamp_ns` (seen, or carried on the thighs)."""
         return self.pads.get(stamp_ns)
+
+    def lowers_near(self, stamp_ns: int) -> dict[str, np.ndarray]:
+        """Lower-half poses of the fitted frame at `stamp_ns` (seen, or carried on the pads)."""
+        return self.lowers.get(stamp_ns, {})
 
     def add(self, stamp_ns: int, state: PoseState) -> JointSample | None:
         if BASE_FRAME not in state.poses:
@@ -138,8 +173,10 @@ class FittedStates:
         pads = self._pads(stamp_ns, q, state.poses)
         if pads is not None:
             self.pads[stamp_ns] = pads
+            self.lowers[stamp_ns] = self._lowers(stamp_ns, pads, state.poses)
             while len(self.pads) > _JOIN_LIMIT:
-                self.pads.popitem(last=False)
+                old, _ = self.pads.popitem(last=False)
+                self.lowers.pop(old, None)
         return JointSample(stamp_ns, q, v)
 
     def _pads(self, stamp_ns: int, q: np.ndarray, poses: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
@@ -154,6 +191,17 @@ class FittedStates:
                 out[side] = thigh @ self._on_thigh[side][1]
         return out if len(out) == 2 else None
 
+    def _lowers(self, stamp_ns: int, pads: dict[str, np.ndarray], poses: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        out = {}
+        for side in SIDES:
+            seen = poses.get(f"exo_{side[0]}_lower")
+            if seen is not None:
+                self._on_pad[side] = (stamp_ns, np.linalg.solve(pads[side], seen))
+                out[side] = seen
+            elif side in self._on_pad and stamp_ns - self._on_pad[side][0] <= PAD_HOLD_NS:
+                out[side] = pads[side] @ self._on_pad[side][1]
+        return out
+
 
 def _thigh_poses(human: HumanModel, data, q: np.ndarray) -> list[np.ndarray]:
     pin.framesForwardKinematics(human.model, data, q)
@@ -164,10 +212,13 @@ class InterfaceEstimatorNode(SuiteNode):
     def __init__(self, context: Context | None = None, parameter_overrides=None, name: str = NODE_NAME) -> None:
         super().__init__(name, context=context, parameter_overrides=parameter_overrides)
         self.s = NodeSettings.declare(self)
-        self._pairer = Pairer(self.s.tolerance_ns, self.s.mat_tolerance_ns, self.s.left_mat)
+        self._pairer = Pairer(self.s.tolerance_ns, self.s.mat_tolerance_ns, self.s.left_mat, self.s.half_window)
         self._join: FittedStates | None = None
         self._estimator: InterfaceEstimator | None = None
         self._plates: dict[str, np.ndarray] = {}
+        self._lengths = LegLengths()
+        self._plate_samples: dict[str, deque] = {n: deque() for n in PLATES}  # name -> (stamp, (6,))
+        self._window = LoadedWindowSummary()
         self._held: list[tuple[str, object]] = []  # inputs before /recording/info
         self._drops: Counter = Counter()  # (topic, reason) -> n
         self._repairs: Counter = Counter()  # (topic, rule) -> cells repaired (validate's rules)
@@ -177,19 +228,21 @@ class InterfaceEstimatorNode(SuiteNode):
         self._last_stamp_ns = 0
         self._pending: Counter = Counter()  # taken, not yet acknowledged (back-pressure)
         self._ended = False
-        self._inputs = list(INPUTS)
+        self._inputs = list(INPUTS) + (list(PLATE_INPUTS) if self.s.estimator.mode != "predictive" else [])
         self._in = FlowReporter(self, self._inputs, list(self.s.producers), self.s.window)
         self._out = FlowWindow(self, self.s.window, self._release)
         depth = max(self.s.window, topics.STREAM_DEPTH)
-        self._pubs = {t: self.create_publisher(message_class(topics.type_of(t)), t, data_qos(depth)) for t in OUTPUTS}
+        self._pubs = {t: self.create_publisher(message_class(topics.type_of(t)), t, data_qos(depth))
+                      for t in (*OUTPUTS, *TWINS)}
         self._diag = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.DIAGNOSTICS,
                                            topics.qos_for(topics.DIAGNOSTICS))
         self.create_subscription(String, topics.INFO, self._on_info, data_qos(1, latched=True))
         handlers = {topics.MAT_RIGHT: self._on_mat("right"), topics.MAT_LEFT: self._on_mat("left"),
-                    EXO_POSE_TOPIC: self._on_pose}
+                    EXO_POSE_TOPIC: self._on_pose,
+                    **{topics.force_plate_topic(n): self._on_plate(n) for n in PLATES}}
         for topic in self._inputs:
             mat = topic in (topics.MAT_RIGHT, topics.MAT_LEFT)  # raw: exo_msgs_py.stamped_cdr decodes
-            type_name = topics.type_of(topic) if mat else topics.JOINT_STATE
+            type_name = topics.type_of(topic) if mat or topic in PLATE_INPUTS else topics.JOINT_STATE
             drain_subscription(self, message_class(type_name), topic, self._taking(topic, handlers[topic]),
                                data_qos(depth), raw=mat, max_batch=MAX_BATCH)
         self._ready: deque[PairedFrame] = deque()
@@ -217,6 +270,10 @@ class InterfaceEstimatorNode(SuiteNode):
         self._estimator = InterfaceEstimator(human, self.s.estimator)
         self._join = FittedStates(human)
         self._plates = {n: np.asarray(p["origin"], float) for n, p in (info.get("force_plates") or {}).items()}
+        try:
+            self._lengths = LegLengths.from_info(info) if "exo" in info else LegLengths()
+        except ValueError as exc:
+            self.get_logger().warning(f"/recording/info exo lengths unusable ({exc}); CONTRACT.md's shortest used")
         held, self._held = self._held, []
         for kind, msg_held in held:
             self._dispatch(kind, msg_held)
@@ -240,6 +297,46 @@ class InterfaceEstimatorNode(SuiteNode):
                 self._repairs[(topic, repair.rule)] += repair.count
             self._dispatch(f"mat_{side}", (checked.stamp_ns, checked.value))
         return handler
+
+    def _on_plate(self, name: str):
+        """Plate samples are kept by stamp for the mat frames they overlap; a non-finite one is
+        dropped and counted (it must not enter a solve)."""
+        topic = topics.force_plate_topic(name)
+
+        def handler(msg) -> None:
+            force, moment = convert.wrench_from_msg(msg)
+            wrench = np.concatenate([force, moment])
+            if not np.all(np.isfinite(wrench)):
+                self._drops[(topic, "non-finite wrench")] += 1
+                return
+            samples = self._plate_samples[name]
+            samples.append((convert.header_stamp_ns(msg), wrench))
+            while samples and samples[-1][0] - samples[0][0] > PLATE_KEEP_NS:
+                samples.popleft()
+        return handler
+
+    def _readings(self, stamp_ns: int) -> tuple[PlateReading, ...]:
+        out = []
+        for name, samples in self._plate_samples.items():
+            if name not in self._plates or not samples:
+                continue
+            stamps = np.fromiter((t for t, _ in samples), dtype=np.int64, count=len(samples))
+            lo, hi = np.searchsorted(stamps, [stamp_ns - PLATE_HALF_WINDOW_NS, stamp_ns + PLATE_HALF_WINDOW_NS])
+            if hi > lo:
+                wrenches = np.array([samples[k][1] for k in range(lo, hi)])
+                reading = mean_reading(name, stamps[lo:hi], wrenches, self._plates[name], stamp_ns, PLATE_HALF_WINDOW_NS)
+                if reading is not None:
+                    out.append(reading)
+        return tuple(out)
+
+    def _legs(self, stamp_ns: int, pads: dict[str, np.ndarray]) -> dict:
+        legs = {}
+        for side, lower in self._join.lowers_near(stamp_ns).items():
+            try:
+                legs[side] = fitted_leg(side, pads[side], lower, self._lengths)
+            except ChairLegError as exc:
+                self._repairs[(topics.MAT_RIGHT, f"{side} leg not closed, pad fixed to the world ({exc.problem})")] += 1
+        return legs
 
     def _on_pose(self, msg) -> None:
         """The fitter's frames are checked like any joint state (a name per value, finite
@@ -282,7 +379,8 @@ class InterfaceEstimatorNode(SuiteNode):
             self._drops[(topics.MAT_RIGHT, "no pad pose (plate markers unseen for too long)")] += 1
             return
         frame = FrameInput(paired.stamp_ns, paired.joints.q, paired.joints.v, paired.qdd, pads,
-                           {"right": paired.right, "left": paired.left}, self._plates)
+                           {"right": paired.right, "left": paired.left}, self._plates,
+                           legs=self._legs(paired.joints.stamp_ns, pads), plates=self._readings(paired.stamp_ns))
         try:
             estimate = self._estimator.estimate(frame)
         except EstimationError as exc:
@@ -294,6 +392,7 @@ class InterfaceEstimatorNode(SuiteNode):
         self._solve_time_s += estimate.diagnostics.solve_time_s
         self._solves[estimate.diagnostics.status] += 1
         self._estimated += 1
+        self._window.add(estimate)
         self._last_stamp_ns = max(self._last_stamp_ns, estimate.stamp_ns)
         self._publish(estimate, paired)
 
@@ -310,7 +409,19 @@ class InterfaceEstimatorNode(SuiteNode):
         q = [paired.joints.q[human.idx_q[n]] for n in e.joint_names]
         v = [paired.joints.v[human.idx_v[n]] for n in e.joint_names]
         self._send(topics.HUMAN_JOINTS, convert.joint_state_to_msg(e.joint_names, q, v, e.joint_moments, stamp))
+        self._publish_twins(e)
         self._diag.publish(convert.diagnostics_to_msg([self._status(e)], stamp))
+
+    def _publish_twins(self, e: FrameEstimate) -> None:
+        twins = frame_twins(e)
+        for name, wrench in twins.plates.items():
+            topic = f"/twin/force_plate/{name}"
+            if topic in self._pubs and np.all(np.isfinite(wrench.moment)):
+                self._send(topic, convert.wrench_to_msg(wrench.force, wrench.moment, e.stamp_ns, f"force_plate_{name}"))
+        for side, image in twins.mats.items():
+            mat = f"pressure_mat_{side}"
+            self._send(f"/twin/pressure_mat/{side}", convert.image_to_msg(image, e.stamp_ns, mat))
+            self._send(f"/twin/pressure_mat/{side}/cop", convert.point_to_msg(twins.mat_cops[side], e.stamp_ns, mat))
 
     def _send(self, topic: str, msg) -> None:
         self._pubs[topic].publish(msg)
@@ -374,16 +485,22 @@ class InterfaceEstimatorNode(SuiteNode):
         values = {
             "solver_status": d.status, "solve_time_s": f"{d.solve_time_s:.6f}", "iterations": d.iterations,
             "residual_use": f"{d.residual_use:.3e}", "equality_residual": f"{d.equality_residual:.3e}",
-            "criterion": d.criterion, "backend": d.backend, "support_pct": f"{e.support_pct:.2f}",
+            "criterion": d.criterion, "backend": d.backend, "mode": d.mode, "chair_legs": d.chair_legs,
+            "frame_support_pct": f"{e.support_pct:.2f}",
             "frames_estimated": self._estimated, "pairing_tolerance_ms": self.s.tolerance_ns / 1e6,
+            "acceleration_lag_joint_states": self.s.half_window,
         }
+        for plate, r in d.measurement_residuals.items():
+            values[f"residual:{plate}:force_n"] = f"{np.linalg.norm(r[:3]):.3f}"
+            values[f"residual:{plate}:moment_nm"] = f"{np.linalg.norm(r[3:]):.3f}"
         values |= report_values({}, self._all_drops(), {})
         return convert.node_status(self.get_name(), values, level=0 if d.status == "optimal" else 1, message=d.status)
 
     def _summary_status(self):
         values = {"frames_estimated": self._estimated, "frames_paired": self._pairer.stats.paired,
                   "mean_solve_time_s": f"{self._solve_time_s / max(self._estimated, 1):.6f}",
-                  "pairing_tolerance_ms": self.s.tolerance_ns / 1e6}
+                  "pairing_tolerance_ms": self.s.tolerance_ns / 1e6, "mode_setting": self.s.estimator.mode}
+        values |= self._window.values()
         values |= {f"solver_status:{k}": n for k, n in self._solves.items()}
         values |= report_values(self._out.sent, self._all_drops(), {})
         return convert.node_status(self.get_name(), values, message="end of stream")

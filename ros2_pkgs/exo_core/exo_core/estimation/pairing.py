@@ -10,8 +10,17 @@ the same stamp; they are matched within `mat_tolerance_ns` (default 2 ms, far be
 mat period).
 
 A mat frame is released only once the joint-state stream has passed its stamp by more than the
-tolerance (or has an exact match), so a nearer joint state can no longer arrive. Accelerations
-come from the neighbours of the paired joint state: central difference of the velocities.
+tolerance (or has an exact match), so a nearer joint state can no longer arrive, and, for the
+acceleration, once `half_window` joint states follow the paired one.
+
+Accelerations (issue 10): the slope of a local quadratic fitted by least squares to the
+velocities of the 2 h + 1 joint states around the paired one (h = `half_window`, at their
+actual stamps: a Savitzky-Golay first derivative that also holds on jittered stamps and at the
+stream's ends, where the window is one-sided). A central difference of two causal-filter
+velocities 20 ms apart made the live support jitter by 2.6 % BW (sd) in quiet sitting; the
+11-sample fit (h = 5) divides the derivative's noise sd by ~7 for h x 10 ms = 50 ms of added
+latency at 100 Hz (the frame waits for the h later joint states). h = 1 with a linear fit is
+the central difference (the old rule).
 
 Left mat: CONTRACT.md says a recording with only the right mat means the left one is its mirror
 image. Mirroring about the sagittal plane keeps row and column indices (column 0 is lateral on
@@ -34,6 +43,7 @@ LeftMatMode = Literal["auto", "required", "mirror"]
 
 DEFAULT_TOLERANCE_NS: int = 6_000_000
 DEFAULT_MAT_TOLERANCE_NS: int = 2_000_000
+DEFAULT_HALF_WINDOW: int = 5  # config/estimator.yaml pairing.acceleration_half_window
 # Joint states older than this behind the newest mat frame are no longer needed.
 _KEEP_JOINTS_NS: int = 1_000_000_000
 # Auto mode: no left frame after this much of the right stream means a right-only recording.
@@ -82,7 +92,11 @@ class Pairer:
         tolerance_ns: int = DEFAULT_TOLERANCE_NS,
         mat_tolerance_ns: int = DEFAULT_MAT_TOLERANCE_NS,
         left_mat: LeftMatMode = "auto",
+        half_window: int = DEFAULT_HALF_WINDOW,
     ) -> None:
+        if half_window < 1:
+            raise ValueError(f"acceleration half window must be >= 1 joint state, got {half_window}")
+        self.half_window = int(half_window)
         self.tolerance_ns = int(tolerance_ns)
         self.mat_tolerance_ns = int(mat_tolerance_ns)
         self.left_mat = left_mat
@@ -170,6 +184,10 @@ class Pairer:
         """
         if not self._joint_stamps or self._joint_stamps[-1] <= stamp + self.tolerance_ns:
             return "wait"
+        nearest = self._nearest(stamp)
+        if nearest is not None and nearest[1] <= self.tolerance_ns and \
+                len(self._joint_stamps) - 1 - nearest[0] < self.half_window:
+            return "wait"  # the acceleration's window is not complete yet
         if self.left_mat == "mirror" or self._find_mat("left", stamp) is not None:
             return "pair"
         if self._newest_left is not None and self._newest_left > stamp + self.mat_tolerance_ns:
@@ -213,12 +231,10 @@ class Pairer:
         )
 
     def _acceleration(self, k: int) -> np.ndarray:
-        """Central difference of the neighbours' velocities (one-sided at the ends)."""
-        lo, hi = max(k - 1, 0), min(k + 1, len(self._joints) - 1)
-        if hi == lo:
-            return np.zeros_like(self._joints[k].v)
-        dt = (self._joints[hi].stamp_ns - self._joints[lo].stamp_ns) * 1e-9
-        return (self._joints[hi].v - self._joints[lo].v) / dt
+        """Slope at joint state k of the local polynomial through the window's velocities."""
+        lo, hi = max(k - self.half_window, 0), min(k + self.half_window, len(self._joints) - 1)
+        return local_slope(np.array(self._joint_stamps[lo:hi + 1]), self._joint_stamps[k],
+                           np.array([j.v for j in self._joints[lo:hi + 1]]))
 
     def _forget_old(self) -> None:
         """Drop joint states no pending mat frame can need, and stale left frames."""
@@ -230,3 +246,16 @@ class Pairer:
         for s in [s for s in self._mats["left"] if s < self._last_released_ns - self.mat_tolerance_ns]:
             del self._mats["left"][s]
             self.stats.dropped["left mat frame without a right frame"] += 1
+
+
+def local_slope(stamps_ns: np.ndarray, at_ns: int, values: np.ndarray) -> np.ndarray:
+    """d/dt at `at_ns` of the least-squares polynomial (quadratic from 4 samples, linear from 2
+    or 3) through `values` (n, m) at `stamps_ns` (n,); zeros for a single sample."""
+    n = len(stamps_ns)
+    if n < 2:
+        return np.zeros(values.shape[1:])
+    t = (np.asarray(stamps_ns, dtype=np.int64) - int(at_ns)) * 1e-9
+    degree = 2 if n >= 4 else 1
+    V = np.vander(t, degree + 1, increasing=True)
+    coefficients = np.linalg.lstsq(V, values, rcond=None)[0]
+    return coefficients[1]

@@ -60,8 +60,8 @@ def report_series(recording: Path, out_mcap: Path, summary: dict):
             muscle_names, muscles[t] = state.names, state.position
         elif message.topic == topics.DIAGNOSTICS:
             for status in convert.diagnostics_from_msg(msg):
-                if status.name == "interface_estimator" and "support_pct" in status.values:
-                    support[t] = float(status.values["support_pct"])
+                if status.name == "interface_estimator" and "frame_support_pct" in status.values:
+                    support[t] = float(status.values["frame_support_pct"])
     stamps = sorted(set(estimated["right"]) & set(joints) & set(muscles))
     if not stamps:
         raise ValueError(f"{out_mcap}: no estimated frames to report")
