@@ -181,8 +181,11 @@ def test_ankle_plantarflexion_moment_rises_as_strength_grows(rows):
 
 
 @pytest.mark.xfail(strict=True, reason="suite: the gastrocnemius stays inactive at every strength; the soleus "
-                                       "carries the plantarflexion (the gastrocnemius also flexes the knee, "
-                                       "against the knee-extension demand of sitting)")
+                                       "carries the plantarflexion. Measured (low seat, S0 = 50 N, cubic): the "
+                                       "hip-extension demand (-31 N m) recruits the hamstrings (7 %), whose knee "
+                                       "flexion (~16 N m) exceeds the net knee demand (+1.3 N m), so the vasti "
+                                       "already counteract it; the gastrocnemius' knee flexion would cost more "
+                                       "vasti. A mono-articular adductor magnus (tried) does not change this")
 def test_gastrocnemius_activation_rises_as_strength_grows(rows):
     for condition, gradient, c in _curves(rows):
         k = vertex_index(c)
