@@ -37,11 +37,16 @@ foot_contact_height_m: 0.05
 mode: auto
 measured:
   plates:
-    # Plate noise sd used as the measurements' weights. Our choice, of the order of a strain-gauge
-    # plate's specified accuracy (AMTI OR6-7: ~0.1-0.2 % of a 2-4.4 kN range, i.e. 2-9 N; moments
-    # ~1 N m); not the lab's value. The exo plate carries two small feet: the same numbers.
-    feet: {force_sd_n: 3.0, moment_sd_nm: 1.0}
-    exo: {force_sd_n: 3.0, moment_sd_nm: 1.0}
+    # The measurements' weights: what a reading may differ from the model's prediction of it.
+    # Forces: of the order of a strain-gauge plate's specified accuracy (AMTI OR6-7: ~0.1-0.2 %
+    # of a 2-4.4 kN range, i.e. 2-9 N); our choice, not the lab's value. Moments about the plate
+    # origin: the model can only place the load where its contacts are, so the sd is the load
+    # times the placement uncertainty: feet ~300 N x 1 cm (the fitted soles) = 3 N m; exo
+    # ~450 N x 4 cm (the chair feet at the fitted floor points, a 5 x 4 cm foot) ~ 20 N m. A
+    # tighter exo moment pins the chair feet's CoP to the foot edges and costs solver
+    # iterations (bench: median 3.2 -> 2.0 ms at 1 -> 20 N m, `exo bench qp`).
+    feet: {force_sd_n: 3.0, moment_sd_nm: 3.0}
+    exo: {force_sd_n: 3.0, moment_sd_nm: 20.0}
 
 # Approximate-time pairing of mat frames with fitted joint states (exo_core.estimation.pairing).
 pairing:

@@ -39,7 +39,7 @@ def lab_frame(condition: str, subject_id: str = "S3"):
     zero = np.zeros(frames.traj.v.shape[1])
     legs = sim.chair_state(frames.pads, 0).legs
     frame = FrameInput(0, frames.traj.q[0], zero, zero, {s: frames.pads.pose(s, 0) for s in SIDES},
-                       {s: frames.fields[s].pressure[0] for s in SIDES}, legs=legs)
+                       {s: frames.fields[s].pressure[0] for s in SIDES}, dict(sim.plate_origins), legs=legs)
     return subject, frame
 
 
@@ -77,8 +77,9 @@ def test_leg_statics_agree_with_a_mujoco_model_of_the_same_leg(solved):
         mujoco.mj_forward(model, data)
         pad = estimate.pads[side].wrench  # of the pad on the human
         ground = estimate.chair_ground[side]  # of the floor on the leg, about the world origin
-        force = -pad.force + ground.force
-        moment = -pad.shifted(np.zeros(3)).moment + ground.moment
+        slack = estimate.diagnostics.chair_residuals[side]  # the leg's weak residual, about its floor point
+        force = -pad.force + ground.force + slack[:3]
+        moment = -pad.shifted(np.zeros(3)).moment + ground.moment + slack[3:] + np.cross(leg.floor_point, slack[:3])
         applied = np.zeros(model.nv)
         mujoco.mj_applyFT(model, data, force, moment, np.zeros(3), 1, applied)
         data.qacc[:] = 0.0
@@ -86,6 +87,7 @@ def test_leg_statics_agree_with_a_mujoco_model_of_the_same_leg(solved):
         load = np.linalg.norm(pad.force)
         assert load > 100.0  # the leg really carries the seat
         assert np.max(np.abs(data.qfrc_inverse - applied)) < 1e-6 * load, (data.qfrc_inverse, applied)
+        assert np.max(np.abs(slack)) < 1e-3 * load  # and the leg stands on its foot, not on its residual
         # and the leg's weight is what MuJoCo has
         assert np.isclose(mujoco.mj_getTotalmass(model), leg.mass_and_com()[0])
 

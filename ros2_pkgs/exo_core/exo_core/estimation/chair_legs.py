@@ -30,7 +30,7 @@ import numpy as np
 
 from exo_core import config
 from exo_core.estimation.contact import FeetConfig, floor_contacts, ContactPoints
-from exo_core.estimation.recruitment import ColumnBlock
+from exo_core.estimation.recruitment import RESIDUAL_LABELS, ColumnBlock, ResidualSettings, dense_columns
 from exo_core.models.chair import ChairGeometryError, ChairLeg, LegLengths, PAD_JOINT, apply, solve_leg
 from exo_core.qp.factored import FactoredMatrix, MatrixBlock
 
@@ -108,6 +108,19 @@ def gravity_rows(leg: ChairLeg) -> np.ndarray:
     return -np.concatenate([weight, np.cross(com - leg.floor_point, weight)])
 
 
+def leg_residual_block(n_legs: int, n_rows: int, first_row: int, settings: ResidualSettings) -> ColumnBlock:
+    """Weak signed residual force (3) and moment (3) on each leg, as the pelvis has (same
+    strengths): a leg pose or a seat load the small foot cannot balance (a fitting glitch, a
+    strap pulling on the leg) costs residual use instead of making the frame infeasible."""
+    k = 6 * n_legs
+    C = np.zeros((n_rows, k))
+    C[first_row:first_row + k] = np.eye(k)
+    strength = np.tile([settings.force_strength] * 3 + [settings.moment_strength] * 3, n_legs)
+    bound = settings.bound_factor * strength
+    labels = tuple(f"leg_{i}_{name}" for i in range(n_legs) for name in RESIDUAL_LABELS)
+    return dense_columns("leg_residual", C, strength, labels, -bound, bound)
+
+
 def extend_rows(block: ColumnBlock, n_rows: int, extra: Mapping[int, np.ndarray]) -> ColumnBlock:
     """The block with `n_rows` rows: its own rows first, zeros below, and `extra` rows
     (first row -> rows of the left factor (r_rows, r), or of the dense block (r_rows, k))."""
@@ -130,4 +143,4 @@ def extend_rows(block: ColumnBlock, n_rows: int, extra: Mapping[int, np.ndarray]
 
 
 __all__ = ["ChairLegError", "ChairFootConfig", "load_foot_config", "fitted_leg", "leg_in_pad", "leg_heading",
-           "foot_contacts", "gravity_rows", "extend_rows"]
+           "foot_contacts", "gravity_rows", "leg_residual_block", "extend_rows"]

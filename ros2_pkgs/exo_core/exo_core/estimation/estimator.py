@@ -30,7 +30,9 @@ import numpy as np
 import pinocchio as pin
 
 from exo_core import config
-from exo_core.estimation.chair_legs import ChairFootConfig, extend_rows, foot_contacts, gravity_rows, load_foot_config
+from exo_core.estimation.chair_legs import (
+    ChairFootConfig, extend_rows, foot_contacts, gravity_rows, leg_residual_block, load_foot_config,
+)
 from exo_core.estimation.contact import (
     ContactConfig,
     ContactPoints,
@@ -162,6 +164,8 @@ class EstimateDiagnostics:
     solve_time_s: float
     residual_use: float  # max |activation| of the pelvis residual actuators
     residual_wrench: np.ndarray  # (6,) pelvis residual force/moment actually used
+    chair_residual_use: float  # max |activation| of the legs' residual actuators
+    chair_residuals: dict[str, np.ndarray]  # side -> (6,) leg residual force, moment about its floor point
     objective: float
     equality_residual: float
     criterion: str
@@ -314,7 +318,9 @@ class InterfaceEstimator:
             if soles is not None:
                 contacts[soles.kind] = soles
                 columns.append(rigid_contact_block(soles, *self._frame_jacobian(self._foot[side])))
-        legs = tuple(s for s in SIDES if s in frame.legs)
+        # A leg whose pad carries nothing hangs on the thigh straps (swing, sitting down): its
+        # rows would ask its small foot to hold an inclined strut alone, so it is not modelled.
+        legs = tuple(s for s in SIDES if s in frame.legs and f"seat_{s[0]}" in contacts)
         for side in legs:
             feet = foot_contacts(frame.legs[side], self.weight / GRAVITY, self.foot)
             contacts[feet.kind] = feet
@@ -353,6 +359,8 @@ class InterfaceEstimator:
             if contacts is not None and plate in meas_row:
                 extra[meas_row[plate]] = surface_to_world(contacts.surface, origin[plate])
             columns.append(extend_rows(column, n_rows, extra))
+        if blocks.legs:
+            columns.append(leg_residual_block(len(blocks.legs), n_rows, nv, self.solver.residuals))
         if blocks.readings:
             columns.append(slack_block(blocks.readings, self.noise, n_rows, first_meas))
         d = np.concatenate([blocks.d, *(gravity_rows(frame.legs[s]) for s in blocks.legs),
@@ -423,6 +431,10 @@ class InterfaceEstimator:
                 solve_time_s=result.solve_time_s,
                 residual_use=result.residual_use,
                 residual_wrench=f[residual].copy(),
+                chair_residual_use=float(np.max(np.abs(result.activations[problem.spans["leg_residual"]]), initial=0.0))
+                if "leg_residual" in problem.spans else 0.0,
+                chair_residuals={s: f[problem.spans["leg_residual"]][6 * i:6 * i + 6].copy()
+                                 for i, s in enumerate(blocks.legs)},
                 objective=result.objective,
                 equality_residual=result.equality_residual,
                 criterion=result.criterion,
