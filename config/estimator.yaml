@@ -42,11 +42,12 @@ measured:
     # of a 2-4.4 kN range, i.e. 2-9 N); our choice, not the lab's value. Moments about the plate
     # origin: the model can only place the load where its contacts are, so the sd is the load
     # times the placement uncertainty: feet ~300 N x 1 cm (the fitted soles) = 3 N m; exo
-    # ~450 N x 4 cm (the chair feet at the fitted floor points, a 5 x 4 cm foot) ~ 20 N m. A
-    # tighter exo moment pins the chair feet's CoP to the foot edges and costs solver
-    # iterations (bench: median 3.2 -> 2.0 ms at 1 -> 20 N m, `exo bench qp`).
+    # ~450 N x 1 cm (the chair feet at the fitted floor points) ~ 5 N m. Measured trade-off
+    # (docs/notes/h10-chair.md): a looser exo moment (20 N m) saves solver iterations (CPU
+    # median 2.8 -> 2.0 ms) but loosens the seat's CoP (row-thirds error 0.047 -> 0.065 on an
+    # unseen recording); a tighter one (1 N m) costs 3.2 ms for 0.044.
     feet: {force_sd_n: 3.0, moment_sd_nm: 3.0}
-    exo: {force_sd_n: 3.0, moment_sd_nm: 20.0}
+    exo: {force_sd_n: 3.0, moment_sd_nm: 5.0}
 
 # Approximate-time pairing of mat frames with fitted joint states (exo_core.estimation.pairing).
 pairing:
