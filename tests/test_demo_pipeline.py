@@ -101,7 +101,14 @@ def test_diagnostics_report_the_solver_on_every_frame(run):
     assert len(per_frame) == mats  # one per estimated frame
     quiet = per_frame[-60:]  # the last second: seated, quiet
     assert all(s.values["solver_status"] == "optimal" for s in quiet), {s.values["solver_status"] for s in quiet}
-    assert all(float(s.values["residual_use"]) < 0.5 for s in quiet)
+    # The recording has plates, so the default mode (auto) solves every frame in measured mode:
+    # each frame reports its plates' residuals, at the plates' noise level (3 N), and the pelvis
+    # residuals take what the kinematics and the plates disagree on (a few N; < 0.5 in
+    # predictive mode, where nothing measured constrains the contacts).
+    assert {s.values["mode"] for s in quiet} == {"measured"}
+    for plate in ("feet", "exo"):
+        assert np.median([float(s.values[f"residual:{plate}:force_n"]) for s in quiet]) < 9.0
+    assert np.median([float(s.values["residual_use"]) for s in quiet]) < 2.0
     assert any(s.message == "end of stream" for s in statuses)
 
 
@@ -157,3 +164,15 @@ def test_the_run_directory_holds_the_fitted_human_as_urdf(run):
     loaded = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
     assert set(loaded.names[2:]) == set(human.model.names[2:]) and loaded.nq == human.model.nq
     assert sum(i.mass for i in loaded.inertias) == pytest.approx(sum(i.mass for i in human.model.inertias), rel=1e-9)
+
+
+def test_the_summary_gives_support_and_cop_over_the_loaded_window(run):
+    """Medians with their spread over the frames with both pads loaded; the last frame's
+    support only under a name that says so."""
+    notes = run[2].summary()["notes"]["interface_estimator"]
+    median, p10, p90 = (float(notes[f"support_pct_{k}"]) for k in ("median", "p10", "p90"))
+    assert 30.0 < median < 90.0 and p10 <= median <= p90
+    assert "support_pct" not in notes and "support_pct_last_frame" in notes
+    for side in ("right", "left"):
+        x = float(notes[f"cop_{side}_x_m_median"])
+        assert 0.0 < x < MAT_LENGTH_M
