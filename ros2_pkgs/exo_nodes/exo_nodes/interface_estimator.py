@@ -452,7 +452,8 @@ class InterfaceEstimatorNode(SuiteNode):
             self._release()
             self._in.ack()
             repairs = {f"repair:{t}:{rule}": str(n) for (t, rule), n in self._repairs.items()}
-            self._out.send_end(self._all_drops(), {"frames_estimated": str(self._estimated), **repairs})
+            self._out.send_end(self._all_drops(), {"frames_estimated": str(self._estimated), **repairs,
+                                                   **self._window.values()})
             self._diag.publish(convert.diagnostics_to_msg([self._summary_status()], self._last_stamp_ns))
             self._in.announce_done()
             self.get_logger().info(f"end of stream: {self._estimated} frames estimated, "

@@ -5,7 +5,10 @@ mats' pressure images ->
   1. inverse dynamics (pin.rnea): the generalized forces the motion needs;
   2. the recruitment problem: physiological muscles, torque generators on the coordinates no
      muscle crosses, contact muscles at every loaded mat cell (seed 000's VFP grid, strengths
-     by eq. (1)) and at the sole nodes, weak residuals at the pelvis;
+     by eq. (1)) and at the sole nodes, weak residuals at the pelvis; below the human's rows,
+     six equilibrium rows per chair leg under a loaded pad (the pad's forces reacted, the
+     leg's weight, its foot's contact muscles, weak leg residuals: chair_legs.py) and, in
+     measured mode, six measurement rows per force plate (measurements.py);
   3. its solution (quadratic criterion by default, seed 000's cubic selectable);
   4. the outputs of CONTRACT.md: CoP per pad in mat coordinates, estimated pressure map, pad
      wrenches, exoskeleton support, net joint moments, muscle activations and forces, support
@@ -470,17 +473,17 @@ class InterfaceEstimator:
         """Recorded channel -> its predicted twin, for the diagnosis stage.
 
         /force_plate/feet: the ground force on the feet, about the plate origin. /force_plate/exo:
-        the force the plate exerts on the chair legs, from the chair's statics (support reacted
-        plus the legs' weight, CONTRACT.md 1.0 kg each); its moment needs the chair's mass
-        distribution in the world, which the estimator does not model, so it is NaN.
-        /pressure_mat/<side>: the estimated pressure image.
+        the floor on the chair legs' feet (the legs' rows), about the plate origin; without
+        modelled legs only its force is known (support reacted plus the legs' weight, CONTRACT.md
+        1.0 kg each) and its moment is NaN. /pressure_mat/<side>: the estimated pressure image.
+        (twins.py names and publishes these.)
         """
         predicted: dict[str, object] = {f"/pressure_mat/{s}": pads[s].pressure for s in SIDES}
         feet_origin = frame.plate_origins.get("feet")
         if feet_origin is not None:
             predicted["/force_plate/feet"] = feet.shifted(feet_origin)
         exo_origin = frame.plate_origins.get("exo")
-        if exo_origin is not None and chair_ground:
+        if exo_origin is not None and len(chair_ground) == len(SIDES):
             predicted["/force_plate/exo"] = _sum_wrenches(list(chair_ground.values()), np.asarray(exo_origin, float))
         elif exo_origin is not None:
             force = support.force + np.array([0.0, 0.0, 2 * 1.0 * GRAVITY])

@@ -78,7 +78,7 @@ def estimator_frames(streams: RecordingStreams, human: HumanModel | None = None)
             try:
                 legs[side] = fitted_leg(side, pads[side], lower, streams.leg_lengths)
             except ChairLegError:
-                out.skipped[f"{side} leg not closed (its pad is then fixed to the world)"] += 1
+                out.skipped[f"{side} leg not closed: frame kept, pad fixed to the world"] += 1
         out.frames.append(FrameInput(paired.stamp_ns, paired.joints.q, paired.joints.v, paired.qdd, pads,
                                      {"right": paired.right, "left": paired.left}, streams.plate_origins,
                                      legs=legs, plates=plate_readings(streams, paired.stamp_ns)))
