@@ -1,7 +1,8 @@
 """Seed 000 section 3 reproduced on the lab's three seat heights: one test per claim.
 
 Input: the lab's quiet-sitting frame of each condition (exo_core.lab.chair at t = 12 s, the
-middle of quiet sitting), i.e. its kinematics, pad poses and mat pressure, with the estimator
+middle of quiet sitting), i.e. its kinematics, pad poses, chair legs and mat pressure (the
+estimator models each leg as a strut on a small foot, issue 10), with the estimator
 swept over S0 and the three gradients of the paper, with the paper's cubic criterion.
 
 Where the suite disagrees with the paper the test states the paper's claim and is marked
