@@ -30,8 +30,31 @@ torque_generator_strength_nm: 200.0
 # floor (quiet sitting keeps both feet flat; a lifted foot must not pull on the floor model).
 foot_contact_height_m: 0.05
 
+# Estimation mode (issue 10): predictive = seed 000's (no plate or mat force enters the solve;
+# `exo sweep` and design studies), measured = /force_plate/feet and /force_plate/exo enter the
+# recruitment objective as measurements weighted by their noise (estimation/measurements.py;
+# never hard constraints), auto = measured when the recording has plates.
+mode: auto
+measured:
+  plates:
+    # The measurements' weights: what a reading may differ from the model's prediction of it.
+    # Forces: of the order of a strain-gauge plate's specified accuracy (AMTI OR6-7: ~0.1-0.2 %
+    # of a 2-4.4 kN range, i.e. 2-9 N); our choice, not the lab's value. Moments about the plate
+    # origin: the model can only place the load where its contacts are, so the sd is the load
+    # times the placement uncertainty: feet ~300 N x 1 cm (the fitted soles) = 3 N m; exo
+    # ~450 N x 1 cm (the chair feet at the fitted floor points) ~ 5 N m. Measured trade-off
+    # (docs/notes/h10-chair.md): a looser exo moment (20 N m) saves solver iterations (CPU
+    # median 2.8 -> 2.0 ms) but loosens the seat's CoP (row-thirds error 0.047 -> 0.065 on an
+    # unseen recording); a tighter one (1 N m) costs 3.2 ms for 0.044.
+    feet: {force_sd_n: 3.0, moment_sd_nm: 3.0}
+    exo: {force_sd_n: 3.0, moment_sd_nm: 5.0}
+
 # Approximate-time pairing of mat frames with fitted joint states (exo_core.estimation.pairing).
 pairing:
   tolerance_ms: 6.0       # just over half the 100 Hz joint-state period
   mat_tolerance_ms: 2.0   # right/left frames of one acquisition
   left_mat: auto          # auto | required | mirror (CONTRACT.md: right only = mirrored left)
+  # Accelerations: slope of a local quadratic through the velocities of 2 h + 1 joint states
+  # around the paired one (estimation/pairing.py). h = 5 adds 5 joint states of latency (50 ms
+  # at 100 Hz) and cuts the derivative's noise sd ~7x against the central difference (h = 1).
+  acceleration_half_window: 5
