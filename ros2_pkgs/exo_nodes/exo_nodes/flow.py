@@ -16,6 +16,14 @@ when the stream is over so it can drain. Each message is a diagnostic_msgs/Diagn
            (`input_truncated`, `repair:<topic>:<rule>`, ...),
     DONE:  the node drained and is closing (same values as its last ACK).
 
+`hardware_id` = `exo_flow/<run>`: the launcher gives every node of one graph the same
+`run_id` parameter (`new_run_id`: start time and launcher pid), so a node ignores the flow
+messages of another graph on its ROS domain, says so in one line (`RunFilter`), and the
+newer of two graphs stops itself instead of mixing streams with the older one. READY also
+carries the consumer's `pid`: a producer whose window stays full asks whether that process
+still exists (`FlowWindow.dead_consumers`), and only a consumer that is gone ends a run
+(localhost discovery: every node of a graph is on this machine).
+
 A producer keeps at most `window` messages unacknowledged per consumer (`FlowWindow`); a
 consumer acknowledges every window/4 messages and from a slow timer (`FlowReporter`), so
 acks cost ~nothing. Timers are kept slow on purpose: every executor wake-up rebuilds
@@ -26,6 +34,7 @@ recorder merges every node's drops into the run summary.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Mapping
@@ -51,6 +60,87 @@ FLOW_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+
+
+RUN_PARAMETER = "run_id"
+HARDWARE_PREFIX = "exo_flow"
+PID_NOTE = "pid"
+
+
+def new_run_id() -> str:
+    """`<start ns>-<pid>`: unique per launch; orders two graphs by their start."""
+    return f"{time.time_ns()}-{os.getpid()}"
+
+
+def _run_order(run: str) -> tuple[int, str]:
+    head = run.split("-", 1)[0]
+    return (int(head) if head.isdigit() else 0, run)
+
+
+def process_alive(pid: int) -> bool:
+    """True while process `pid` exists (a zombie counts as gone)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rpartition(")")[2].split()[0] != "Z"
+    except OSError:
+        return True  # no /proc: existence is all we know
+
+
+class RunFilter:
+    """One per node: which graph (run id) this node belongs to, and what it does with flow
+    messages of another graph on the same domain: ignored, told once in the log; a graph
+    older than this one (it was there first) makes this node stop with exit code
+    FOREIGN_EXIT, so the newer graph never mixes its streams into the older one's."""
+
+    FOREIGN_EXIT = 3
+
+    def __init__(self, node: Node) -> None:
+        if not node.has_parameter(RUN_PARAMETER):
+            node.declare_parameter(RUN_PARAMETER, "")
+        self.run = str(node.get_parameter(RUN_PARAMETER).value or "")
+        self._node = node
+        self.foreign: set[str] = set()
+
+    @classmethod
+    def of(cls, node: Node) -> "RunFilter":
+        existing = getattr(node, "_exo_run_filter", None)
+        if existing is None:
+            existing = cls(node)
+            node._exo_run_filter = existing
+        return existing
+
+    @property
+    def hardware_id(self) -> str:
+        return f"{HARDWARE_PREFIX}/{self.run}" if self.run else HARDWARE_PREFIX
+
+    def accepts(self, msg: DiagnosticStatus) -> bool:
+        run = msg.hardware_id.partition("/")[2]
+        if run == self.run:
+            return True
+        if run not in self.foreign:
+            self.foreign.add(run)
+            self._on_foreign(run, msg.name)
+        return False
+
+    def _on_foreign(self, run: str, sender: str) -> None:
+        domain = os.environ.get("ROS_DOMAIN_ID", "0")
+        older = bool(self.run) and _run_order(run) < _run_order(self.run)
+        line = (f"another exo graph (run {run or 'unnamed'}, node {sender}) is on ROS domain {domain}: "
+                + ("it was first, so this graph stops (use another --domain)" if older
+                   else "its flow messages are ignored"))
+        if older:
+            self._node.get_logger().error(line)
+            finish = getattr(self._node, "finish", None)
+            if finish is not None:
+                finish(self.FOREIGN_EXIT)
+        else:
+            self._node.get_logger().warning(line)
 
 
 def drop_key(topic: str, reason: str) -> str:
@@ -84,18 +174,19 @@ class FlowStatus:
     counts: dict[str, int] = field(default_factory=dict)  # sub:/sent: values, by topic
     drops: dict[tuple[str, str], int] = field(default_factory=dict)
     notes: dict[str, str] = field(default_factory=dict)
+    hardware_id: str = HARDWARE_PREFIX  # exo_flow/<run> (RunFilter.hardware_id)
 
     def to_msg(self) -> DiagnosticStatus:
         if self.kind == END:
             values = report_values(self.counts, self.drops, self.notes)
         else:
             values = {f"sub:{t}": str(n) for t, n in self.counts.items()} | self.notes
-        return DiagnosticStatus(name=self.node, message=self.kind, hardware_id="exo_flow",
+        return DiagnosticStatus(name=self.node, message=self.kind, hardware_id=self.hardware_id,
                                 values=[KeyValue(key=k, value=v) for k, v in values.items()])
 
     @classmethod
     def from_msg(cls, msg: DiagnosticStatus) -> "FlowStatus":
-        status = cls(node=msg.name, kind=msg.message)
+        status = cls(node=msg.name, kind=msg.message, hardware_id=msg.hardware_id)
         for kv in msg.values:
             drop = parse_drop_key(kv.key)
             if drop is not None:
@@ -117,6 +208,7 @@ class FlowReporter:
     def __init__(self, node: Node, topics: list[str], producers: list[str], window: int,
                  also_matched: tuple[str, ...] = ()) -> None:
         self._node = node
+        self._run = RunFilter.of(node)
         self.counts: dict[str, int] = {t: 0 for t in topics}
         self._also_matched = tuple(also_matched)
         self.ends: dict[str, FlowStatus] = {}
@@ -132,8 +224,9 @@ class FlowReporter:
         self._timer = node.create_timer(ACK_PERIOD_S, self.ack)
 
     def announce_ready(self) -> None:
+        notes = {f"match:{t}": "0" for t in self._also_matched} | {PID_NOTE: str(os.getpid())}
         status = FlowStatus(node=self._node.get_name(), kind=READY, counts=dict.fromkeys(self.counts, 0),
-                            notes={f"match:{t}": "0" for t in self._also_matched})
+                            notes=notes, hardware_id=self._run.hardware_id)
         self._pub.publish(status.to_msg())
 
     def count(self, topic: str) -> None:
@@ -174,9 +267,12 @@ class FlowReporter:
 
     def _send(self, kind: str, counts: Mapping[str, int]) -> None:
         name = self._node.get_name()
-        self._pub.publish(FlowStatus(node=name, kind=kind, counts=dict(counts)).to_msg())
+        self._pub.publish(FlowStatus(node=name, kind=kind, counts=dict(counts),
+                                     hardware_id=self._run.hardware_id).to_msg())
 
     def _on_flow(self, msg: DiagnosticStatus) -> None:
+        if not self._run.accepts(msg):
+            return
         if msg.message == END and msg.name in self._producers and msg.name not in self.ends:
             self.ends[msg.name] = FlowStatus.from_msg(msg)
             self._last_end_s = time.monotonic()
@@ -188,6 +284,7 @@ class _Consumer:
     acked: dict[str, int]
     matched: frozenset[str] = frozenset()  # subscribed outside flow control (READY match:)
     done: bool = False
+    pid: int | None = None  # its process (READY pid:), for the liveness check
 
 
 class FlowWindow:
@@ -199,6 +296,8 @@ class FlowWindow:
         self.consumers: dict[str, _Consumer] = {}
         self._on_change = on_change
         self._node = node
+        self._run = RunFilter.of(node)
+        self.last_heard_s = time.monotonic()  # when a consumer last said anything
         self._pub = node.create_publisher(DiagnosticStatus, FLOW_TOPIC, FLOW_QOS)
         node.create_subscription(DiagnosticStatus, FLOW_TOPIC, self._on_flow, FLOW_QOS)
 
@@ -237,20 +336,33 @@ class FlowWindow:
     def all_done(self) -> bool:
         return all(c.done for c in self.consumers.values())
 
+    def dead_consumers(self) -> list[str]:
+        """Consumers not done whose process is gone (READY gave their pid)."""
+        return sorted(name for name, c in self.consumers.items()
+                      if not c.done and c.pid is not None and not process_alive(c.pid))
+
+    def waiting_on(self) -> list[str]:
+        """Consumers that still have messages of ours to take."""
+        return sorted(name for name, c in self.consumers.items()
+                      if any(self.sent.get(t, 0) > c.acked.get(t, 0) for t in c.topics))
+
     def send_end(self, drops: Mapping[tuple[str, str], int], notes: Mapping[str, str]) -> None:
         status = FlowStatus(node=self._node.get_name(), kind=END, counts=dict(self.sent),
-                            drops=dict(drops), notes=notes)
+                            drops=dict(drops), notes=dict(notes), hardware_id=self._run.hardware_id)
         self._pub.publish(status.to_msg())
 
     def _on_flow(self, msg: DiagnosticStatus) -> None:
-        status = FlowStatus.from_msg(msg)
-        if status.kind not in (READY, ACK, DONE):
+        if msg.message not in (READY, ACK, DONE) or not self._run.accepts(msg):
             return
+        status = FlowStatus.from_msg(msg)
+        self.last_heard_s = time.monotonic()
         consumer = self.consumers.setdefault(
             status.node, _Consumer(topics=frozenset(status.counts), acked={}))
         if status.kind == READY:
             consumer.topics = frozenset(status.counts)
             consumer.matched = frozenset(k[len("match:"):] for k in status.notes if k.startswith("match:"))
+            pid = status.notes.get(PID_NOTE, "")
+            consumer.pid = int(pid) if pid.isdigit() else None
         else:
             consumer.acked.update(status.counts)
         consumer.done = consumer.done or status.kind == DONE

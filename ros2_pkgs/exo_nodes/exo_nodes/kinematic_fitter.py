@@ -14,9 +14,13 @@ eq. (1) fits, common-offset refinement, causal derivatives; see that module):
   `/exo/pose_fitted` (sensor_msgs/JointState; the fitted state for downstream nodes: joint
   angles and rates, the pelvis pose and velocity and the exoskeleton plate segments' poses,
   spelled by exo_core.kinematics.fitted_state.pack_pose_state).
-- `/exo/flow`: READY, cumulative acks of /mocap/markers taken (so the player never overruns
-  this node), END with what it published and dropped once its producers ended and it drained,
-  then waits for its consumers' DONE.
+- `/exo/flow`: READY, cumulative acks of /mocap/markers processed, END with what it published
+  and dropped once its producers ended and it drained, then waits for its consumers' DONE.
+  Back-pressure: frames taken off the subscription wait in a backlog and are fitted only while
+  every consumer of the outputs has room in this node's own flow window; a frame is
+  acknowledged once fitted. So a slow recorder holds the player back through this node, and
+  no output queue ever holds more than a window (with no flow control on the outputs, a slow
+  recorder's KEEP_LAST queue was overwritten: 998 of 2,998 fitted messages lost in 1 of 5 runs).
 - `/diagnostics` (1 Hz and at the end): frames in / fitted / dropped by reason, calibration and
   refinement state, fit iterations and time, repaired swaps, unknown labels.
 
@@ -26,8 +30,8 @@ Frames before `/recording/info` are held (the player sends it first, so this is 
 from __future__ import annotations
 
 import time
+from collections import Counter, deque
 from pathlib import Path
-from collections import Counter
 
 import numpy as np
 import yaml
@@ -86,6 +90,8 @@ class KinematicFitter(SuiteNode):
     def __init__(self, context: Context | None = None, parameter_overrides=None, name: str = NODE_NAME) -> None:
         super().__init__(name, context=context, parameter_overrides=parameter_overrides)
         self._producers = list(self.declare_parameter("producers", ["player"]).value or [])
+        self._consumers = list(self.declare_parameter("consumers", Parameter.Type.STRING_ARRAY).value or [])
+        self._connected = False  # every consumer READY and matched on the outputs it takes
         window = int(self.declare_parameter("window", DEFAULT_WINDOW).value)
         self._joints_topic = str(self.declare_parameter("joint_states_topic", topics.HUMAN_JOINTS).value)
         self._model_dir = str(self.declare_parameter("model_dir", "").value)  # "" writes no URDF
@@ -93,6 +99,7 @@ class KinematicFitter(SuiteNode):
         self._human: HumanModel | None = None
         self._session: FitSession | None = None
         self._held: list[bytes] = []
+        self._backlog: deque[bytes] = deque()  # taken, waiting for room downstream
         self._guard = StampGuard()
         self._drops: Counter[tuple[str, str]] = Counter()
         self._fit_ms: list[float] = []
@@ -106,13 +113,14 @@ class KinematicFitter(SuiteNode):
         }
         self._diag = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.DIAGNOSTICS,
                                            topics.qos_for(topics.DIAGNOSTICS))
-        self._out = FlowWindow(self, window, lambda: None)
+        self._out = FlowWindow(self, window, self._work)
         self._flow = FlowReporter(self, [topics.MARKERS], self._producers, window)
         self.create_subscription(String, topics.INFO, self._on_info, data_qos(1, latched=True))
         drain_subscription(self, message_class(topics.MARKER_ARRAY), topics.MARKERS, self._on_markers,
                            data_qos(depth), raw=True)
         self.create_timer(DIAG_PERIOD_S, self._publish_diagnostics)
         self.create_timer(0.02, self._check_end)
+        self.create_timer(0.01, self._work)
         self._flow.announce_ready()
 
     # ---- input -----------------------------------------------------------------------------
@@ -133,15 +141,36 @@ class KinematicFitter(SuiteNode):
             self.get_logger().warning("scaling.enabled is for exo fit-report: the live graph fits the "
                                       "unscaled de Leva model its interface_estimator uses")
         held, self._held = self._held, []
-        for data in held:
+        for data in held:  # acknowledged when held (the player sends info first: rarely any)
             self._process(data)
+        self._work()
 
     def _on_markers(self, data: bytes) -> None:
-        if self._session is None:
+        if self._session is None:  # held and acknowledged, so a bad info cannot stall the graph
             self._held.append(bytes(data))
-        else:
-            self._process(data)
-        self._flow.count(topics.MARKERS)  # taken (and processed): the player may send more
+            self._flow.count(topics.MARKERS)
+            return
+        self._backlog.append(bytes(data))
+        self._work()
+
+    def _work(self) -> None:
+        """Fit backlog frames while the outputs' consumers have room; each fitted frame is
+        acknowledged (taken and processed): the player may send one more."""
+        if not (self._connected or self._ended):
+            self._connected = self._outputs_connected()
+            if not self._connected:
+                return
+        while self._backlog and (self._out.open() or self._ended):
+            self._process(self._backlog.popleft())
+            self._flow.count(topics.MARKERS)
+
+    def _outputs_connected(self) -> bool:
+        """Every wired consumer said READY and is matched on each output it takes: an output
+        published before that would go to nobody (the publishers are volatile)."""
+        if not self._out.ready(self._consumers):
+            return False
+        return all(pub.get_subscription_count() >= self._out.subscribers_expected(topic)
+                   for topic, pub in self._pubs.items())
 
     def _process(self, data: bytes) -> None:
         try:
@@ -190,7 +219,8 @@ class KinematicFitter(SuiteNode):
 
     # ---- the end and diagnostics -------------------------------------------------------------
     def _check_end(self) -> None:
-        if not self._ended and self._producers and self._flow.drained:
+        self._work()
+        if not self._ended and self._producers and self._flow.drained and not self._backlog:
             if self._session is not None:
                 for output in self._session.flush():
                     self._publish(output)

@@ -14,11 +14,19 @@ kinematic fitter, the interface estimator) only need a NodeSpec with `subscribes
 
 A child process's output goes to `<out stem>.<node>.log` beside the output bag; the launcher
 knows a node is up when its log shows graph.READY_LINE.
+
+One graph, one run: `wire` gives every node the same `run_id` (flow.RunFilter), and the
+launcher runs the graph on the domain `domains.lease_domain` gives (the user's, or a free
+one of its own). Stopping: SIGINT, SIGTERM or SIGHUP to the launcher are passed on to every
+node (they drain, the recorder closes a valid MCAP and an interrupted summary), SIGKILL after
+TERMINATE_GRACE_S; a launcher that dies without a word takes its nodes with it
+(prctl PR_SET_PDEATHSIG in each child, which then gets SIGTERM).
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import json
 import os
 import signal
@@ -36,12 +44,16 @@ from rclpy.parameter import Parameter
 from exo_msgs_py import topics as contract
 from exo_msgs_py.mcap_io import BagReader
 
+from exo_nodes.domains import DomainLease, lease_domain
+from exo_nodes.flow import RUN_PARAMETER, new_run_id
 from exo_nodes.graph import READY_LINE, GraphError, StopFlag, new_context, spin_until_finished
 from exo_nodes.player import playable_channels
 from exo_nodes.recorder import summary_path
 
 POLL_S = 0.05
 TERMINATE_GRACE_S = 5.0
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 @dataclass(frozen=True)
@@ -105,13 +117,15 @@ def default_graph(
     return wire([player, *processing, recorder], clock_source=player.name)
 
 
-def wire(specs: Sequence[NodeSpec], clock_source: str | None = None) -> list[NodeSpec]:
-    """Set `consumers` on every producer and `producers` on every consumer; with a
-    `clock_source` (the player, which publishes /clock from the recording's stamps), every
-    other node gets `use_sim_time: true`."""
+def wire(specs: Sequence[NodeSpec], clock_source: str | None = None, run_id: str | None = None) -> list[NodeSpec]:
+    """Set `consumers` on every producer and `producers` on every consumer, and one `run_id`
+    on every node (new_run_id() unless given); with a `clock_source` (the player, which
+    publishes /clock from the recording's stamps), every other node gets `use_sim_time: true`."""
     wired = []
+    run_id = run_id or new_run_id()
     for spec in specs:
         params = dict(spec.parameters)
+        params.setdefault(RUN_PARAMETER, run_id)
         if clock_source is not None and spec.name != clock_source:
             params.setdefault("use_sim_time", True)
         consumers = [o.name for o in specs if o is not spec and set(o.subscribes) & set(spec.publishes)]
@@ -153,6 +167,41 @@ def _node_environment(env: dict[str, str] | None) -> dict[str, str]:
     return out
 
 
+def _die_with_parent() -> None:
+    """In the child, before exec: SIGTERM when the launcher dies (Linux; elsewhere nothing)."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+
+
+class _Interrupted(Exception):
+    """A stop signal reached the launcher."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _stop_signals_raise() -> Iterator[None]:
+    """SIGINT/SIGTERM/SIGHUP raise _Interrupted in the launcher's main thread (elsewhere the
+    handlers cannot be set and the default actions stay)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def on_signal(signum: int, _frame: object) -> None:
+        raise _Interrupted(signum)
+
+    saved = {sig: signal.signal(sig, on_signal) for sig in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
 @contextlib.contextmanager
 def _environ(env: dict[str, str] | None) -> Iterator[None]:
     """rclpy reads the domain and discovery range from os.environ at context init."""
@@ -171,20 +220,27 @@ class Launcher:
     """Runs a graph to completion; `run()` returns a RunResult or raises GraphError."""
 
     def __init__(self, specs: Sequence[NodeSpec], out: str | Path, env: dict[str, str] | None = None,
-                 ready_timeout_s: float = 60.0, timeout_s: float | None = None) -> None:
+                 ready_timeout_s: float = 60.0, timeout_s: float | None = None,
+                 domain: int | None = None) -> None:
         self.specs = list(specs)
         self.out = Path(out)
         self.env = env
+        self.domain = domain  # None: the env's ROS_DOMAIN_ID, else a free one (domains.py)
+        self.lease: DomainLease | None = None
         self.ready_timeout_s = ready_timeout_s
         self.timeout_s = timeout_s
         self.processes: dict[str, subprocess.Popen] = {}
         self.cpu_s: dict[str, float] = {}
         self.cpu_at_ready_s: dict[str, float] = {}
+        self.interrupted: int | None = None  # the stop signal the launcher got, if any
 
     def run(self, in_process: bool = False) -> RunResult:
         self.out.parent.mkdir(parents=True, exist_ok=True)
         start = time.monotonic()
-        codes = self._run_in_process() if in_process else self._run_processes()
+        with lease_domain(self.domain, self.env) as lease:
+            self.lease = lease
+            self.env = lease.env(self.env)
+            codes = self._run_in_process() if in_process else self._run_processes()
         logs = {} if in_process else {s.name: self._log_path(s) for s in self.specs}
         return RunResult(codes, time.monotonic() - start, summary_path(self.out), logs, dict(self.cpu_s),
                          dict(self.cpu_at_ready_s))
@@ -221,7 +277,7 @@ class Launcher:
             log = open(self._log_path(spec), "w")
             self.processes[spec.name] = subprocess.Popen(
                 command, stdout=log, stderr=subprocess.STDOUT, env=_node_environment(self.env),
-                start_new_session=True)
+                start_new_session=True, preexec_fn=_die_with_parent)
             log.close()
 
     def wait_ready(self) -> None:
@@ -277,18 +333,31 @@ class Launcher:
                 process.send_signal(signum)
 
     def _run_processes(self) -> dict[str, int]:
-        self.start()
-        try:
-            self.wait_ready()
-            self._sample_cpu()
-            self.cpu_at_ready_s = dict(self.cpu_s)
-            return self.wait_finished()
-        except KeyboardInterrupt:
-            self.signal_all(signal.SIGINT)
-            return self.wait_finished()
-        except BaseException:
-            self.stop()
-            raise
+        with _stop_signals_raise():
+            try:
+                self.start()
+                self.wait_ready()
+                self._sample_cpu()
+                self.cpu_at_ready_s = dict(self.cpu_s)
+                return self.wait_finished()
+            except (KeyboardInterrupt, _Interrupted) as stop:
+                self.interrupted = getattr(stop, "signum", signal.SIGINT)
+                self.signal_all(signal.SIGTERM)
+                return self._wait_stopped()
+            except BaseException:
+                self.stop()
+                raise
+
+    def _wait_stopped(self) -> dict[str, int]:
+        """After a stop signal: the nodes close (SIGKILL after TERMINATE_GRACE_S, as in
+        stop()); further stop signals are ignored meanwhile, so the closing is not cut short."""
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            for sig in STOP_SIGNALS:
+                signal.signal(sig, signal.SIG_IGN)
+        self.stop()
+        return {n: p.returncode for n, p in self.processes.items()}
 
     def _log_path_of(self, name: str) -> Path:
         return self._log_path(next(s for s in self.specs if s.name == name))

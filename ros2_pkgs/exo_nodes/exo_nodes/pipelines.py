@@ -1,15 +1,21 @@
 """The graphs the suite runs, and where it finds the bundled recordings.
 
 `chair_pipeline` is the main job on a chairless-chair recording (player -> kinematic_fitter ->
-interface_estimator -> recorder); `run_pipeline` runs it; `find_recordings` /
+interface_estimator -> recorder); `lift_pipeline` the one on a spinal-lift recording
+(player -> kinematic_fitter -> lift_estimator -> recorder, or the fitter alone while the lift
+estimator module is not installed); `graph_for` picks one from the recording's
+`/recording/info` scenario (what `exo run` and the launch file do); `run_pipeline` runs the
+chair graph (`exo demo`, `exo bench pipeline`); `find_recordings` /
 `bundled_recording` locate the demo recordings by their `/recording/info`. The CLI commands
 (`exo demo`, `exo sweep`, `exo bench pipeline`) import from here, never from each other.
 """
 
 from __future__ import annotations
 
+import importlib.util
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 from exo_msgs_py import topics as contract
 from exo_msgs_py.mcap_io import BagReader, InvalidRecording
@@ -17,25 +23,108 @@ from exo_msgs_py.mcap_io import BagReader, InvalidRecording
 from exo_nodes.launcher import Launcher, NodeSpec, default_graph
 
 
+LIFT_ESTIMATOR = "exo_nodes.lift_estimator"
+GRAPHS = ("auto", "chair", "lift", "none")  # exo run --graph, the launch file's graph:=
+SCENARIO_GRAPHS = {"chairless_chair": "chair", "spinal_lift": "lift"}
+
+
+def _fitter(out: str | Path, joint_states_topic: str) -> NodeSpec:
+    from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC
+
+    return NodeSpec("exo_nodes.kinematic_fitter", "kinematic_fitter",
+                    {"joint_states_topic": joint_states_topic, "model_dir": str(Path(out).parent)},
+                    subscribes=(contract.MARKERS,),
+                    publishes=(joint_states_topic, contract.MARKERS_FITTED, EXO_POSE_TOPIC))
+
+
+def _estimator_graph(recording: str | Path, out: str | Path, estimator: NodeSpec | None, *,
+                     topics: Sequence[str], rate: float, fast: bool, check: str,
+                     wait_for: Sequence[str]) -> list[NodeSpec]:
+    """player -> kinematic_fitter [-> estimator] -> recorder. If the estimator publishes
+    /human/joint_states (with the moments), the fitter's 100 Hz kinematics move to
+    /human/joint_states_fitted. Recorded by default: every output but the internal pose
+    topic, and /diagnostics."""
+    from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC
+
+    own = estimator is not None and contract.HUMAN_JOINTS in estimator.publishes
+    fitter = _fitter(out, contract.HUMAN_JOINTS_FITTED if own else contract.HUMAN_JOINTS)
+    processing = [fitter] if estimator is None else [fitter, estimator]
+    recorded = list(topics) or list(dict.fromkeys(
+        [t for spec in processing for t in spec.publishes if t != EXO_POSE_TOPIC] + [contract.DIAGNOSTICS]))
+    return default_graph(recording, out, recorded, rate=rate, fast=fast, check=check, wait_for=wait_for,
+                         processing=processing)
+
+
 def chair_pipeline(recording: str | Path, out: str | Path, rate: float = 1.0, fast: bool = True,
-                   check: str = "full", estimator_parameters: dict[str, Any] | None = None) -> list[NodeSpec]:
+                   check: str = "full", estimator_parameters: dict[str, Any] | None = None,
+                   topics: Sequence[str] = (), wait_for: Sequence[str] = ()) -> list[NodeSpec]:
     """player -> kinematic_fitter -> interface_estimator -> recorder (`exo demo`, the launch
     file's pipeline:=chair). The estimator takes the fitter's fitted states (/exo/pose_fitted)
     and is the one publisher of /human/joint_states (angles, velocities and moments); the
     fitter's own 100 Hz kinematics go to /human/joint_states_fitted. Recorded: the contract's
     outputs, the fitter's 100 Hz kinematics and /diagnostics, not the internal pose topic."""
-    from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC
     from exo_nodes import interface_estimator as ie
 
-    fitted = contract.HUMAN_JOINTS_FITTED
-    fitter = NodeSpec("exo_nodes.kinematic_fitter", "kinematic_fitter",
-                      {"joint_states_topic": fitted, "model_dir": str(Path(out).parent)},
-                      subscribes=(contract.MARKERS,), publishes=(fitted, contract.MARKERS_FITTED, EXO_POSE_TOPIC))
     estimator = NodeSpec("exo_nodes.interface_estimator", "interface_estimator", dict(estimator_parameters or {}),
                          subscribes=ie.INPUTS, publishes=ie.OUTPUTS)
-    recorded = list(dict.fromkeys([fitted, contract.MARKERS_FITTED, *ie.OUTPUTS, contract.DIAGNOSTICS]))
-    return default_graph(recording, out, recorded, rate=rate, fast=fast, check=check,
-                         processing=[fitter, estimator])
+    return _estimator_graph(recording, out, estimator, topics=topics, rate=rate, fast=fast, check=check,
+                            wait_for=wait_for)
+
+
+def lift_estimator_installed() -> bool:
+    return importlib.util.find_spec(LIFT_ESTIMATOR) is not None
+
+
+def lift_pipeline(recording: str | Path, out: str | Path, rate: float = 1.0, fast: bool = True,
+                  check: str = "full", estimator_parameters: dict[str, Any] | None = None,
+                  topics: Sequence[str] = (), wait_for: Sequence[str] = ()) -> list[NodeSpec]:
+    """player -> kinematic_fitter -> lift_estimator -> recorder; without the lift estimator
+    module, player -> kinematic_fitter -> recorder (recorded: the fitter's outputs)."""
+    estimator = None
+    if lift_estimator_installed():
+        le = importlib.import_module(LIFT_ESTIMATOR)
+        estimator = NodeSpec(LIFT_ESTIMATOR, "lift_estimator", dict(estimator_parameters or {}),
+                             subscribes=tuple(le.INPUTS), publishes=tuple(le.OUTPUTS))
+    return _estimator_graph(recording, out, estimator, topics=topics, rate=rate, fast=fast, check=check,
+                            wait_for=wait_for)
+
+
+@dataclass(frozen=True)
+class GraphChoice:
+    """The graph a recording gets: its name (chair, lift, none), its nodes, and one line to
+    tell the user when the choice is not the full job (None otherwise)."""
+
+    name: str
+    specs: list[NodeSpec]
+    note: str | None = None
+
+    def describe(self) -> str:
+        return " -> ".join(spec.name for spec in self.specs)
+
+
+def graph_for(recording: str | Path, out: str | Path, graph: str = "auto", *, rate: float = 1.0,
+              fast: bool = False, check: str = "full", topics: Sequence[str] = (),
+              wait_for: Sequence[str] = ()) -> GraphChoice:
+    """The graph for `recording`: `auto` reads `/recording/info` `scenario` (chairless_chair:
+    chair, spinal_lift: lift, anything else: none with a note); `chair`, `lift`, `none` force.
+    Raises InvalidRecording for a bad file, ValueError for an unknown `graph`."""
+    if graph not in GRAPHS:
+        raise ValueError(f"graph must be one of {', '.join(GRAPHS)}, got {graph!r}")
+    note = None
+    if graph == "auto":
+        scenario = (BagReader(recording).info or {}).get("scenario")
+        graph = SCENARIO_GRAPHS.get(scenario, "none")
+        if graph == "none":
+            note = f"scenario {scenario!r} has no estimation graph: player -> recorder only"
+    options = dict(rate=rate, fast=fast, check=check, topics=topics, wait_for=wait_for)
+    if graph == "chair":
+        return GraphChoice("chair", chair_pipeline(recording, out, **options), note)
+    if graph == "lift":
+        if not lift_estimator_installed():
+            note = f"the lift estimator is not installed ({LIFT_ESTIMATOR}): recording the kinematic fitter's outputs only"
+        return GraphChoice("lift", lift_pipeline(recording, out, **options), note)
+    return GraphChoice("none", default_graph(recording, out, topics, rate=rate, fast=fast, check=check,
+                                             wait_for=wait_for), note)
 
 
 def find_recordings(folder: Path) -> dict[str, Path]:

@@ -71,7 +71,7 @@ class PlayerSettings:
     wait_for: tuple[str, ...]  # topics that also need one subscriber outside the suite (a viewer)
     clock_period_s: float  # sim-time spacing of /clock messages
     ready_timeout_s: float
-    stall_timeout_s: float  # no acknowledgement for this long while the window is full
+    stall_timeout_s: float  # window full this long: say so once (the replay goes on waiting)
     done_timeout_s: float  # after END, how long to wait for consumers' DONE
     check: str  # "full" | "stamps" | "none" (see the module doc; none replays a file as is)
 
@@ -89,7 +89,7 @@ class PlayerSettings:
             clock_period_s=float(p("clock_period_s", 0.01).value),
             ready_timeout_s=float(p("ready_timeout_s", 30.0).value),
             stall_timeout_s=float(p("stall_timeout_s", 10.0).value),
-            done_timeout_s=float(p("done_timeout_s", 30.0).value),
+            done_timeout_s=float(p("done_timeout_s", 60.0).value),
             check=p("check", "full").value,
         )
 
@@ -209,6 +209,7 @@ class Player(SuiteNode):
         self._phase = Phase.WAITING
         self._phase_since = time.monotonic()
         self._last_progress = time.monotonic()
+        self._stall_told = False
         self._start_wall_ns = 0
         self._t0_ns: int | None = None
         self._last_clock_ns: int | None = None
@@ -338,11 +339,24 @@ class Player(SuiteNode):
             self._clock_pub.publish(Clock(clock=convert.ns_to_stamp(stamp_ns)))
 
     def _watch_stall(self) -> None:
+        """A full window on a busy machine is a slow consumer, not a failure: the replay
+        waits. Only a consumer whose process is gone ends it, named."""
         if self._flow.room() > 0:
             self._last_progress = time.monotonic()
-        elif time.monotonic() - self._last_progress > self.s.stall_timeout_s:
-            self._fail(f"no acknowledgement for {self.s.stall_timeout_s:.0f} s "
-                       f"({self._flow.in_flight()} messages in flight): a consumer died?")
+            self._stall_told = False
+            return
+        self._fail_if_dead("while playing")
+        if not self._stall_told and time.monotonic() - self._last_progress > self.s.stall_timeout_s:
+            self._stall_told = True
+            self.get_logger().warning(
+                f"no acknowledgement for {self.s.stall_timeout_s:.0f} s ({self._flow.in_flight()} messages "
+                f"in flight, waiting on {', '.join(self._flow.waiting_on()) or '?'}, alive): waiting")
+
+    def _fail_if_dead(self, when: str) -> bool:
+        dead = self._flow.dead_consumers()
+        if dead:
+            self._fail(f"consumer process gone {when}: {', '.join(dead)}")
+        return bool(dead)
 
     # --- the end ----------------------------------------------------------------------------
     def _end(self) -> None:
@@ -353,10 +367,16 @@ class Player(SuiteNode):
         self.get_logger().info(f"end of stream: {sent} messages sent, {sum(self._drops().values())} dropped")
 
     def _wait_for_done(self) -> None:
+        """Consumers drain at their own pace; the wait ends early only if one is gone, or
+        if none said anything for done_timeout_s (a consumer stuck without dying)."""
         if self._flow.all_done():
             self.finish()
-        elif time.monotonic() - self._phase_since > self.s.done_timeout_s:
-            self.get_logger().warning("consumers did not report DONE; stopping anyway")
+        elif self._flow.dead_consumers():
+            self.get_logger().error(f"consumer process gone before DONE: {', '.join(self._flow.dead_consumers())}")
+            self.finish(1)
+        elif time.monotonic() - max(self._phase_since, self._flow.last_heard_s) > self.s.done_timeout_s:
+            self.get_logger().warning(f"consumers silent for {self.s.done_timeout_s:.0f} s without DONE "
+                                      f"({', '.join(n for n, c in self._flow.consumers.items() if not c.done)}); stopping anyway")
             self.finish(1)
 
     def _fail(self, problem: str) -> None:
@@ -364,12 +384,12 @@ class Player(SuiteNode):
         # END in WAITING too (nothing sent): consumers that are up drain and close instead
         # of waiting for an END that never comes (in one process the graph hung there).
         if self._phase in (Phase.WAITING, Phase.PLAYING):
-            self._flow.send_end(self._drops(), self._notes())
+            self._flow.send_end(self._drops(), {**self._notes(), "stopped": problem})
         self.finish(1)
 
     def request_stop(self) -> None:
         if self._phase is Phase.PLAYING:
-            self._flow.send_end(self._drops(), self._notes())
+            self._flow.send_end(self._drops(), {**self._notes(), "interrupted": "true"})
         self.finish()
 
     def _set_phase(self, phase: Phase) -> None:

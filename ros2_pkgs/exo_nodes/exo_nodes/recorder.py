@@ -6,14 +6,19 @@ thread (acks, other callbacks) never waits on compression or disk; BagWriter clo
 at least every 0.5 s, so a SIGKILL loses at most about that much.
 
 log_time of a written message: its header stamp (CONTRACT.md: log_time = header.stamp), read
-straight from the CDR bytes (`StampReader`); a message without a stamp (`/recording/info`)
-gets the latest `/clock` (the player publishes `/clock` before its first message) and waits
-for one if none came yet.
+straight from the CDR bytes (`StampReader`); a message without a stamp (`/recording/info`) or
+with an unset one (stamp 0: a node's diagnostics before its first frame) gets the latest
+`/clock` (the player publishes `/clock` before its first message) and waits for one if none
+came yet, so every log time of the output lies in the recording's span (a /diagnostics
+message at log_time 0 gave readers a 1.7e9 s duration).
 
 Acknowledgements on /exo/flow count messages taken off the subscriptions; the writer queue is
 bounded, so a slow disk stalls the acks and with them the player. The recorder finishes when every producer sent END and every message they said
 they sent is written (or `drain_timeout_s` after the last END: the rest is counted as lost),
-then writes `<out>.summary.json` (see RunSummary) merging every node's drop counters from END
+Drained: every producer sent END and every message they said they sent is written; or
+`drain_timeout_s` passed after the last END with nothing arriving (a busy machine delivers
+late, it does not stop delivering: the time-out counts from the latest message); the rest is
+counted as lost. Then it writes `<out>.summary.json` (see RunSummary) merging every node's drop counters from END
 markers and /diagnostics.
 """
 
@@ -222,6 +227,7 @@ class Recorder(SuiteNode):
         self._clock_ns: int | None = None
         self._ledger = DropLedger()
         self._closed = False
+        self._last_message_s = time.monotonic()
         counted = [t for t in self.s.topics if t not in UNCOUNTED_TOPICS]
         # Matched on /clock before the stream starts, so /recording/info gets its stamp.
         self._flow = FlowReporter(self, counted, list(self.s.producers), self.s.window,
@@ -249,8 +255,9 @@ class Recorder(SuiteNode):
                 self._late[topic] += 1
                 return
             self._received[topic] += 1
+            self._last_message_s = time.monotonic()
             stamp = self._stamps.stamp_ns(type_name, data)
-            if stamp is None:
+            if not stamp:  # None (no stamp) or 0 (unset)
                 self._stampless(topic, type_name, data)
             else:
                 self._sink.put(topic, type_name, data, stamp)
@@ -280,9 +287,10 @@ class Recorder(SuiteNode):
         if self._closed or not self.s.producers or not self._flow.all_ended:
             return
         since_end = self._flow.seconds_since_last_end()
+        idle = min(since_end, time.monotonic() - self._last_message_s)
         # Uncounted topics (/diagnostics) have no END count: they get `settle_s` after the
         # last END to arrive.
-        if (self._flow.drained and since_end >= self.s.settle_s) or since_end > self.s.drain_timeout_s:
+        if (self._flow.drained and since_end >= self.s.settle_s) or idle > self.s.drain_timeout_s:
             self._close_recording(interrupted=False)
 
     def _close_recording(self, interrupted: bool) -> None:

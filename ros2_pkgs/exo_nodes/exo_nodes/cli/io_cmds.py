@@ -11,7 +11,7 @@ import typer
 from exo_msgs_py.mcap_io import InvalidRecording
 from exo_nodes.cli.app import app, bench_app
 from exo_nodes.graph import GraphError
-from exo_nodes.launcher import Launcher, RunResult, default_graph
+from exo_nodes.launcher import Launcher, RunResult
 from exo_nodes.player import CHECK_MODES
 
 
@@ -22,11 +22,12 @@ def _error(message: str, code: int = 2) -> typer.Exit:
 
 def _report(result: RunResult) -> str:
     summary = result.summary()
+    state = " (interrupted)" if summary.get("interrupted") else ""
     dropped = sum(n for topics in summary["dropped"].values() for reasons in topics.values()
                   for n in reasons.values())
     return (f"{summary['out']}: {summary['messages_out']} messages written, {summary['lost']} lost, "
             f"{dropped} dropped by rule; {summary['wall_time_s']:.2f} s, x{summary['realtime_factor']:.2f} "
-            f"real time; summary {result.summary_path}")
+            f"real time{state}; summary {result.summary_path}")
 
 
 @app.command("run")
@@ -45,16 +46,29 @@ def run_command(
                                             "outside the graph (a viewer) before the replay starts."),
     in_process: bool = typer.Option(False, "--in-process", help="All nodes in this process, one executor."),
     timeout: Optional[float] = typer.Option(None, "--timeout", help="Stop the graph after this many seconds."),
+    graph: str = typer.Option("auto", "--graph", help="auto (from /recording/info scenario: chairless_chair -> "
+                                                      "chair, spinal_lift -> lift), chair, lift, or none "
+                                                      "(player -> recorder only)."),
+    domain: Optional[int] = typer.Option(None, "--domain", help="ROS domain to run on, so other ROS tools see "
+                                                                "the replay. Default: ROS_DOMAIN_ID if set, "
+                                                                "else a free domain of the run's own."),
 ) -> None:
-    """Replay RECORDING through player -> recorder (each node in its own process) into OUT."""
+    """Replay RECORDING through the graph it needs (each node in its own process) into OUT."""
+    from exo_nodes.pipelines import GRAPHS, graph_for
+
     if not recording.is_file():
         raise _error(f"{recording}: no such recording file")
     if check not in (*CHECK_MODES, "none"):
         raise _error(f"--check {check!r}: expected one of {', '.join(CHECK_MODES)}, none")
+    if graph not in GRAPHS:
+        raise _error(f"--graph {graph!r}: expected one of {', '.join(GRAPHS)}")
     try:
-        specs = default_graph(recording, out, topics or (), rate=rate, fast=fast, check=check,
-                              wait_for=wait_for or ())
-        result = Launcher(specs, out, timeout_s=timeout).run(in_process=in_process)
+        choice = graph_for(recording, out, graph, rate=rate, fast=fast, check=check, topics=topics or (),
+                           wait_for=wait_for or ())
+        if choice.note:
+            typer.echo(f"note: {choice.note}")
+        launcher = Launcher(choice.specs, out, timeout_s=timeout, domain=domain)
+        result = launcher.run(in_process=in_process)
     except InvalidRecording as err:
         raise _error(str(err)) from err
     except GraphError as err:
@@ -63,6 +77,9 @@ def run_command(
         codes = ", ".join(f"{n}={c}" for n, c in result.exit_codes.items())
         raise _error(f"the graph stopped without a summary (exit codes {codes}); logs: "
                      f"{', '.join(map(str, result.logs.values()))}", code=1)
+    lease = launcher.lease
+    typer.echo(f"graph {choice.name}: {choice.describe()} on ROS domain {lease.domain}"
+               f"{'' if lease.chosen_by_user else ' (own, localhost; --domain N to choose)'}")
     typer.echo(_report(result))
     if not result.ok:
         raise typer.Exit(code=1)
