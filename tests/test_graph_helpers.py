@@ -97,10 +97,13 @@ def test_wire_sets_consumers_and_producers_from_topics() -> None:
     player = NodeSpec("m.player", "player", publishes=("/in",))
     fitter = NodeSpec("m.fitter", "fitter", subscribes=("/in",), publishes=("/mid",))
     recorder = NodeSpec("m.recorder", "recorder", subscribes=("/in", "/mid"))
-    wired = {s.name: s.parameters for s in wire([player, fitter, recorder])}
+    wired = {s.name: s.parameters for s in wire([player, fitter, recorder], run_id="42-1")}
     assert wired["player"]["consumers"] == ["fitter", "recorder"]
-    assert wired["fitter"] == {"consumers": ["recorder"], "producers": ["player"]}
+    assert wired["fitter"] == {"consumers": ["recorder"], "producers": ["player"], "run_id": "42-1"}
     assert wired["recorder"]["producers"] == ["player", "fitter"]
+    assert {p["run_id"] for p in wired.values()} == {"42-1"}  # one graph, one run
+    again = {s.parameters["run_id"] for s in wire([player, fitter, recorder])}
+    assert len(again) == 1 and again != {"42-1"}  # a new graph gets a run id of its own
 
 
 def test_allocated_domains_are_valid_and_distinct() -> None:

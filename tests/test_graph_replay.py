@@ -39,7 +39,7 @@ def _summary(out: Path) -> dict:
 
 def test_exo_run_in_separate_processes_keeps_every_message_and_stamp(recording: Path, tmp_path: Path) -> None:
     out = tmp_path / "out.mcap"
-    done = subprocess.run([EXO, "run", str(recording), "--out", str(out), "--fast"],
+    done = subprocess.run([EXO, "run", str(recording), "--out", str(out), "--fast", "--graph", "none"],
                           env=graph_env(), capture_output=True, text=True, timeout=100)
     assert done.returncode == 0, done.stderr + done.stdout
     assert_same_stream(recording, out)
@@ -84,7 +84,7 @@ def test_a_plain_rclpy_node_hears_the_graph_live_and_its_drops_reach_the_summary
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     out = tmp_path / "out.mcap"
-    run = subprocess.Popen([EXO, "run", str(recording), "--out", str(out), "--rate", "1",
+    run = subprocess.Popen([EXO, "run", str(recording), "--out", str(out), "--rate", "1", "--graph", "none",
                             "--wait-for-subscriber", topics.MAT_RIGHT], env=env,
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:

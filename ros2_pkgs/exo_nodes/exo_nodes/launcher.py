@@ -233,6 +233,7 @@ class Launcher:
         self.cpu_s: dict[str, float] = {}
         self.cpu_at_ready_s: dict[str, float] = {}
         self.interrupted: int | None = None  # the stop signal the launcher got, if any
+        self.ended_by: dict[str, int] = {}  # nodes whose exit (code) ended the run early
 
     def run(self, in_process: bool = False) -> RunResult:
         self.out.parent.mkdir(parents=True, exist_ok=True)
@@ -241,9 +242,26 @@ class Launcher:
             self.lease = lease
             self.env = lease.env(self.env)
             codes = self._run_in_process() if in_process else self._run_processes()
+        self._note_in_summary()
         logs = {} if in_process else {s.name: self._log_path(s) for s in self.specs}
         return RunResult(codes, time.monotonic() - start, summary_path(self.out), logs, dict(self.cpu_s),
                          dict(self.cpu_at_ready_s))
+
+    def _note_in_summary(self) -> None:
+        """The recorder's summary says who ended the run: a node whose process exited with an
+        error (`ended_by`: node -> exit code, negative = killed by that signal) or the stop
+        signal the launcher got (`stopped_by_signal`)."""
+        path = summary_path(self.out)
+        if not (self.ended_by or self.interrupted) or not path.exists():
+            return
+        summary = json.loads(path.read_text())
+        if self.ended_by:
+            summary["ended_by"] = dict(self.ended_by)
+            summary["interrupted"] = True
+        if self.interrupted:
+            summary["stopped_by_signal"] = signal.Signals(self.interrupted).name
+            summary["interrupted"] = True
+        path.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
 
     # --- one process, one executor ------------------------------------------------------------
     def _run_in_process(self) -> dict[str, int]:
@@ -299,7 +317,9 @@ class Launcher:
         deadline = None if self.timeout_s is None else time.monotonic() + self.timeout_s
         while any(p.poll() is None for p in self.processes.values()):
             self._sample_cpu()
-            failed = [n for n, p in self.processes.items() if p.returncode not in (None, 0)]
+            failed = {n: p.returncode for n, p in self.processes.items() if p.returncode not in (None, 0)}
+            if failed:
+                self.ended_by = failed
             if failed or (deadline is not None and time.monotonic() > deadline):
                 self.stop()
                 break
