@@ -67,7 +67,14 @@ def test_a_plain_rclpy_node_hears_the_graph_live_and_its_drops_reach_the_summary
     `exo run` replays in real time, and gets every frame of the recording, in order (the
     replay waits for it: --wait-for-subscriber, as for a viewer). It also
     publishes drop counters on /diagnostics, as the compute nodes do: the recorder merges
-    them into the run summary."""
+    them into the run summary.
+
+    Ordering, not timing: --wait-for-subscriber holds the replay until the player is matched
+    with this node's mat subscription, but says nothing about this node's /diagnostics
+    publisher and the recorder. On a busy machine discovery matched those two after the 2 s
+    replay had ended, and the drops never reached the summary (KeyError 'outsider'). So the
+    mat subscription, the replay's start signal, is created only once the recorder is matched
+    on /diagnostics."""
     env = use_graph_env(monkeypatch)
     expected = [m.log_time_ns for m in BagReader(recording).messages([topics.MAT_RIGHT])]
     context = rclpy.Context()
@@ -75,8 +82,6 @@ def test_a_plain_rclpy_node_hears_the_graph_live_and_its_drops_reach_the_summary
     node = rclpy.create_node("outsider", context=context)
     heard: list[int] = []
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-    node.create_subscription(Image, topics.MAT_RIGHT,
-                             lambda msg: heard.append(convert.stamp_to_ns(msg.header.stamp)), qos)
     diagnostics = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.qos_for(topics.DIAGNOSTICS))
     report = convert.diagnostics_to_msg(
         [convert.node_status("outsider", {drop_key(topics.MAT_RIGHT, "unpaired"): 3})], 0)
@@ -89,6 +94,13 @@ def test_a_plain_rclpy_node_hears_the_graph_live_and_its_drops_reach_the_summary
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         deadline = time.monotonic() + 100.0  # bounded: a stuck graph is a failure, not a hang
+        while diagnostics.get_subscription_count() == 0 and run.poll() is None:  # the recorder
+            if time.monotonic() > deadline:
+                run.kill()
+                pytest.fail("the recorder never subscribed to /diagnostics within 100 s")
+            executor.spin_once(timeout_sec=0.05)
+        node.create_subscription(Image, topics.MAT_RIGHT,
+                                 lambda msg: heard.append(convert.stamp_to_ns(msg.header.stamp)), qos)
         while run.poll() is None:
             if time.monotonic() > deadline:
                 run.kill()
