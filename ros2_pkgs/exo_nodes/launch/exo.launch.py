@@ -1,11 +1,12 @@
 """Launch file for a full ROS 2 Jazzy install: the same graph as `exo run`, as launch_ros Nodes.
 
     ros2 launch exo_nodes exo.launch.py recording:=run.mcap out:=out.mcap [fast:=true]
-        [rate:=2.0] [check:=full|stamps|none] [topics:=/a,/b] [pipeline:=chair]
+        [rate:=2.0] [check:=full|stamps|none] [topics:=/a,/b] [graph:=auto|chair|lift|none]
 
-The node list, parameters and flow-control wiring come from exo_nodes.launcher (default_graph:
-player -> recorder; chair_pipeline with pipeline:=chair, the graph `exo demo` runs),
-so this file and `exo run` cannot drift apart. When the recorder exits (it has drained and
+The node list, parameters and flow-control wiring come from exo_nodes.pipelines.graph_for,
+the choice `exo run` makes (graph:=auto reads the recording's /recording/info scenario), so
+this file and `exo run` cannot drift apart. The graph runs on the launch's ROS_DOMAIN_ID (a
+launch is for other ROS tools to see); a second graph on that domain stops with one line. When the recorder exits (it has drained and
 written OUT.summary.json) the launch shuts down.
 """
 
@@ -16,8 +17,8 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from exo_nodes.launcher import default_graph, executable_of, ros_parameters
-from exo_nodes.pipelines import chair_pipeline
+from exo_nodes.launcher import executable_of, ros_parameters
+from exo_nodes.pipelines import GRAPHS, graph_for
 
 ARGUMENTS = {
     "recording": ("", "MCAP recording to replay"),
@@ -26,18 +27,18 @@ ARGUMENTS = {
     "fast": ("false", "as fast as the graph takes it"),
     "check": ("full", "input checks in the player: full, stamps or none"),
     "topics": ("", "comma-separated topics to record (default: see exo run --help)"),
-    "pipeline": ("none", "none (player -> recorder) or chair (fitter and interface estimator between)"),
+    "graph": ("auto", f"{' | '.join(GRAPHS)}: auto from /recording/info scenario, none = player -> recorder"),
 }
 
 
 def _nodes(context):
     arg = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
     fast = arg["fast"].lower() in ("1", "true", "yes")
-    if arg["pipeline"] == "chair":
-        specs = chair_pipeline(arg["recording"], arg["out"], rate=float(arg["rate"]), fast=fast, check=arg["check"])
-    else:
-        specs = default_graph(arg["recording"], arg["out"], topics=[t for t in arg["topics"].split(",") if t],
-                              rate=float(arg["rate"]), fast=fast, check=arg["check"])
+    choice = graph_for(arg["recording"], arg["out"], arg["graph"], rate=float(arg["rate"]), fast=fast,
+                       check=arg["check"], topics=[t for t in arg["topics"].split(",") if t])
+    if choice.note:
+        print(f"note: {choice.note}")
+    specs = choice.specs
     nodes = [Node(package="exo_nodes", executable=executable_of(spec), name=spec.name,
                   parameters=[ros_parameters(spec)], output="screen") for spec in specs]
     recorder = next(n for n, spec in zip(nodes, specs) if spec.name == "recorder")
