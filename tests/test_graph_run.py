@@ -186,7 +186,9 @@ def test_a_second_graph_on_the_same_domain_says_so_and_stops_instead_of_mixing(r
 
 # --- load ---------------------------------------------------------------------------------------
 def test_a_run_beside_two_cpu_hogs_takes_longer_and_loses_nothing(recordings, solo, tmp_path: Path) -> None:
-    hogs = [subprocess.Popen(["timeout", "200", "yes"], stdout=subprocess.DEVNULL) for _ in range(2)]
+    from exo_nodes.launcher import die_with_parent  # a hog never outlives this test process
+
+    hogs = [subprocess.Popen(["yes"], stdout=subprocess.DEVNULL, preexec_fn=die_with_parent) for _ in range(2)]
     try:
         out = tmp_path / "chair.mcap"
         _finish(_run(recordings["chair"], out))

@@ -167,7 +167,7 @@ def _node_environment(env: dict[str, str] | None) -> dict[str, str]:
     return out
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """In the child, before exec: SIGTERM when the launcher dies (Linux; elsewhere nothing)."""
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
@@ -203,7 +203,7 @@ def _stop_signals_raise() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def _environ(env: dict[str, str] | None) -> Iterator[None]:
+def scoped_environ(env: dict[str, str] | None) -> Iterator[None]:
     """rclpy reads the domain and discovery range from os.environ at context init."""
     saved = dict(os.environ)
     if env is not None:
@@ -265,7 +265,7 @@ class Launcher:
 
     # --- one process, one executor ------------------------------------------------------------
     def _run_in_process(self) -> dict[str, int]:
-        with _environ(self.env):
+        with scoped_environ(self.env):
             context = new_context()
         flag = StopFlag()
         deadline = None if self.timeout_s is None else time.monotonic() + self.timeout_s
@@ -295,7 +295,7 @@ class Launcher:
             log = open(self._log_path(spec), "w")
             self.processes[spec.name] = subprocess.Popen(
                 command, stdout=log, stderr=subprocess.STDOUT, env=_node_environment(self.env),
-                start_new_session=True, preexec_fn=_die_with_parent)
+                start_new_session=True, preexec_fn=die_with_parent)
             log.close()
 
     def wait_ready(self) -> None:

@@ -151,4 +151,23 @@ def bench_pipeline_command(
         raise typer.Exit(code=1)
 
 
+@bench_app.command("latency")
+def bench_latency_command(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    recording: Optional[Path] = typer.Option(None, "--recording", help="Default: the bundled comfort recording."),
+) -> None:
+    """Replay at 1x real time; per mat frame (and marker frame) the delay from the player's
+    publication to the last output computed from it: p50_ms, p99_ms, max_ms, late_frames."""
+    from exo_nodes.bench_latency import run_bench
+
+    report = run_bench(recording)
+    if as_json:
+        typer.echo(json.dumps(report))
+        return
+    for key, value in report.items():
+        typer.echo(f"{key}: {value}")
+    if not report.get("bar_met", False):
+        raise typer.Exit(code=1)
+
+
 __all__ = ["read_recording", "quiet_frames"]

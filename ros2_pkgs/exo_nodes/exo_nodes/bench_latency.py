@@ -1,0 +1,197 @@
+"""`exo bench latency`: what a live user waits for, from a frame's publication to its outputs.
+
+The chair graph (player -> kinematic_fitter -> interface_estimator -> recorder, each node in
+its own process) replays the recording at 1x real time; an observer node in this process
+subscribes to the player's mats and markers and to every output. Times are the DDS source
+timestamps of the messages (rclpy MessageInfo `source_timestamp`: when the publisher
+published, on this machine's clock), so the observer's own delivery delay does not count:
+
+- mat chain, per mat frame (stamp S): from the later of the player's two mat publications
+  with stamp S to the last publication of an interface_estimator output stamped S;
+- marker chain, per marker frame: from the player's /mocap/markers publication to the last
+  of the fitter's outputs stamped S (/human/joint_states_fitted, /human/markers_fitted),
+  so the fitter's own causal-filter delay, if any, is included.
+
+Frames inside the calibration window (`/recording/info` calibration, the static trial) are
+counted apart (`calibration_frames`): the fitter can fit nothing before it has calibrated,
+and then publishes the window in one burst, so their delay is the window's length by design.
+Reported per chain over the live frames after it: p50_ms, p99_ms, max_ms, frames (with every
+output seen), late_frames
+(latency above one frame period of that stream), plus the load average, because the
+figures move with other jobs. BAR (mat chain): p50 <= 10 ms, p99 <= 20 ms on a quiet
+machine. Anchors: RTOSIM 31.5 ms, OpenSimRT 31-43 ms (issue 12).
+
+The observer creates its input subscriptions only once it is matched on every output topic,
+and the player waits for them (`wait_for`), so the first frame is observed end to end.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import threading
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+BAR_P50_MS = 10.0
+BAR_P99_MS = 20.0
+MATCH_TIMEOUT_S = 60.0
+
+
+@dataclass
+class Chain:
+    """Publication times of one chain's inputs and outputs, by stamp."""
+
+    period_ms: float
+    inputs: dict[int, int] = field(default_factory=dict)  # stamp -> latest input source time (ns)
+    outputs: dict[int, dict[str, int]] = field(default_factory=lambda: defaultdict(dict))  # stamp -> topic -> ns
+    n_outputs: int = 0
+    live_from_ns: int = 0  # stamps before this are the calibration window
+
+    def latencies_ms(self) -> np.ndarray:
+        done = [(max(out.values()) - self.inputs[s]) * 1e-6 for s, out in self.outputs.items()
+                if len(out) == self.n_outputs and s in self.inputs and s >= self.live_from_ns]
+        return np.asarray(done, float)
+
+    def report(self) -> dict:
+        lat = self.latencies_ms()
+        calibration = sum(1 for s in self.inputs if s < self.live_from_ns)
+        if lat.size == 0:
+            return {"frames": 0, "calibration_frames": calibration, "period_ms": round(self.period_ms, 2)}
+        return {
+            "p50_ms": round(float(np.percentile(lat, 50)), 2),
+            "p99_ms": round(float(np.percentile(lat, 99)), 2),
+            "max_ms": round(float(lat.max()), 2),
+            "frames": int(lat.size),
+            "frames_in": len(self.inputs) - calibration,
+            "calibration_frames": calibration,
+            "late_frames": int((lat > self.period_ms).sum()),
+            "period_ms": round(self.period_ms, 2),
+        }
+
+
+def _live_from_ns(recording: Path) -> int:
+    """First stamp after the calibration window (CONTRACT.md: calibration end is in s after
+    the recording's first stamp)."""
+    from exo_msgs_py.mcap_io import BagReader
+
+    reader = BagReader(recording)
+    first = min(m.log_time_ns for m in reader.messages())
+    end_s = float(((reader.info or {}).get("calibration") or {}).get("end", 0.0))
+    return first + int(end_s * 1e9)
+
+
+def _period_ms(recording: Path, topic: str) -> float:
+    from exo_msgs_py.mcap_io import BagReader
+
+    stamps = np.array([m.log_time_ns for m in BagReader(recording).messages([topic])], float)
+    return float(np.median(np.diff(stamps))) * 1e-6 if stamps.size > 1 else float("nan")
+
+
+class Observer:
+    """The subscriber side of the bench: one node, raw subscriptions, source timestamps."""
+
+    def __init__(self, context, mat: Chain, markers: Chain) -> None:
+        from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC  # noqa: F401 (not observed)
+        from exo_msgs_py import topics
+        from exo_msgs_py.definitions import message_class
+        from exo_nodes import interface_estimator as ie
+        from exo_nodes.graph import StampReader, SuiteNode, data_qos
+
+        self.node = SuiteNode("latency_observer", context=context)
+        self._stamps = StampReader()
+        self._qos = data_qos(2000)
+        self._type = lambda t: (topics.type_of(t), message_class(topics.type_of(t)))  # noqa: E731
+        self.mat, self.markers = mat, markers
+        self.inputs = {topics.MAT_RIGHT: mat, topics.MAT_LEFT: mat, topics.MARKERS: markers}
+        fitter_outputs = (topics.HUMAN_JOINTS_FITTED, topics.MARKERS_FITTED)
+        mat.n_outputs, markers.n_outputs = len(ie.OUTPUTS), len(fitter_outputs)
+        self.output_subs = [self._subscribe(t, mat, output=True) for t in ie.OUTPUTS]
+        self.output_subs += [self._subscribe(t, markers, output=True) for t in fitter_outputs]
+        self._inputs_made = False
+
+    def _subscribe(self, topic: str, chain: Chain, output: bool):
+        type_name, msg_type = self._type(topic)
+
+        def on_message(data: bytes, info) -> None:
+            stamp = self._stamps.stamp_ns(type_name, data)
+            if stamp is None:
+                return
+            published = int(info["source_timestamp"])
+            if output:
+                chain.outputs[stamp][topic] = published
+            else:
+                chain.inputs[stamp] = max(chain.inputs.get(stamp, 0), published)
+
+        return self.node.create_subscription(msg_type, topic, on_message, self._qos, raw=True)
+
+    def connect_inputs_when_matched(self) -> bool:
+        """Once every output subscription has its publisher, subscribe to the inputs (the
+        player is waiting for these subscribers before it starts)."""
+        if not self._inputs_made and all(s.get_publisher_count() > 0 for s in self.output_subs):
+            for topic, chain in self.inputs.items():
+                self._subscribe(topic, chain, output=False)
+            self._inputs_made = True
+        return self._inputs_made
+
+
+def run_bench(recording: Path | None = None, bags: Path = Path("bags")) -> dict:
+    from rclpy.executors import SingleThreadedExecutor
+
+    from exo_msgs_py import topics
+    from exo_nodes.domains import lease_domain
+    from exo_nodes.graph import new_context
+    from exo_nodes.launcher import Launcher, scoped_environ
+    from exo_nodes.pipelines import bundled_recording, chair_pipeline
+
+    source = recording or bundled_recording(bags)
+    mat = Chain(period_ms=_period_ms(source, topics.MAT_RIGHT))
+    markers = Chain(period_ms=_period_ms(source, topics.MARKERS))
+    mat.live_from_ns = markers.live_from_ns = _live_from_ns(source)
+    load_before = os.getloadavg()
+    with lease_domain(env={}) as lease, tempfile.TemporaryDirectory(prefix="exo-bench-latency-") as tmp:
+        env = lease.env()
+        with scoped_environ(env):
+            context = new_context([])
+        observer = Observer(context, mat, markers)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(observer.node)
+        out = Path(tmp) / "latency.mcap"
+        specs = chair_pipeline(source, out, rate=1.0, fast=False,
+                               wait_for=[topics.MAT_RIGHT, topics.MAT_LEFT, topics.MARKERS])
+        launcher = Launcher(specs, out, env=env)
+        outcome: dict = {}
+        thread = threading.Thread(target=lambda: outcome.setdefault("result", launcher.run()), daemon=True)
+        thread.start()
+        try:
+            deadline = time.monotonic() + MATCH_TIMEOUT_S
+            while thread.is_alive():
+                executor.spin_once(timeout_sec=0.01)
+                if not observer.connect_inputs_when_matched() and time.monotonic() > deadline:
+                    raise RuntimeError(f"the observer was not matched on every output within {MATCH_TIMEOUT_S:.0f} s")
+            for _ in range(50):  # what reached this process before the graph ended
+                executor.spin_once(timeout_sec=0.01)
+        finally:
+            thread.join(30)
+            executor.shutdown()
+            observer.node.destroy_node()
+            context.try_shutdown()
+        summary = outcome["result"].summary() if "result" in outcome else {}
+    report = {
+        "recording": str(source),
+        "rate": 1.0,
+        "mat": mat.report(),
+        "markers": markers.report(),
+        "messages_lost": summary.get("lost"),
+        "load_average_1m_before": round(load_before[0], 2),
+        "load_average_1m_after": round(os.getloadavg()[0], 2),
+        "cores": os.cpu_count(),
+        "bar": f"mat p50_ms <= {BAR_P50_MS:g} and p99_ms <= {BAR_P99_MS:g} (quiet machine)",
+    }
+    m = report["mat"]
+    report["bar_met"] = bool(m.get("frames")) and m["p50_ms"] <= BAR_P50_MS and m["p99_ms"] <= BAR_P99_MS
+    return report
