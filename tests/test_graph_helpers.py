@@ -18,7 +18,7 @@ from exo_msgs_py.marker_cdr import markers_from_cdr, markers_to_cdr
 from exo_msgs_py.mcap_io import BagReader
 from exo_msgs_py.samples import sample_messages
 from exo_nodes.flow import END, READY, FlowStatus, parse_drop_key
-from exo_nodes.graph import StampReader, allocate_domain_id, isolated_env
+from exo_nodes.graph import GraphError, StampReader, allocate_domain_id, isolated_env
 from exo_nodes.launcher import NodeSpec, wire
 
 EXO = str(Path(sys.executable).with_name("exo"))
@@ -168,3 +168,108 @@ def test_recorder_notes_stampless_messages_written_without_a_clock(tmp_path: Pat
     assert summary["messages_out"] == 1 and summary["interrupted"] is True
     assert summary["notes"]["recorder"] == {"written_with_stamp_0": "1"}
     assert [m.log_time_ns for m in BagReader(out, require_info=False).messages()] == [0]
+
+
+# --- domains: a free one per launch unless the user chose -------------------------------------
+def test_leased_domains_are_distinct_valid_and_freed_on_release(tmp_path: Path) -> None:
+    from exo_nodes.domains import lease_domain
+    from exo_nodes.graph import DOMAIN_RANGES
+
+    first, second = lease_domain(env={}, lock_dir=tmp_path), lease_domain(env={}, lock_dir=tmp_path)
+    try:
+        assert first.domain != second.domain
+        assert all(any(d.domain in r for r in DOMAIN_RANGES) for d in (first, second))
+        assert first.env({})["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+        assert first.env({})["ROS_DOMAIN_ID"] == str(first.domain)
+        taken = first.domain
+        first.release()
+        # Freed: with every other domain locked, the next lease gets exactly that one.
+        held = [lease_domain(env={}, lock_dir=tmp_path) for _ in range(sum(len(r) for r in DOMAIN_RANGES) - 1)]
+        assert taken in {h.domain for h in held}
+        with pytest.raises(GraphError, match="no free ROS domain"):
+            lease_domain(env={}, lock_dir=tmp_path)
+        for h in held:
+            h.release()
+    finally:
+        second.release()
+
+
+def test_a_killed_holder_leaves_no_stale_domain_lock(tmp_path: Path) -> None:
+    import subprocess
+    import time
+
+    from exo_nodes.domains import lease_domain
+
+    holder = subprocess.Popen([sys.executable, "-c",
+                               "import sys, time; from pathlib import Path; from exo_nodes.domains import lease_domain;"
+                               f"l = lease_domain(env={{}}, lock_dir=Path({str(tmp_path)!r})); print(l.domain, flush=True);"
+                               "time.sleep(60)"], stdout=subprocess.PIPE, text=True)
+    try:
+        domain = int(holder.stdout.readline())
+        assert domain not in _leasable(tmp_path)  # held while it lives
+    finally:
+        holder.kill()
+        holder.wait()
+    time.sleep(0.1)
+    assert domain in _leasable(tmp_path)  # the kernel dropped the flock
+
+
+def _leasable(lock_dir: Path) -> set[int]:
+    """Every domain that can be leased now (each lease released at once)."""
+    from exo_nodes.domains import _try_lock
+    from exo_nodes.graph import DOMAIN_RANGES
+
+    free = set()
+    for d in (d for r in DOMAIN_RANGES for d in r):
+        lock = _try_lock(d, lock_dir)
+        if lock is not None:
+            free.add(d)
+            lock.close()
+    return free
+
+
+def test_the_users_domain_is_kept_and_a_bad_one_refused() -> None:
+    from exo_nodes.domains import lease_domain
+
+    lease = lease_domain(env={"ROS_DOMAIN_ID": "42", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
+    assert (lease.domain, lease.chosen_by_user) == (42, True)
+    assert lease.env({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    assert lease_domain(7, env={"ROS_DOMAIN_ID": "42"}).domain == 7  # --domain wins
+    with pytest.raises(GraphError, match="outside the valid ranges"):
+        lease_domain(150, env={})
+    with pytest.raises(GraphError, match="not a number"):
+        lease_domain(env={"ROS_DOMAIN_ID": "seven"})
+
+
+def test_flow_messages_of_another_run_are_ignored_and_the_newer_graph_stops() -> None:
+    """RunFilter without a graph: a stand-in node with the parameter API and finish()."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from exo_nodes.flow import RunFilter
+
+    class FakeNode:
+        def __init__(self, run: str) -> None:
+            self.run, self.finished_with, self.lines = run, None, []
+
+        def has_parameter(self, _name: str) -> bool:
+            return True
+
+        def get_parameter(self, _name: str):
+            return type("P", (), {"value": self.run})()
+
+        def get_logger(self):
+            lines = self.lines
+            return type("L", (), {"error": lambda _s, m: lines.append(m), "warning": lambda _s, m: lines.append(m)})()
+
+        def finish(self, code: int) -> None:
+            self.finished_with = code
+
+    older, newer = FakeNode("100-1"), FakeNode("200-2")
+    older_filter, newer_filter = RunFilter(older), RunFilter(newer)
+    from_older = DiagnosticStatus(name="player", message="READY", hardware_id=older_filter.hardware_id)
+    from_newer = DiagnosticStatus(name="player", message="READY", hardware_id=newer_filter.hardware_id)
+    assert older_filter.accepts(from_older) and newer_filter.accepts(from_newer)
+    assert not older_filter.accepts(from_newer) and not older_filter.accepts(from_newer)
+    assert older.finished_with is None and len(older.lines) == 1 and "ignored" in older.lines[0]  # one line
+    assert not newer_filter.accepts(from_older)
+    assert newer.finished_with == RunFilter.FOREIGN_EXIT and "this graph stops" in newer.lines[0]

@@ -13,7 +13,7 @@ in its own process, as `exo demo` runs them. Reported:
   cpu_bound_factor = recording duration / (nodes_cpu_s / cores): the realtime factor the graph
   could reach on this machine if nothing else ran and no core ever idled. Unlike the wall
   clock it does not move with other jobs' load, so it is the figure to compare changes by.
-BAR: realtime_factor >= 10 with 0 frames dropped.
+BAR: realtime_factor >= 3 with 0 frames dropped (issue 12, on a quiet machine).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import resource
 import tempfile
 from pathlib import Path
 
-BAR_REALTIME = 10.0
+BAR_REALTIME = 3.0  # issue 12: >= 3x real time, 0 dropped, quiet machine
 
 
 def _recording_facts(recording: Path) -> tuple[float, int]:

@@ -1,5 +1,9 @@
 """How every suite node lives in a process: one context, one executor, spun in one loop.
 
+The executor is rclpy.experimental.EventsExecutor (make_executor; measured faster and lighter
+than SingleThreadedExecutor, see DEFAULT_EXECUTOR); the suite's nodes use no guard conditions,
+which it does not support.
+
 Measured on the 2-core CI machine (raw 3 kB Images, reliable, two processes): rclpy's
 per-message dispatch of a SingleThreadedExecutor tops out near 4,000 msgs/s, while a
 subscription callback that goes on taking what is already queued (`drain_subscription`)
@@ -32,7 +36,7 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -48,6 +52,8 @@ NS_PER_S = 1_000_000_000
 SPIN_PERIOD_S = 0.1  # how often the loop returns to Python so signal handlers can run
 
 _domain_counter = itertools.count()
+EXECUTORS = ("single", "events")
+EXECUTOR_ENV = "EXO_EXECUTOR"  # for A/B measurements only (exo bench pipeline); see make_executor
 
 
 class GraphError(RuntimeError):
@@ -232,18 +238,37 @@ class SuiteNode(Node):
         self.finish()
 
 
+def make_executor(context: Context, kind: str | None = None) -> Executor:
+    """The executor every suite process spins: `events` (rclpy.experimental.EventsExecutor)
+    or `single` (SingleThreadedExecutor); default from EXO_EXECUTOR, else DEFAULT_EXECUTOR."""
+    kind = kind or os.environ.get(EXECUTOR_ENV) or DEFAULT_EXECUTOR
+    if kind not in EXECUTORS:
+        raise GraphError("executor", f"{EXECUTOR_ENV}={kind!r}: expected one of {', '.join(EXECUTORS)}")
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)  # keyword only; supports no guard conditions
+    return SingleThreadedExecutor(context=context)
+
+
+# Measured by `exo bench pipeline`, 5 alternating runs each on the shared 2-core machine (load
+# 7.4-9.5): events 1.06x real time against 1.00x, node CPU 15.7 s against 18.1 s (recorder
+# 1.7 s against 3.0 s), 0 lost and 0 dropped in all 10; EXO_EXECUTOR=single keeps the baseline.
+DEFAULT_EXECUTOR = "events"
+
+
 def spin_until_finished(
     nodes: Iterable[SuiteNode],
     context: Context,
     stop_requested: Callable[[], bool] = lambda: False,
 ) -> None:
-    """Spin one SingleThreadedExecutor over `nodes` until all are finished or a stop is asked.
+    """Spin one executor (make_executor) over `nodes` until all are finished or a stop is asked.
 
     On a stop request every node gets `request_stop()` and the loop keeps spinning until they
     report finished (a recorder drains), so no node is cut off mid-write by the loop itself.
     """
     nodes = list(nodes)
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(context)
     for node in nodes:
         executor.add_node(node)
     stopping = False
