@@ -248,6 +248,8 @@ def test_a_consumer_that_died_ends_the_run_and_the_summary_names_it(recordings, 
     # fitter stopped moving and the pid was gone) and stopped with 1, saying why.
     assert summary["ended_by"]["kinematic_fitter"] == -signal.SIGKILL, summary["ended_by"]
     assert set(summary["ended_by"]) <= {"kinematic_fitter", "player"}, summary["ended_by"]
+    player_log = (tmp_path / "out.player.log").read_text()
+    assert "not ready after" not in player_log  # ended by the death, not by a time-out
     if "player" in summary["ended_by"]:
         assert "kinematic_fitter" in (tmp_path / "out.player.log").read_text().split("consumer process gone")[1]
 

@@ -315,7 +315,9 @@ class Launcher:
     def wait_finished(self) -> dict[str, int]:
         """Wait for every process to exit; if one fails, stop the others."""
         deadline = None if self.timeout_s is None else time.monotonic() + self.timeout_s
-        while any(p.poll() is None for p in self.processes.values()):
+        # Every process is polled on every pass: `any(p.poll() is None ...)` stopped at the
+        # first live one, so a later node's death went unseen until the nodes before it exited.
+        while [p.poll() for p in self.processes.values()].count(None):
             self._sample_cpu()
             failed = {n: p.returncode for n, p in self.processes.items() if p.returncode not in (None, 0)}
             if failed:
