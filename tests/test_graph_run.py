@@ -312,3 +312,18 @@ def test_stopping_the_command_stops_every_node_and_closes_a_valid_interrupted_ou
     assert summary["interrupted"] is True and summary["messages_out"] == n > 0
     if how != "parent killed":
         assert summary["stopped_by_signal"] == how
+
+
+# --- live latency (the accounting, not the speed: `exo bench latency` prints the figures) -------
+def test_latency_bench_sees_every_live_frame_end_to_end_and_after_its_input(recordings) -> None:
+    from exo_nodes.bench_latency import run_bench
+
+    report = run_bench(recordings["chair"])
+    reader = BagReader(recordings["chair"])
+    for chain, topic in (("mat", topics.MAT_RIGHT), ("markers", topics.MARKERS)):
+        r = report[chain]
+        assert r["frames_in"] + r["calibration_frames"] == reader.topics[topic].count, (chain, r)
+        assert r["frames"] >= r["frames_in"] - 2, (chain, r)  # every live frame got all its outputs
+        assert 0 < r["p50_ms"] <= r["p99_ms"] <= r["max_ms"], (chain, r)  # outputs follow their input
+        assert 0 <= r["late_frames"] <= r["frames"]
+    assert report["messages_lost"] == 0
