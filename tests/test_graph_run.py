@@ -327,3 +327,5 @@ def test_latency_bench_sees_every_live_frame_end_to_end_and_after_its_input(reco
         assert 0 < r["p50_ms"] <= r["p99_ms"] <= r["max_ms"], (chain, r)  # outputs follow their input
         assert 0 <= r["late_frames"] <= r["frames"]
     assert report["messages_lost"] == 0
+    mat = report["mat"]  # the estimator's by-design wait for the next joint state, apart
+    assert 0 < mat["pairing_wait_p50_ms"] and mat["graph_p50_ms"] + mat["pairing_wait_p50_ms"] > 0

@@ -21,6 +21,14 @@ output seen), late_frames
 figures move with other jobs. BAR (mat chain): p50 <= 10 ms, p99 <= 20 ms on a quiet
 machine. Anchors: RTOSIM 31.5 ms, OpenSimRT 31-43 ms (issue 12).
 
+`mat.pairing_wait_*_ms`: the part of the mat chain the estimator waits by design. A mat frame
+is paired once a joint state newer than its stamp + the pairing tolerance arrived
+(exo_core.estimation.pairing: no nearer one can come, and the next one gives the central
+difference acceleration), so per frame the wait is from the mat publication to the player's
+publication of the first marker frame with stamp > S + tolerance (config/estimator.yaml
+pairing.tolerance_ms). `graph_p50_ms` / `graph_p99_ms` are the latencies less that wait:
+the fitter, the estimator and the transport.
+
 The observer creates its input subscriptions only once it is matched on every output topic,
 and the player waits for them (`wait_for`), so the first frame is observed end to end.
 """
@@ -56,6 +64,31 @@ class Chain:
         done = [(max(out.values()) - self.inputs[s]) * 1e-6 for s, out in self.outputs.items()
                 if len(out) == self.n_outputs and s in self.inputs and s >= self.live_from_ns]
         return np.asarray(done, float)
+
+    def pairing_waits_ms(self, joints: "Chain", tolerance_ns: int) -> dict[int, float]:
+        """Per live frame of this (mat) chain: publication of the first `joints` input with
+        stamp > S + tolerance, less this frame's publication."""
+        stamps = sorted(joints.inputs)
+        waits = {}
+        for s, published in self.inputs.items():
+            k = int(np.searchsorted(stamps, s + tolerance_ns, side="right"))
+            if s >= self.live_from_ns and k < len(stamps):
+                waits[s] = (joints.inputs[stamps[k]] - published) * 1e-6
+        return waits
+
+    def decomposed(self, joints: "Chain", tolerance_ns: int) -> dict:
+        waits = self.pairing_waits_ms(joints, tolerance_ns)
+        lat = {s: (max(out.values()) - self.inputs[s]) * 1e-6 for s, out in self.outputs.items()
+               if len(out) == self.n_outputs and s in waits}
+        if not lat:
+            return {}
+        wait = np.array([waits[s] for s in lat])
+        rest = np.array([lat[s] - waits[s] for s in lat])
+        return {"pairing_tolerance_ms": tolerance_ns / 1e6,
+                "pairing_wait_p50_ms": round(float(np.percentile(wait, 50)), 2),
+                "pairing_wait_max_ms": round(float(wait.max()), 2),
+                "graph_p50_ms": round(float(np.percentile(rest, 50)), 2),
+                "graph_p99_ms": round(float(np.percentile(rest, 99)), 2)}
 
     def report(self) -> dict:
         lat = self.latencies_ms()
@@ -181,10 +214,13 @@ def run_bench(recording: Path | None = None, bags: Path = Path("bags")) -> dict:
             observer.node.destroy_node()
             context.try_shutdown()
         summary = outcome["result"].summary() if "result" in outcome else {}
+    from exo_core import config
+
+    tolerance_ns = int(float(config.load("estimator").get("pairing", {}).get("tolerance_ms", 6.0)) * 1e6)
     report = {
         "recording": str(source),
         "rate": 1.0,
-        "mat": mat.report(),
+        "mat": mat.report() | mat.decomposed(markers, tolerance_ns),
         "markers": markers.report(),
         "messages_lost": summary.get("lost"),
         "load_average_1m_before": round(load_before[0], 2),
