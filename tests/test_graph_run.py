@@ -327,5 +327,8 @@ def test_latency_bench_sees_every_live_frame_end_to_end_and_after_its_input(reco
         assert 0 < r["p50_ms"] <= r["p99_ms"] <= r["max_ms"], (chain, r)  # outputs follow their input
         assert 0 <= r["late_frames"] <= r["frames"]
     assert report["messages_lost"] == 0
-    mat = report["mat"]  # the estimator's by-design wait for the next joint state, apart
-    assert 0 < mat["pairing_wait_p50_ms"] and mat["graph_p50_ms"] + mat["pairing_wait_p50_ms"] > 0
+    # The estimator's by-design wait for the next joint state is part of each frame's latency
+    # (an output needs the fitted state of a marker frame published after that wait), so its
+    # median cannot exceed the latency's.
+    mat = report["mat"]
+    assert 0 < mat["pairing_wait_p50_ms"] <= mat["p50_ms"], mat
