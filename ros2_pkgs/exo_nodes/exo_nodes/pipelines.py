@@ -12,7 +12,7 @@ chair graph (`exo demo`, `exo bench pipeline`); `find_recordings` /
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -72,7 +72,14 @@ def chair_pipeline(recording: str | Path, out: str | Path, rate: float = 1.0, fa
 
 
 def lift_estimator_installed() -> bool:
-    return importlib.util.find_spec(LIFT_ESTIMATOR) is not None
+    """The lift estimator module is part of this exo_nodes package. Looked up in the
+    package's own folders, not by importlib's find_spec: an editable install's finder maps
+    `exo_nodes.*` names onto its source tree, so a checkout without the module found another
+    checkout's copy (and imported it against this checkout's exo_msgs_py)."""
+    import exo_nodes
+
+    name = LIFT_ESTIMATOR.rsplit(".", 1)[1]
+    return any((Path(folder) / f"{name}.py").is_file() for folder in exo_nodes.__path__)
 
 
 def lift_pipeline(recording: str | Path, out: str | Path, rate: float = 1.0, fast: bool = True,
