@@ -332,3 +332,24 @@ def test_latency_bench_sees_every_live_frame_end_to_end_and_after_its_input(reco
     # median cannot exceed the latency's.
     mat = report["mat"]
     assert 0 < mat["pairing_wait_p50_ms"] <= mat["p50_ms"], mat
+
+
+def test_markers_that_cannot_calibrate_are_counted_drops_and_the_run_ends_normally(synthetic: Path, tmp_path: Path,
+                                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """The synthetic recording's markers are noise around no body: the static trial fails.
+    The fitter used to die of the CalibrationError (the run ended, the player waited for it);
+    now every marker frame is a drop with the reason, and nothing is lost or left waiting."""
+    from exo_nodes.pipelines import fitter_spec
+    from test_graph_helpers import use_graph_env
+
+    env = use_graph_env(monkeypatch)
+    out = tmp_path / "out.mcap"
+    specs = default_graph(synthetic, out, [topics.HUMAN_JOINTS, topics.MARKERS_FITTED], fast=True,
+                          processing=[fitter_spec(out, topics.HUMAN_JOINTS)])
+    result = Launcher(specs, out, env=env, timeout_s=120).run(in_process=True)
+    assert result.exit_codes == {"player": 0, "kinematic_fitter": 0, "recorder": 0}, result.exit_codes
+    summary = result.summary()
+    assert summary["lost"] == 0 and not summary["interrupted"] and summary["messages_out"] == 0
+    reasons = summary["dropped"]["kinematic_fitter"][topics.MARKERS]
+    failed = {r: n for r, n in reasons.items() if r.startswith("calibration failed:")}
+    assert sum(failed.values()) == BagReader(synthetic).topics[topics.MARKERS].count, reasons

@@ -25,6 +25,9 @@ eq. (1) fits, common-offset refinement, causal derivatives; see that module):
   refinement state, fit iterations and time, repaired swaps, unknown labels.
 
 Frames before `/recording/info` are held (the player sends it first, so this is a guard).
+A static trial that cannot calibrate (CalibrationError: markers never seen often enough) is
+one error line; every frame of the recording is then a counted drop `calibration failed:
+<why>` and the graph runs to its end (the node used to die, which ended the run).
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from exo_core.kinematics.calibration import CalibrationError
 from exo_core.kinematics.fit_session import FitSession, SessionSettings, chair_plate_layout, model_plate_layout, output_poses
 from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC, pack_pose_state
 from exo_core.models.human import HumanModel, build_human
@@ -105,6 +109,7 @@ class KinematicFitter(SuiteNode):
         self._fit_ms: list[float] = []
         self._iterations: list[int] = []
         self._ended = False
+        self._calibration_failed: str | None = None  # why, once the static trial failed
         depth = max(window, topics.STREAM_DEPTH)
         self._pubs = {
             self._joints_topic: self.create_publisher(message_class(topics.JOINT_STATE), self._joints_topic, data_qos(depth)),
@@ -187,13 +192,26 @@ class KinematicFitter(SuiteNode):
         if not stamp.accepted:
             self._drop(str(stamp.reason))
             return
+        if self._calibration_failed is not None:
+            self._drop(f"calibration failed: {self._calibration_failed}")
+            return
         start = time.perf_counter()
         fitted_before = self._session.counts.fitted
-        outputs = self._session.push(checked.stamp_ns, checked.value.labels, checked.value.positions)
+        try:
+            outputs = self._session.push(checked.stamp_ns, checked.value.labels, checked.value.positions)
+        except CalibrationError as exc:
+            self._fail_calibration(exc)
+            return
         if self._session.counts.fitted > fitted_before and outputs:
             self._fit_ms.append((time.perf_counter() - start) * 1e3 / len(outputs))
         for output in outputs:
             self._publish(output)
+
+    def _fail_calibration(self, exc: CalibrationError) -> None:
+        """Every frame the session took (buffered for the static trial, none fitted) is a drop."""
+        self._calibration_failed = exc.problem
+        self.get_logger().error(f"static calibration failed, no frame can be fitted: {exc}")
+        self._drops[(topics.MARKERS, f"calibration failed: {exc.problem}")] += self._session.counts.frames_in
 
     def _drop(self, reason: str) -> None:
         self._drops[(topics.MARKERS, reason)] += 1
@@ -221,9 +239,12 @@ class KinematicFitter(SuiteNode):
     def _check_end(self) -> None:
         self._work()
         if not self._ended and self._producers and self._flow.drained and not self._backlog:
-            if self._session is not None:
-                for output in self._session.flush():
-                    self._publish(output)
+            if self._session is not None and self._calibration_failed is None:
+                try:
+                    for output in self._session.flush():
+                        self._publish(output)
+                except CalibrationError as exc:  # a recording shorter than its static trial
+                    self._fail_calibration(exc)
             for _data in self._held:  # no usable /recording/info came: counted, not lost
                 self._drop("no usable /recording/info")
             self._held = []

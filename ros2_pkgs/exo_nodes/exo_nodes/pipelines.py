@@ -28,7 +28,7 @@ GRAPHS = ("auto", "chair", "lift", "none")  # exo run --graph, the launch file's
 SCENARIO_GRAPHS = {"chairless_chair": "chair", "spinal_lift": "lift"}
 
 
-def _fitter(out: str | Path, joint_states_topic: str) -> NodeSpec:
+def fitter_spec(out: str | Path, joint_states_topic: str) -> NodeSpec:
     from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC
 
     return NodeSpec("exo_nodes.kinematic_fitter", "kinematic_fitter",
@@ -47,7 +47,7 @@ def _estimator_graph(recording: str | Path, out: str | Path, estimator: NodeSpec
     from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC
 
     own = estimator is not None and contract.HUMAN_JOINTS in estimator.publishes
-    fitter = _fitter(out, contract.HUMAN_JOINTS_FITTED if own else contract.HUMAN_JOINTS)
+    fitter = fitter_spec(out, contract.HUMAN_JOINTS_FITTED if own else contract.HUMAN_JOINTS)
     processing = [fitter] if estimator is None else [fitter, estimator]
     recorded = list(topics) or list(dict.fromkeys(
         [t for spec in processing for t in spec.publishes if t != EXO_POSE_TOPIC] + [contract.DIAGNOSTICS]))
