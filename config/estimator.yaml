@@ -54,7 +54,8 @@ pairing:
   tolerance_ms: 6.0       # just over half the 100 Hz joint-state period
   mat_tolerance_ms: 2.0   # right/left frames of one acquisition
   left_mat: auto          # auto | required | mirror (CONTRACT.md: right only = mirrored left)
-  # Accelerations: slope of a local quadratic through the velocities of 2 h + 1 joint states
-  # around the paired one (estimation/pairing.py). h = 5 adds 5 joint states of latency (50 ms
-  # at 100 Hz) and cuts the derivative's noise sd ~7x against the central difference (h = 1).
+  # Accelerations: slope of the least-squares line through the velocities of the paired joint
+  # state and the 2 h before it (estimation/pairing.py). h = 5 cuts the derivative's noise sd
+  # ~7x against a central difference; the acceleration is then that of 5 joint states (50 ms at
+  # 100 Hz) before the frame, but no frame waits for later joint states (no added latency).
   acceleration_half_window: 5

@@ -172,24 +172,29 @@ def _noisy_frames(half_window: int, rng_seed: int = 3) -> list:
     return out + pairer.flush()
 
 
-def test_the_local_fit_cuts_the_acceleration_noise_of_the_central_difference():
-    """Same noisy velocities: the 11-sample local quadratic (h = 5) leaves the true slope 2 t
-    unbiased and its error sd at most a fifth of the central difference's (h = 1)."""
+def test_the_trailing_line_cuts_the_acceleration_noise_of_the_central_difference():
+    """Same noisy velocities: the 11-sample trailing line (h = 5) gives the true slope 2 t at
+    its window's centre (h joint states = 50 ms before the frame: the stated lag) without bias,
+    with an error sd at most a fifth of the 3-sample line's (h = 1)."""
     errors = {}
     for h in (1, 5):
         frames = [f for f in _noisy_frames(h) if 0.1 < f.joints.stamp_ns * 1e-9 < 0.9]
-        errors[h] = np.array([f.qdd[0] - 2 * f.joints.stamp_ns * 1e-9 for f in frames])
+        errors[h] = np.array([f.qdd[0] - 2 * (f.joints.stamp_ns * 1e-9 - h * 0.010) for f in frames])
     assert abs(errors[5].mean()) < 0.05
     assert errors[5].std() < errors[1].std() / 5.0, (errors[1].std(), errors[5].std())
 
 
-def test_a_frame_waits_for_the_acceleration_window():
-    """A mat frame is released only once h joint states follow its paired one."""
+def test_a_frame_does_not_wait_for_later_joint_states_than_the_pairing_needs():
+    """The acceleration window trails the paired state: a mat frame is released as soon as a
+    joint state past its stamp + tolerance is there (the old centred window waited for h more),
+    and its acceleration uses no later joint state."""
     pairer = Pairer(half_window=5)
-    for k in range(9):
-        pairer.push_joints(_joint(k * 10 * MS))
-    pairer.push_mat("right", 40 * MS, _mat(1.0))
-    pairer.push_mat("left", 40 * MS, _mat(1.0))
-    assert pairer.pop_ready() == []  # paired with joint 4 (40 ms): only joints 5..8 follow
-    pairer.push_joints(_joint(90 * MS))
-    assert len(pairer.pop_ready()) == 1
+    for k in range(4):  # 0..30 ms, velocity rising 2 rad/s per s
+        pairer.push_joints(_joint(k * 10 * MS, v=0.02 * k))
+    pairer.push_mat("right", 30 * MS, _mat(1.0))
+    pairer.push_mat("left", 30 * MS, _mat(1.0))
+    assert pairer.pop_ready() == []  # a nearer joint state could still come
+    pairer.push_joints(_joint(40 * MS, v=99.0))  # past 30 + 6 ms; an outlier the window must not see
+    (frame,) = pairer.pop_ready()
+    assert frame.joints.stamp_ns == 30 * MS
+    assert frame.qdd == pytest.approx([2.0])

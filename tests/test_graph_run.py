@@ -24,7 +24,7 @@ from exo_msgs_py import topics
 from exo_msgs_py.mcap_io import BagReader
 from exo_nodes.bench_io import write_recording
 from exo_nodes.launcher import Launcher, default_graph
-from exo_nodes.pipelines import graph_for, lift_estimator_installed
+from exo_nodes.pipelines import graph_for
 from test_graph_helpers import EXO, graph_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
@@ -102,14 +102,8 @@ def test_the_graph_follows_the_recording_scenario_and_can_be_forced(recordings, 
     assert [s.name for s in chair.specs] == ["player", "kinematic_fitter", "interface_estimator", "recorder"]
     lift = graph_for(recordings["lift"], out)
     assert lift.name == "lift"
-    names = [s.name for s in lift.specs]
-    if lift_estimator_installed():
-        assert names == ["player", "kinematic_fitter", "lift_estimator", "recorder"] and lift.note is None
-    else:
-        assert names == ["player", "kinematic_fitter", "recorder"]
-        assert "lift estimator is not installed" in lift.note
-        recorded = next(s for s in lift.specs if s.name == "recorder").parameters["topics"]
-        assert set(recorded) == {topics.HUMAN_JOINTS, topics.MARKERS_FITTED, topics.DIAGNOSTICS}
+    assert [s.name for s in lift.specs] == ["player", "kinematic_fitter", "lift_estimator", "recorder"]
+    assert lift.note is None
     assert [s.name for s in graph_for(recordings["chair"], out, "none").specs] == ["player", "recorder"]
     assert graph_for(recordings["lift"], out, "chair").name == "chair"
     with pytest.raises(ValueError, match="graph must be one of"):

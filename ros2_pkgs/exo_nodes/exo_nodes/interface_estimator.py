@@ -91,6 +91,14 @@ TWINS: tuple[str, ...] = (
 )
 INPUTS: tuple[str, ...] = (topics.MAT_RIGHT, topics.MAT_LEFT, EXO_POSE_TOPIC)
 PLATE_INPUTS: tuple[str, ...] = tuple(topics.force_plate_topic(n) for n in PLATES)
+
+
+def inputs_for(mode: str | None = None) -> tuple[str, ...]:
+    """The topics the node consumes under flow control in estimation `mode` (None: the
+    config's): the plates too unless the mode is predictive. The graph wires the player's
+    windows from this, so it must agree with the subscriptions the node makes."""
+    resolved = mode or EstimatorSettings.from_config().mode
+    return INPUTS + (() if resolved == "predictive" else PLATE_INPUTS)
 PLATE_HALF_WINDOW_NS = 8_333_333  # half the 60 Hz mat period
 PLATE_KEEP_NS = 2_000_000_000  # plate samples older than this behind the newest are dropped
 # Fitted frames whose pad poses are kept for pairing: the fitter publishes its whole
@@ -228,7 +236,7 @@ class InterfaceEstimatorNode(SuiteNode):
         self._last_stamp_ns = 0
         self._pending: Counter = Counter()  # taken, not yet acknowledged (back-pressure)
         self._ended = False
-        self._inputs = list(INPUTS) + (list(PLATE_INPUTS) if self.s.estimator.mode != "predictive" else [])
+        self._inputs = list(inputs_for(self.s.estimator.mode))
         self._in = FlowReporter(self, self._inputs, list(self.s.producers), self.s.window)
         self._out = FlowWindow(self, self.s.window, self._release)
         depth = max(self.s.window, topics.STREAM_DEPTH)

@@ -2,8 +2,7 @@
 
 `chair_pipeline` is the main job on a chairless-chair recording (player -> kinematic_fitter ->
 interface_estimator -> recorder); `lift_pipeline` the one on a spinal-lift recording
-(player -> kinematic_fitter -> lift_estimator -> recorder, or the fitter alone while the lift
-estimator module is not installed); `graph_for` picks one from the recording's
+(player -> kinematic_fitter -> lift_estimator -> recorder); `graph_for` picks one from the recording's
 `/recording/info` scenario (what `exo run` and the launch file do); `run_pipeline` runs the
 chair graph (`exo demo`, `exo bench pipeline`); `find_recordings` /
 `bundled_recording` locate the demo recordings by their `/recording/info`. The CLI commands
@@ -12,7 +11,6 @@ chair graph (`exo demo`, `exo bench pipeline`); `find_recordings` /
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -23,7 +21,6 @@ from exo_msgs_py.mcap_io import BagReader, InvalidRecording
 from exo_nodes.launcher import Launcher, NodeSpec, default_graph
 
 
-LIFT_ESTIMATOR = "exo_nodes.lift_estimator"
 GRAPHS = ("auto", "chair", "lift", "none")  # exo run --graph, the launch file's graph:=
 SCENARIO_GRAPHS = {"chairless_chair": "chair", "spinal_lift": "lift"}
 
@@ -65,33 +62,21 @@ def chair_pipeline(recording: str | Path, out: str | Path, rate: float = 1.0, fa
     outputs, the fitter's 100 Hz kinematics and /diagnostics, not the internal pose topic."""
     from exo_nodes import interface_estimator as ie
 
-    estimator = NodeSpec("exo_nodes.interface_estimator", "interface_estimator", dict(estimator_parameters or {}),
-                         subscribes=ie.INPUTS, publishes=ie.OUTPUTS)
+    parameters = dict(estimator_parameters or {})
+    estimator = NodeSpec("exo_nodes.interface_estimator", "interface_estimator", parameters,
+                         subscribes=ie.inputs_for(parameters.get("mode")), publishes=(*ie.OUTPUTS, *ie.TWINS))
     return _estimator_graph(recording, out, estimator, topics=topics, rate=rate, fast=fast, check=check,
                             wait_for=wait_for)
-
-
-def lift_estimator_installed() -> bool:
-    """The lift estimator module is part of this exo_nodes package. Looked up in the
-    package's own folders, not by importlib's find_spec: an editable install's finder maps
-    `exo_nodes.*` names onto its source tree, so a checkout without the module found another
-    checkout's copy (and imported it against this checkout's exo_msgs_py)."""
-    import exo_nodes
-
-    name = LIFT_ESTIMATOR.rsplit(".", 1)[1]
-    return any((Path(folder) / f"{name}.py").is_file() for folder in exo_nodes.__path__)
 
 
 def lift_pipeline(recording: str | Path, out: str | Path, rate: float = 1.0, fast: bool = True,
                   check: str = "full", estimator_parameters: dict[str, Any] | None = None,
                   topics: Sequence[str] = (), wait_for: Sequence[str] = ()) -> list[NodeSpec]:
-    """player -> kinematic_fitter -> lift_estimator -> recorder; without the lift estimator
-    module, player -> kinematic_fitter -> recorder (recorded: the fitter's outputs)."""
-    estimator = None
-    if lift_estimator_installed():
-        le = importlib.import_module(LIFT_ESTIMATOR)
-        estimator = NodeSpec(LIFT_ESTIMATOR, "lift_estimator", dict(estimator_parameters or {}),
-                             subscribes=tuple(le.INPUTS), publishes=tuple(le.OUTPUTS))
+    """player -> kinematic_fitter -> lift_estimator -> recorder (`exo run` on a spinal lift)."""
+    from exo_nodes import lift_estimator as le
+
+    estimator = NodeSpec("exo_nodes.lift_estimator", "lift_estimator", dict(estimator_parameters or {}),
+                         subscribes=tuple(le.INPUTS), publishes=tuple(le.OUTPUTS))
     return _estimator_graph(recording, out, estimator, topics=topics, rate=rate, fast=fast, check=check,
                             wait_for=wait_for)
 
@@ -127,8 +112,6 @@ def graph_for(recording: str | Path, out: str | Path, graph: str = "auto", *, ra
     if graph == "chair":
         return GraphChoice("chair", chair_pipeline(recording, out, **options), note)
     if graph == "lift":
-        if not lift_estimator_installed():
-            note = f"the lift estimator is not installed ({LIFT_ESTIMATOR}): recording the kinematic fitter's outputs only"
         return GraphChoice("lift", lift_pipeline(recording, out, **options), note)
     return GraphChoice("none", default_graph(recording, out, topics, rate=rate, fast=fast, check=check,
                                              wait_for=wait_for), note)

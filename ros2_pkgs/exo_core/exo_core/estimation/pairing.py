@@ -9,18 +9,17 @@ so than estimate with kinematics from another moment). The two mats of one acqui
 the same stamp; they are matched within `mat_tolerance_ns` (default 2 ms, far below the 16.7 ms
 mat period).
 
-A mat frame is released only once the joint-state stream has passed its stamp by more than the
-tolerance (or has an exact match), so a nearer joint state can no longer arrive, and, for the
-acceleration, once `half_window` joint states follow the paired one.
+A mat frame is released once the joint-state stream has passed its stamp by more than the
+tolerance (or has an exact match), so a nearer joint state can no longer arrive.
 
-Accelerations (issue 10): the slope of a local quadratic fitted by least squares to the
-velocities of the 2 h + 1 joint states around the paired one (h = `half_window`, at their
-actual stamps: a Savitzky-Golay first derivative that also holds on jittered stamps and at the
-stream's ends, where the window is one-sided). A central difference of two causal-filter
-velocities 20 ms apart made the live support jitter by 2.6 % BW (sd) in quiet sitting; the
-11-sample fit (h = 5) divides the derivative's noise sd by ~7 for h x 10 ms = 50 ms of added
-latency at 100 Hz (the frame waits for the h later joint states). h = 1 with a linear fit is
-the central difference (the old rule).
+Accelerations (issue 10): the slope of the least-squares line through the velocities of the
+paired joint state and the 2 h before it (h = `half_window`, at their actual stamps). A central
+difference of two causal-filter velocities 20 ms apart made the live support jitter by 2.6 % BW
+(sd) in quiet sitting; the 11-sample line (h = 5) divides the derivative's noise sd by ~7. The
+window trails the paired state, so no frame waits for later joint states (the output latency
+stays the pairing's); the price is that the acceleration is that of the window's centre, h x 10
+ms = 50 ms before the frame at 100 Hz, which in quiet sitting and slow sit-downs is the same
+to within the noise. h = 1 is a three-sample line.
 
 Left mat: CONTRACT.md says a recording with only the right mat means the left one is its mirror
 image. Mirroring about the sagittal plane keeps row and column indices (column 0 is lateral on
@@ -184,10 +183,6 @@ class Pairer:
         """
         if not self._joint_stamps or self._joint_stamps[-1] <= stamp + self.tolerance_ns:
             return "wait"
-        nearest = self._nearest(stamp)
-        if nearest is not None and nearest[1] <= self.tolerance_ns and \
-                len(self._joint_stamps) - 1 - nearest[0] < self.half_window:
-            return "wait"  # the acceleration's window is not complete yet
         if self.left_mat == "mirror" or self._find_mat("left", stamp) is not None:
             return "pair"
         if self._newest_left is not None and self._newest_left > stamp + self.mat_tolerance_ns:
@@ -231,10 +226,10 @@ class Pairer:
         )
 
     def _acceleration(self, k: int) -> np.ndarray:
-        """Slope at joint state k of the local polynomial through the window's velocities."""
-        lo, hi = max(k - self.half_window, 0), min(k + self.half_window, len(self._joints) - 1)
-        return local_slope(np.array(self._joint_stamps[lo:hi + 1]), self._joint_stamps[k],
-                           np.array([j.v for j in self._joints[lo:hi + 1]]))
+        """Slope of the line through the velocities of joint state k and the 2 h before it."""
+        lo = max(k - 2 * self.half_window, 0)
+        return least_squares_slope(np.array(self._joint_stamps[lo:k + 1]),
+                                   np.array([j.v for j in self._joints[lo:k + 1]]))
 
     def _forget_old(self) -> None:
         """Drop joint states no pending mat frame can need, and stale left frames."""
@@ -248,14 +243,13 @@ class Pairer:
             self.stats.dropped["left mat frame without a right frame"] += 1
 
 
-def local_slope(stamps_ns: np.ndarray, at_ns: int, values: np.ndarray) -> np.ndarray:
-    """d/dt at `at_ns` of the least-squares polynomial (quadratic from 4 samples, linear from 2
-    or 3) through `values` (n, m) at `stamps_ns` (n,); zeros for a single sample."""
-    n = len(stamps_ns)
-    if n < 2:
+def least_squares_slope(stamps_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Slope (per second) of the least-squares line through `values` (n, m) at `stamps_ns`
+    (n,); zeros for fewer than two samples. A line's slope is the same wherever it is read, so
+    it estimates the derivative at the samples' mean stamp."""
+    values = np.asarray(values, dtype=float)
+    if len(stamps_ns) < 2:
         return np.zeros(values.shape[1:])
-    t = (np.asarray(stamps_ns, dtype=np.int64) - int(at_ns)) * 1e-9
-    degree = 2 if n >= 4 else 1
-    V = np.vander(t, degree + 1, increasing=True)
-    coefficients = np.linalg.lstsq(V, values, rcond=None)[0]
-    return coefficients[1]
+    t = np.asarray(stamps_ns, dtype=np.int64) * 1e-9
+    t = t - t.mean()
+    return (t @ (values - values.mean(axis=0))) / (t @ t)

@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from exo_core.config import load
+from exo_core.estimation.pairing import least_squares_slope
 from exo_core.kinematics.fitted_state import BASE_FRAME, PoseState
 from exo_core.lift.estimator import LiftFrameInput
 from exo_core.models.human import HumanModel
@@ -146,12 +147,7 @@ class LiftStream:
         stamp, _, v = self._poses[index]
         future = [(s, r) for s, _, r in list(self._poses)[index + 1:index + 1 + self.half_window]]
         points = [*self._past, (stamp, v), *future]
-        if len(points) < 2:
-            return np.zeros_like(v)
-        t = np.array([p[0] for p in points], float) * 1e-9
-        t -= t.mean()
-        rates = np.array([p[1] for p in points])
-        return (t @ (rates - rates.mean(axis=0))) / (t @ t)
+        return least_squares_slope(np.array([p[0] for p in points]), np.array([p[1] for p in points]))
 
     def _release(self, index: int) -> LiftFrameInput:
         stamp, q, v = self._poses[index]
