@@ -20,8 +20,11 @@ $(STAMP): requirements.txt requirements-peers.txt $(foreach p,$(PKGS),$(p)/setup
 demo: $(STAMP)
 	$(BIN)/exo demo --out out
 
+# Two pytest processes: opensim 4.6 (the OpenSim peers) bundles a CasADi build that cannot
+# share a process with the casadi wheel the design study uses (same soname, other symbols).
 test: $(STAMP)
-	$(BIN)/python -m pytest tests
+	$(BIN)/python -m pytest tests --ignore=tests/design
+	$(BIN)/python -m pytest tests/design
 
 bags: $(STAMP)
 	$(BIN)/exo simulate-demo-bags --out bags

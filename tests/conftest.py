@@ -1,4 +1,9 @@
-"""Suite-wide test fixtures."""
+"""Suite-wide test fixtures.
+
+tests/design/ (seed 001's optimal control, the casadi wheel) runs in a pytest process of its
+own (`make test` runs two): opensim 4.6, which the OpenSim peers import, bundles a CasADi build
+with the same soname and other symbols, and whichever loads second fails to import.
+"""
 
 import os
 

@@ -9,7 +9,7 @@ import pytest
 from exo_core.design.planar import JOINTS
 from exo_core.design.reference import ReferenceError, RecordedLift, lab_reference, recorded_reference
 
-BAG = Path(__file__).resolve().parents[1] / "bags" / "lift_stoop_no_exo.mcap"
+BAG = Path(__file__).resolve().parents[2] / "bags" / "lift_stoop_no_exo.mcap"
 
 
 @pytest.mark.slow
