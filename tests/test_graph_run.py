@@ -201,9 +201,13 @@ def synthetic(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def test_a_frozen_consumer_only_delays_the_replay(synthetic: Path, tmp_path: Path) -> None:
-    """The recorder stopped (SIGSTOP) for 3 s, three times the player's stall time-out: alive,
-    so the replay waits, and every message arrives once it goes on."""
+def test_a_frozen_consumer_only_delays_the_replay(tmp_path: Path) -> None:
+    """The recorder stopped (SIGSTOP) for 4 s, four times the player's stall time-out: alive,
+    so the replay waits, and every message arrives once it goes on. The recording lasts 10 s
+    at 1x, so the stop falls mid-stream with time to fill the window even on a busy machine
+    (with 3 s the stream could end before the stall was long enough to be told)."""
+    synthetic = tmp_path / "ten_seconds.mcap"
+    write_recording(synthetic, duration_s=10.0)
     out = tmp_path / "out.mcap"
     specs = default_graph(synthetic, out, rate=1.0)  # ~2,300 msg/s: the window fills in 0.2 s
     specs[0].parameters["stall_timeout_s"] = 1.0
@@ -217,7 +221,7 @@ def test_a_frozen_consumer_only_delays_the_replay(synthetic: Path, tmp_path: Pat
             time.sleep(0.05)
         time.sleep(0.5)  # mid-stream
         os.kill(launcher.processes["recorder"].pid, signal.SIGSTOP)
-        time.sleep(3.0)
+        time.sleep(4.0)
         os.kill(launcher.processes["recorder"].pid, signal.SIGCONT)
         codes = launcher.wait_finished()
     finally:

@@ -100,7 +100,12 @@ def inputs_for(mode: str | None = None) -> tuple[str, ...]:
     resolved = mode or EstimatorSettings.from_config().mode
     return INPUTS + (() if resolved == "predictive" else PLATE_INPUTS)
 PLATE_HALF_WINDOW_NS = 8_333_333  # half the 60 Hz mat period
-PLATE_KEEP_NS = 2_000_000_000  # plate samples older than this behind the newest are dropped
+# Plate samples are kept until no frame can use them any more (older than the last estimated
+# frame's averaging window), not for a fixed time behind the newest: the fitter's calibration
+# burst pairs frames seconds old, and whether their samples were still kept depended on how
+# far the plate streams had got (two runs of one recording then differed). A bound on memory
+# for a graph that never estimates (markers that cannot calibrate): 2 min at 1 kHz.
+PLATE_KEEP_MAX = 120_000
 # Fitted frames whose pad poses are kept for pairing: the fitter publishes its whole
 # calibration window (2 s, 200 frames) in one burst after calibrating.
 _JOIN_LIMIT = 3000
@@ -226,6 +231,8 @@ class InterfaceEstimatorNode(SuiteNode):
         self._plates: dict[str, np.ndarray] = {}
         self._lengths = LegLengths()
         self._plate_samples: dict[str, deque] = {n: deque() for n in PLATES}  # name -> (stamp, (6,))
+        self._plate_newest: dict[str, int] = {}  # plate -> newest stamp heard (plates that stream)
+        self._plate_horizon_ns = -(2**62)  # samples older than this can serve no frame to come
         self._window = LoadedWindowSummary()
         self._held: list[tuple[str, object]] = []  # inputs before /recording/info
         self._drops: Counter = Counter()  # (topic, reason) -> n
@@ -318,8 +325,10 @@ class InterfaceEstimatorNode(SuiteNode):
                 self._drops[(topic, "non-finite wrench")] += 1
                 return
             samples = self._plate_samples[name]
-            samples.append((convert.header_stamp_ns(msg), wrench))
-            while samples and samples[-1][0] - samples[0][0] > PLATE_KEEP_NS:
+            stamp = convert.header_stamp_ns(msg)
+            samples.append((stamp, wrench))
+            self._plate_newest[name] = max(stamp, self._plate_newest.get(name, stamp))
+            while samples and (samples[0][0] < self._plate_horizon_ns or len(samples) > PLATE_KEEP_MAX):
                 samples.popleft()
         return handler
 
@@ -377,9 +386,19 @@ class InterfaceEstimatorNode(SuiteNode):
         /exo/flow (a long callback lets the flow topic's history overwrite an END marker)."""
         if self._estimator is not None:
             self._ready.extend(self._pairer.pop_ready())
-            for _ in range(min(len(self._ready), FRAMES_PER_TICK)):
+            for _ in range(FRAMES_PER_TICK):
+                if not self._ready or not self._plates_cover(self._ready[0].stamp_ns):
+                    break
                 self._estimate(self._ready.popleft())
         self._release()
+
+    def _plates_cover(self, stamp_ns: int) -> bool:
+        """Every streaming plate has samples past the frame's averaging window, or the inputs
+        are drained: a frame's plate reading must not depend on how far the 1 kHz plate
+        streams had got when its pairing was decided (two runs of one recording gave other
+        outputs)."""
+        horizon = stamp_ns + PLATE_HALF_WINDOW_NS
+        return self._in.drained or all(newest > horizon for newest in self._plate_newest.values())
 
     def _estimate(self, paired: PairedFrame) -> None:
         pads = self._join.pads_near(paired.joints.stamp_ns)
@@ -402,6 +421,7 @@ class InterfaceEstimatorNode(SuiteNode):
         self._estimated += 1
         self._window.add(estimate)
         self._last_stamp_ns = max(self._last_stamp_ns, estimate.stamp_ns)
+        self._plate_horizon_ns = self._last_stamp_ns - PLATE_HALF_WINDOW_NS
         self._publish(estimate, paired)
 
     def _publish(self, e: FrameEstimate, paired: PairedFrame) -> None:

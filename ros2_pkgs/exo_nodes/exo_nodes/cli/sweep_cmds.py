@@ -145,12 +145,16 @@ def sweep_command(
 @bench_app.command("pipeline")
 def bench_pipeline_command(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    recording: Optional[Path] = typer.Option(None, "--recording", help="Default: the bundled comfort recording."),
+    recording: Optional[Path] = typer.Option(None, "--recording", help="Default: the scenario's bundled recording."),
+    scenario: str = typer.Option("chair", "--scenario", help="chair (bags/chair_comfort.mcap) or lift "
+                                                             "(bags/lift_stoop_exo.mcap)."),
 ) -> None:
-    """The demo recording through player -> fitter -> estimator -> recorder, as fast as it goes."""
-    from exo_nodes.bench_pipeline import run_bench
+    """A demo recording through player -> fitter -> estimator -> recorder, as fast as it goes."""
+    from exo_nodes.bench_pipeline import BUNDLED, run_bench
 
-    report = run_bench(recording)
+    if scenario not in BUNDLED:
+        raise _error(f"--scenario {scenario!r}: expected one of {', '.join(BUNDLED)}")
+    report = run_bench(recording, scenario=scenario)
     if as_json:
         typer.echo(json.dumps(report))
         return
