@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from exo_core.estimation.estimator import FrameInput
-from exo_core.kinematics.fit_session import chair_plate_layout, fit_offline
+from exo_core.kinematics.fit_session import OfflineFit, chair_plate_layout, fit_offline
 from exo_core.models.human import HumanModel, build_human
 from exo_core.estimation.pairing import JointSample, Pairer
 from exo_core.studies.sweep import RecordingStreams
@@ -38,8 +38,17 @@ class ReplayFrames:
 def estimator_frames(streams: RecordingStreams, human: HumanModel | None = None) -> ReplayFrames:
     """Every mat frame of the recording that pairs with fitted kinematics and fitted pads."""
     human = human or build_human(streams.subject)
-    fit = fit_offline(human.model, human.q_neutral(), streams.calibration_s, streams.marker_frames,
-                      chair_plate_layout())
+    return frames_from_fit(streams, human, offline_fit(streams, human))
+
+
+def offline_fit(streams: RecordingStreams, human: HumanModel) -> OfflineFit:
+    """The fitter's offline pass (zero-lag filter, gap fill) with the chair's plate markers."""
+    return fit_offline(human.model, human.q_neutral(), streams.calibration_s, streams.marker_frames,
+                       chair_plate_layout())
+
+
+def frames_from_fit(streams: RecordingStreams, human: HumanModel, fit: OfflineFit) -> ReplayFrames:
+    """The estimator inputs of an offline fit: each mat frame paired as the node pairs it."""
     pads_at: dict[int, dict[str, np.ndarray]] = {}
     events: list[tuple[int, int, str, object]] = []  # (stamp, order, kind, payload), replayed in stamp order
     for k, stamp in enumerate(fit.stamps_ns):
@@ -71,4 +80,4 @@ def estimator_frames(streams: RecordingStreams, human: HumanModel | None = None)
     return out
 
 
-__all__ = ["ReplayFrames", "estimator_frames"]
+__all__ = ["ReplayFrames", "estimator_frames", "offline_fit", "frames_from_fit"]
