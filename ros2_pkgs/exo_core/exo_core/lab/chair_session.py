@@ -79,6 +79,20 @@ def _info(sim: ChairSimulation, spec: ChairTrialSpec, settings: LabSettings) -> 
     }
 
 
+def displaced_plate(positions: np.ndarray, labels: tuple[str, ...], plate: str, offset_m: float) -> np.ndarray:
+    """The `marker_plate_offset` effect: plate exo_<plate>'s three markers (T, N, 3) sit `offset_m`
+    along the plate's x axis from where the drawing puts them (a plate mounted off its holes).
+    Markers 1 and 2 of every plate differ in x only (CONTRACT.md), so they give that axis."""
+    if offset_m == 0.0:
+        return positions
+    k = [i for i, label in enumerate(labels) if label.startswith(f"exo_{plate}_")]
+    axis = positions[:, k[1]] - positions[:, k[0]]
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    out = positions.copy()
+    out[:, k] += offset_m * axis[:, None, :]
+    return out
+
+
 @dataclass(frozen=True)
 class MarkerTruth:
     """Where the markers really were (skin and plates, before the mocap system) and what it sent."""
@@ -98,7 +112,9 @@ def _markers(sim: ChairSimulation, spec: ChairTrialSpec, settings: LabSettings, 
     artefact = draw_artefact(layout, sides, sim.human.joint_names, cfg.artefact, rng_for(spec.seed, "sta"))
     skin = skin_markers(sim.human, sim.model, frames.traj.q, layout, artefact)
     # The exo's marker plates are rigid on the device: no skin motion, only the system's noise.
-    true = np.concatenate([skin, sim.legs.marker_positions(t)], axis=1)
+    plates = displaced_plate(sim.legs.marker_positions(t), sim.legs.marker_labels, spec.effects.marker_plate,
+                             spec.effects.marker_plate_offset)
+    true = np.concatenate([skin, plates], axis=1)
     measured, present = sensors.measure_markers(true, cfg.markers, 1.0 / cfg.clocks["markers"].rate_hz,
                                                 rng_for(spec.seed, "markers"))
     return MarkerTruth(layout.labels + sim.legs.marker_labels, layout, true, measured, present)

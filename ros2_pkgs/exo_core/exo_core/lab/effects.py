@@ -15,6 +15,7 @@ is never an edit of the simulator's output.
 | inertia | factor | sway frequencies scaled: faster motion, larger inertial forces |
 | mat_gain | factor | pressure-mat gain error: mat readings only |
 | mat_creep | 1/decade | mat reading creeps up with loading time: mat readings only |
+| marker_plate_offset | m | one exo marker plate sits this far along its part's x axis from its drawing (VALUE@PLATE, PLATE = r_seat, r_upper, r_lower, l_...; default r_upper): marker readings only |
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ REGISTRY: dict[str, EffectSpec] = {
         EffectSpec("inertia", "x", 0.2, 10.0, "sway frequency factor"),
         EffectSpec("mat_gain", "x", 0.2, 5.0, "pressure-mat gain factor"),
         EffectSpec("mat_creep", "1/decade", 0.0, 0.5, "mat creep per decade of loading time"),
+        EffectSpec("marker_plate_offset", "m", -0.05, 0.05, "exo marker plate displaced along its part (VALUE@PLATE)"),
     )
 }
 
@@ -68,15 +70,24 @@ class Effects:
     inertia: float = 1.0
     mat_gain: float = 1.0
     mat_creep: float = 0.0
+    marker_plate_offset: float = 0.0
+    marker_plate: str = "r_upper"  # which plate the offset moves (exo_<plate>_1..3)
 
     def active(self) -> dict[str, float]:
-        """Only the effects that differ from off."""
+        """Only the effects that differ from off (the offset's plate is a qualifier, not an effect)."""
         off = Effects()
-        return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) != getattr(off, f.name)}
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name in REGISTRY and getattr(self, f.name) != getattr(off, f.name)}
 
     def to_json(self) -> str:
         """All values plus which ones are active, as the truth file stores them."""
-        return json.dumps({"values": asdict(self), "active": self.active()}, sort_keys=True)
+        values = {k: v for k, v in asdict(self).items() if k in REGISTRY}
+        if self.marker_plate_offset != 0.0:
+            values["marker_plate"] = self.marker_plate
+        return json.dumps({"values": values, "active": self.active()}, sort_keys=True)
+
+
+PLATES: tuple[str, ...] = tuple(f"{s}_{part}" for s in ("r", "l") for part in ("seat", "upper", "lower"))
 
 
 def parse_effect(argument: str) -> tuple[str, float]:
@@ -87,6 +98,7 @@ def parse_effect(argument: str) -> tuple[str, float]:
         raise EffectError(argument, "expected NAME=VALUE")
     if name not in REGISTRY:
         raise EffectError(argument, f"unknown effect; known: {', '.join(REGISTRY)}")
+    text = text.partition("@")[0] if name == "marker_plate_offset" else text
     try:
         value = float(text)
     except ValueError:
@@ -98,10 +110,15 @@ def parse_effect(argument: str) -> tuple[str, float]:
 
 
 def parse_effects(arguments: Iterable[str]) -> Effects:
-    values: dict[str, float] = {}
+    values: dict[str, object] = {}
     for argument in arguments:
         name, value = parse_effect(argument)
         if name in values:
             raise EffectError(argument, "given twice")
         values[name] = value
+        if name == "marker_plate_offset" and "@" in argument:
+            plate = argument.partition("@")[2].strip()
+            if plate not in PLATES:
+                raise EffectError(argument, f"unknown plate {plate!r}; known: {', '.join(PLATES)}")
+            values["marker_plate"] = plate
     return replace(Effects(), **values)

@@ -1,0 +1,171 @@
+"""The library of candidate effects: each one its own physics, with physical parameters.
+
+A candidate says which relations (relations.py) it changes and how: `predict(relations, p)`
+gives its model of each of them, `fit(relations, masks)` its parameters from the training
+samples. Effect-free, every relation reads its nominal value (0, or 1 for the mat ratio).
+
+| name | value (unit) | physics | relations |
+|---|---|---|---|
+| payload | kg | a mass carried that the model lacks: the plates carry m g more in every phase | vertical_total |
+| mat_gain | ratio | the mats read `gain` times the true normal pressure | mat_seat_ratio |
+| mat_creep | 1/min (linear) or 1/decade (log-time) | the mat reading grows with loading time: r0 (1 + c t/60 s) or r0 (1 + c log10(1 + t/1 s)); the law is the one with the better held-out fit | mat_seat_ratio |
+| marker_plate_offset | m (which plate) | one plate's markers sit d along its part's x axis from the drawing: the leg's loops open by d along that axis | plate loops |
+
+seat_friction, tissue_compliance, exo_joint_friction, misalignment and inertia have no model in
+this version: they are listed as candidates that were not fitted, never silently dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from exo_core.diagnosis.relations import GRAVITY, Relation
+
+NOT_MODELLED = ("seat_friction", "tissue_compliance", "exo_joint_friction", "misalignment", "inertia")
+LOG_REFERENCE_S = 1.0  # log-time creep law: log10(1 + t / this); the usual one-second reference
+
+
+@dataclass(frozen=True)
+class Fitted:
+    params: np.ndarray
+    value: float
+    unit: str
+    law: str = ""
+
+
+@dataclass(frozen=True)
+class Candidate:
+    name: str
+    unit: str
+    relations: Callable[[dict[str, Relation]], list[str]]  # the relations it changes, of those present
+    n_params: int
+    fit: Callable[[dict[str, Relation], dict[str, np.ndarray]], Fitted]
+    predict: Callable[[dict[str, Relation], Fitted], dict[str, np.ndarray]]
+    floor: Callable[[Fitted, dict[str, Relation]], tuple[bool, str]]  # (beyond the practical floor, why)
+    law: str = ""
+    qualifier: str = ""  # e.g. which plate
+
+
+def nominal(relation: Relation) -> np.ndarray:
+    base = 1.0 if relation.name == "mat_seat_ratio" else 0.0
+    return np.full_like(relation.y, base, dtype=float)
+
+
+# --- payload ----------------------------------------------------------------------------------
+def _payload() -> Candidate:
+    floor_kg = 1.0  # below ~1 kg: the legs' mass tolerance and a worn harness; not worth modelling
+
+    def fit(rel, masks):
+        r = rel["vertical_total"]
+        m = float(np.mean(r.y[masks["vertical_total"]]) / GRAVITY)
+        return Fitted(np.array([m]), m, "kg")
+
+    def predict(rel, f):
+        return {"vertical_total": np.full_like(rel["vertical_total"].y, f.params[0] * GRAVITY)}
+
+    def floor(f, rel):
+        return bool(abs(f.value) >= floor_kg), f"|{f.value:.2f}| kg vs practical floor {floor_kg} kg"
+
+    return Candidate("payload", "kg", lambda rel: ["vertical_total"] if "vertical_total" in rel else [], 1,
+                     fit, predict, floor)
+
+
+# --- mats ---------------------------------------------------------------------------------------
+def _mat_gain() -> Candidate:
+    floor = 0.05  # 5 %: a calibrated mat's stated accuracy class; below it the gain is not worth modelling
+
+    def fit(rel, masks):
+        g = float(np.mean(rel["mat_seat_ratio"].y[masks["mat_seat_ratio"]]))
+        return Fitted(np.array([g]), g, "ratio")
+
+    def predict(rel, f):
+        return {"mat_seat_ratio": np.full_like(rel["mat_seat_ratio"].y, f.params[0])}
+
+    def beyond(f, rel):
+        return bool(abs(f.value - 1.0) >= floor), f"|gain - 1| = {abs(f.value - 1):.3f} vs practical floor {floor}"
+
+    return Candidate("mat_gain", "ratio", lambda rel: ["mat_seat_ratio"] if "mat_seat_ratio" in rel else [], 1,
+                     fit, predict, beyond)
+
+
+def _creep_basis(law: str, loading_s: np.ndarray) -> np.ndarray:
+    if law == "linear":
+        return loading_s / 60.0
+    return np.log10(1.0 + loading_s / LOG_REFERENCE_S)
+
+
+def _mat_creep(law: str) -> Candidate:
+    floor_change = 0.03  # modelled change over the seated window: below 3 % it is within the mat's drift
+
+    def fit(rel, masks):
+        r = rel["mat_seat_ratio"]
+        keep = masks["mat_seat_ratio"]
+        basis = _creep_basis(law, r.extra["loading_s"][keep])
+        A = np.column_stack([np.ones_like(basis), basis])
+        (r0, slope), *_ = np.linalg.lstsq(A, r.y[keep], rcond=None)
+        c = float(slope / r0)
+        return Fitted(np.array([r0, c]), c, "1/min" if law == "linear" else "1/decade", law)
+
+    def predict(rel, f):
+        r = rel["mat_seat_ratio"]
+        return {"mat_seat_ratio": f.params[0] * (1.0 + f.params[1] * _creep_basis(law, r.extra["loading_s"]))}
+
+    def beyond(f, rel):
+        basis = _creep_basis(law, rel["mat_seat_ratio"].extra["loading_s"])
+        change = abs(f.params[1]) * float(np.ptp(basis))
+        return bool(change >= floor_change), f"modelled change {100 * change:.1f} % vs practical floor {100 * floor_change:g} %"
+
+    return Candidate("mat_creep", "1/min" if law == "linear" else "1/decade",
+                     lambda rel: ["mat_seat_ratio"] if "mat_seat_ratio" in rel else [], 2, fit, predict, beyond,
+                     law=law)
+
+
+# --- marker plates ------------------------------------------------------------------------------
+# Which loops a displaced plate opens, and with which sign along its part's x axis
+# (relations.plate_closures: knee = upper - lower origin, pad_joint = pad point - upper end,
+# floor = lower end height - floor).
+_LOOPS = {"seat": {"pad_joint": 1.0}, "upper": {"knee": 1.0, "pad_joint": -1.0}, "lower": {"knee": -1.0, "floor": 1.0}}
+
+
+def _plate(side: str, part: str) -> Candidate:
+    floor_m = 0.005  # 5 mm: the plates' mounting tolerance and the fit's own scatter
+    names = {loop: f"plate_loop_{side}_{loop}" for loop in _LOOPS[part]}
+    axis_key = f"x_{part}"
+
+    def present(rel):
+        return [n for n in names.values() if n in rel]
+
+    def design(rel, loop):
+        r = rel[names[loop]]
+        axis = r.extra[axis_key]
+        return _LOOPS[part][loop] * (axis[:, 2] if loop == "floor" else axis)
+
+    def fit(rel, masks):
+        num = den = 0.0
+        for loop, name in names.items():
+            if name not in rel:
+                continue
+            a, y = design(rel, loop)[masks[name]], rel[name].y[masks[name]]
+            num += float(np.sum(a * y))
+            den += float(np.sum(a * a))
+        d = num / den if den > 0 else 0.0
+        return Fitted(np.array([d]), d, "m")
+
+    def predict(rel, f):
+        return {name: f.params[0] * design(rel, loop) for loop, name in names.items() if name in rel}
+
+    def beyond(f, rel):
+        return bool(abs(f.value) >= floor_m), f"|{1000 * f.value:.1f}| mm vs practical floor {1000 * floor_m:g} mm"
+
+    return Candidate("marker_plate_offset", "m", present, 1, fit, predict, beyond, qualifier=f"exo_{side}_{part}")
+
+
+def library() -> list[Candidate]:
+    return [_payload(), _mat_gain(), _mat_creep("linear"), _mat_creep("log-time"),
+            *(_plate(s, p) for s in ("r", "l") for p in ("seat", "upper", "lower"))]
+
+
+__all__ = ["Candidate", "Fitted", "library", "nominal", "NOT_MODELLED"]

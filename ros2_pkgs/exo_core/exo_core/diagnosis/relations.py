@@ -1,0 +1,155 @@
+"""Model against recording: consistency relations between recorded channels, as time series.
+
+Each relation is what known physics says one channel should read given the others, and the
+recording's departure from it:
+
+- `vertical_total` (N): feet plate + exo plate vertical force - (subject mass + the chair's
+  legs, CONTRACT.md 1.0 kg each) g. Quasi-static: the body's momentum rate averages out over a
+  phase, so it is read per phase; zero in every phase of an effect-free recording.
+- `mat_seat_ratio` (-): the mats' normal forces (through the fitted pad poses and the pad's
+  trough geometry, devices/seat_pad.py normals) over the seat force the exo plate implies (its
+  force less the legs' weight), both along the pads' mean normal, which leaves the unmeasured
+  shear out. One when the mat reads true.
+- `plate_closure_<plate>` (m): the chair leg as drawn closes three loops, each seen by two
+  plates or a plate and the floor (CONTRACT.md Devices): the knee (upper and lower halves'
+  origins coincide), the pad joint (pad point (0.06, 0, -0.03) = upper half's far end), the
+  floor (the lower half's far end on the exo plate's surface). A plate mounted off its drawing
+  opens the loops it takes part in.
+
+Noise per relation comes from the data: the calibration trial (standing still) for the plates,
+the quiet seated phase's sample-to-sample scatter for the mats and the plate loops.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from exo_core.devices.seat_pad import CELL_AREA_M2, pad_grid
+from exo_core.diagnosis.channels import RecordedChannels
+from exo_core.diagnosis.phases import Phases
+from exo_core.kinematics.fit_session import OfflineFit
+from exo_core.studies.sweep import RecordingStreams
+
+GRAVITY = 9.81
+LEG_MASS_KG = 1.0  # CONTRACT.md Devices: chairless chair leg, 1.0 kg per leg
+PAD_JOINT = np.array([0.06, 0.0, -0.03])  # CONTRACT.md: upper half joins the pad underside here
+SIDES = ("right", "left")
+PLATE_BLOCK = 10  # 1 kHz plate samples averaged in blocks of this many (100 Hz series)
+
+
+class RelationError(ValueError):
+    """A relation that the recording's channels cannot form (says which and why)."""
+
+    def __init__(self, relation: str, problem: str) -> None:
+        super().__init__(f"relation {relation}: {problem}")
+        self.relation, self.problem = relation, problem
+
+
+@dataclass(frozen=True)
+class Relation:
+    name: str
+    channel: str  # the recorded channel(s) it reads
+    unit: str
+    t: np.ndarray  # (N,) s after the recording's first marker frame
+    y: np.ndarray  # (N,) or (N, 3): the departure (or ratio) per sample
+    noise: float  # sample noise from the data, same unit
+    region: str = ""
+    extra: dict | None = None  # per-sample covariates the candidates need (loading time, ...)
+
+
+def _blocks(x: np.ndarray, n: int) -> np.ndarray:
+    k = (len(x) // n) * n
+    return x[:k].reshape(-1, n, *x.shape[1:]).mean(axis=1)
+
+
+def vertical_total(streams: RecordingStreams, channels: RecordedChannels, t0_ns: int, phases: Phases,
+                   mass_kg: float) -> Relation:
+    if not {"feet", "exo"} <= set(channels.plates):
+        raise RelationError("vertical_total", "needs both the feet and the exo plate")
+    feet, exo = channels.plates["feet"], channels.plates["exo"]
+    n = min(len(feet.stamps_ns), len(exo.stamps_ns))
+    y = feet.force[:n, 2] + exo.force[:n, 2] - (mass_kg + 2 * LEG_MASS_KG) * GRAVITY
+    t = (feet.stamps_ns[:n] - t0_ns) / 1e9
+    tb, yb = _blocks(t, PLATE_BLOCK), _blocks(y, PLATE_BLOCK)
+    calm = phases.mask(tb, "calibration")
+    noise = float(np.std(yb[calm])) if np.count_nonzero(calm) > 10 else float(np.std(np.diff(yb)) / np.sqrt(2))
+    return Relation("vertical_total", "/force_plate/feet + /force_plate/exo", "N", tb, yb, max(noise, 1e-3),
+                    "whole body")
+
+
+def mat_normal_force(pressure: np.ndarray, side: str, pose: np.ndarray) -> np.ndarray:
+    """World force (3,) of a mat's normal pressures on the human at the pad's pose (trough normals)."""
+    normals = pad_grid(side).flat()[1]
+    return pose[:3, :3] @ ((pressure.reshape(-1) * CELL_AREA_M2) @ normals)
+
+
+def mat_seat_ratio(streams: RecordingStreams, channels: RecordedChannels, t0_ns: int, phases: Phases,
+                   pads_at: dict[int, dict[str, np.ndarray]], fit_stamps: np.ndarray) -> Relation:
+    """Along the pads' mean normal: the mats' normal forces over the seat force the exo plate
+    implies (plate force on the legs less their weight = the pads' force on the human, legs
+    quasi-static). Shear lies in the pads' planes, so the projection leaves it out."""
+    if "exo" not in channels.plates or "right" not in streams.mats:
+        raise RelationError("mat_seat_ratio", "needs the exo plate and the right mat")
+    exo = channels.plates["exo"]
+    stamps = streams.mat_stamps["right"]
+    left = streams.mats.get("left")
+    seat = np.column_stack([np.interp(stamps, exo.stamps_ns, exo.force[:, i]) for i in range(3)])
+    seat[:, 2] -= 2 * LEG_MASS_KG * GRAVITY
+    t = (stamps - t0_ns) / 1e9
+    seated = phases.mask(t, "seated")
+    ratio, times = [], []
+    for k in np.flatnonzero(seated):
+        j = int(np.clip(np.searchsorted(fit_stamps, stamps[k]), 1, len(fit_stamps) - 1))
+        j = j if abs(fit_stamps[j] - stamps[k]) < abs(fit_stamps[j - 1] - stamps[k]) else j - 1
+        pads = pads_at.get(int(fit_stamps[j]))
+        if pads is None or seat[k, 2] <= 0:
+            continue
+        images = {"right": streams.mats["right"][k], "left": left[k] if left is not None and k < len(left)
+                  else streams.mats["right"][k]}
+        normal = pads["right"][:3, 2] + pads["left"][:3, 2]
+        normal /= np.linalg.norm(normal)
+        measured = sum(mat_normal_force(images[s], s, pads[s]) for s in SIDES) @ normal
+        ratio.append(measured / (seat[k] @ normal))
+        times.append(t[k])
+    if len(ratio) < 30:
+        raise RelationError("mat_seat_ratio", f"only {len(ratio)} seated mat frames with fitted pads")
+    ratio, times = np.array(ratio), np.array(times)
+    noise = float(np.std(np.diff(ratio)) / np.sqrt(2))
+    loaded = times - phases.load_onset_s
+    return Relation("mat_seat_ratio", "/pressure_mat/right + /pressure_mat/left vs /force_plate/exo", "-",
+                    times, ratio, max(noise, 1e-5), "all mat rows", {"loading_s": np.maximum(loaded, 0.0)})
+
+
+def plate_closures(fit: OfflineFit, t0_ns: int, info: dict, floor_z: float) -> list[Relation]:
+    """Per side, the three loop gaps (m, world vectors) of the chair leg as drawn."""
+    lengths = info.get("exo") or {}
+    upper_l, lower_l = float(lengths.get("upper", 0.42)), float(lengths.get("lower", 0.45))
+    out = []
+    for s in ("r", "l"):
+        names = {p: f"exo_{s}_{p}" for p in ("seat", "upper", "lower")}
+        t, knee, pad, floor, axes = [], [], [], [], []
+        for stamp, plates in zip(fit.stamps_ns, fit.plates):
+            if plates is None or not all(n in plates.poses for n in names.values()):
+                continue
+            seat, up, low = (plates.poses[names[p]] for p in ("seat", "upper", "lower"))
+            t.append((stamp - t0_ns) / 1e9)
+            knee.append(up[:3, 3] - low[:3, 3])
+            pad.append(seat[:3, :3] @ PAD_JOINT + seat[:3, 3] - (up[:3, 3] + upper_l * up[:3, 0]))
+            floor.append(low[2, 3] + lower_l * low[2, 0] - floor_z)
+            axes.append((seat[:3, 0], up[:3, 0], low[:3, 0]))
+        if len(t) < 30:
+            continue
+        t = np.array(t)
+        axes = np.array(axes)
+        extra = {"x_seat": axes[:, 0], "x_upper": axes[:, 1], "x_lower": axes[:, 2]}
+        for loop, values in (("knee", np.array(knee)), ("pad_joint", np.array(pad)), ("floor", np.array(floor))):
+            scatter = np.diff(values, axis=0)
+            noise = float(np.sqrt(np.mean(scatter ** 2) / 2))
+            out.append(Relation(f"plate_loop_{s}_{loop}", f"/mocap/markers exo_{s}_* plates", "m", t, values,
+                                max(noise, 1e-5), f"{'right' if s == 'r' else 'left'} leg, {loop} loop", extra))
+    return out
+
+
+__all__ = ["Relation", "RelationError", "vertical_total", "mat_seat_ratio", "plate_closures", "mat_normal_force"]
