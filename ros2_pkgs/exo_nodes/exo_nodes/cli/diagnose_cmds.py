@@ -1,0 +1,192 @@
+"""`exo diagnose RECORDING` and `exo diagnose-study`: issue 11 (exo_core.diagnosis does the work).
+
+`exo diagnose` prints one JSON object on stdout with --json (issue 11 item 5), a progress bar
+on stderr, and writes DIR/diagnosis.html, diagnosis.json and the plots. `--reference SIM.mcap`
+diagnoses the lab's simulation of the same trial too and reports both, side by side.
+`exo diagnose-study` simulates the lab's effects at three magnitudes on two subjects and
+effect-free trials over subjects, heights and seeds, diagnoses each (passing nothing of the
+effect) and prints the confusion matrix and value errors.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from exo_nodes.cli.app import app
+
+STAGES = 6
+
+
+def _bar(enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=STAGES, desc="diagnose", file=sys.stderr, leave=False, disable=not enabled)
+
+
+def diagnose_file(path: Path, progress: bool = False):
+    from exo_core.diagnosis.diagnose import diagnose
+    from exo_nodes.cli.offline_cmds import read_recording_fast
+
+    bar = _bar(progress)
+    bar.set_postfix_str("decoding")
+    streams, channels = read_recording_fast(path)
+    bar.update(1)
+
+    def step(text: str) -> None:
+        bar.set_postfix_str(text)
+        bar.update(1)
+
+    result = diagnose(streams, channels, step)
+    bar.close()
+    return result
+
+
+@app.command("diagnose")
+def diagnose_command(
+    recording: Path = typer.Argument(..., help="Chairless-chair recording (CONTRACT.md)."),
+    reference: Optional[Path] = typer.Option(None, "--reference", help="The same trial as the lab simulates it."),
+    as_json: bool = typer.Option(False, "--json", help="One JSON object on stdout (issue 11 item 5)."),
+    out_dir: Path = typer.Option(Path("out/diagnose"), "--out-dir", help="Folder for the HTML report and plots."),
+    write_overlay: Optional[Path] = typer.Option(None, "--write-overlay", help="Write the chosen effect as a config "
+                                                 "overlay (`exo offline --overlay FILE` loads it)."),
+) -> None:
+    """Locate where model and recording differ, name the physics left out, model it, show the fit improve."""
+    from exo_core.diagnosis.overlay import write_overlay as save_overlay
+    from exo_core.diagnosis.report import write_report
+
+    if not recording.is_file():
+        raise typer.BadParameter(f"no recording at {recording}", param_hint="RECORDING")
+    started = time.perf_counter()
+    result = diagnose_file(recording, progress=sys.stderr.isatty())
+    html = write_report(result, out_dir, recording.name)
+    data = result.to_json()
+    if reference is not None:
+        ref = diagnose_file(reference, progress=sys.stderr.isatty())
+        data["reference"] = {"recording": str(reference), "verdict": ref.to_json()["verdict"],
+                             "effects": ref.to_json()["effects"],
+                             "relations_rms": {n: ref.rerun_rms(n)[0] for n in ref.relations}}
+        data["relations_rms"] = {n: result.rerun_rms(n)[0] for n in result.relations}
+    if write_overlay is not None and result.overlay is not None:
+        save_overlay(result.overlay, write_overlay)
+    data["wall_s"] = round(time.perf_counter() - started, 2)
+    if as_json:
+        typer.echo(json.dumps(data))
+        return
+    typer.echo(f"verdict: {data['verdict']}")
+    for e in data["effects"]:
+        typer.echo(f"  {e['name']} = {e['value']:.4g} {e['unit']} (95% CI {e['ci'][0]:.4g} .. {e['ci'][1]:.4g}) "
+                   f"on {e['channel']}, {e['region']}; held-out RMS {e['heldout_rms_before']:.4g} -> "
+                   f"{e['heldout_rms_after']:.4g}")
+    for c in data["candidates"][:5]:
+        typer.echo(f"  candidate {c['name']} {c.get('qualifier') or c.get('law') or ''}: {c['why']}")
+    typer.echo(f"report: {html} ({data['wall_s']} s)")
+
+
+# --- the proof study ------------------------------------------------------------------------------
+MAGNITUDES = {
+    "payload": ("payload", (3.0, 6.0, 10.0)),
+    "mat_gain": ("mat_gain", (0.8, 1.15, 1.3)),
+    "mat_creep": ("mat_creep", (0.05, 0.1, 0.2)),
+    "marker_plate_offset": ("marker_plate_offset", (0.008, 0.015, 0.025)),
+}
+PLATES = ("r_upper", "l_lower", "r_seat")
+
+
+def study_cases(subjects=("C1", "S2"), clean_seeds=(11, 12, 13, 14, 15)) -> list[tuple[str, str, str, int, list[str]]]:
+    """(name, condition, subject, seed, effect args): effects x magnitudes x subjects, and clean
+    trials over subjects, heights and seeds."""
+    cases = []
+    for effect, (key, values) in MAGNITUDES.items():
+        for k, value in enumerate(values):
+            for j, subject in enumerate(subjects):
+                arg = f"{key}={value}" + (f"@{PLATES[(k + j) % len(PLATES)]}" if key == "marker_plate_offset" else "")
+                cases.append((f"{effect}_{value}_{subject}", "comfort" if j == 0 else "high", subject, 100 + 10 * k + j, [arg]))
+    conditions = ("low", "comfort", "high")
+    for i, seed in enumerate(clean_seeds):
+        for j, subject in enumerate(subjects):
+            cases.append((f"none_{seed}_{subject}", conditions[(i + j) % 3], subject, seed, []))
+    return cases
+
+
+def truth_of(effect_args: list[str]) -> tuple[str, float]:
+    from exo_core.lab.effects import parse_effect
+
+    if not effect_args:
+        return "none", 0.0
+    name, value = parse_effect(effect_args[0])
+    return name, value
+
+
+def value_error(name: str, truth: float, found: float) -> float:
+    """Relative error as issue 11 states it (mat_gain: of its departure from 1)."""
+    if name == "mat_gain":
+        return abs((found - 1.0) - (truth - 1.0)) / abs(truth - 1.0)
+    return abs(abs(found) - abs(truth)) / abs(truth)
+
+
+def run_case(folder: Path, case, duration: float) -> dict:
+    from exo_core.lab.effects import parse_effects
+    from exo_core.lab.scenarios import ScenarioRequest
+    from exo_nodes.cli.sim_cmds import run_simulation
+
+    name, condition, subject, seed, args = case
+    path = folder / f"{name}.mcap"
+    if not path.is_file():
+        run_simulation(ScenarioRequest("chairless_chair", condition, subject, parse_effects(args), seed, duration), path)
+    started = time.perf_counter()
+    data = diagnose_file(path).to_json()  # nothing of the effect is passed
+    wall = time.perf_counter() - started
+    true_name, true_value = truth_of(args)
+    found = data["effects"][0] if data["effects"] else None
+    row = {"case": name, "truth": true_name, "truth_value": true_value, "found": found["name"] if found else "none",
+           "value": found["value"] if found else None, "wall_s": round(wall, 1)}
+    if found and found["name"] == true_name and true_name != "none":
+        row["value_error"] = round(value_error(true_name, true_value, found["value"]), 4)
+        row["rms_reduction"] = round(1.0 - found["rerun_rms_after"] / found["rerun_rms_before"], 4)
+    return row
+
+
+def confusion(rows: list[dict]) -> dict:
+    labels = sorted({r["truth"] for r in rows} | {r["found"] for r in rows})
+    matrix = {t: {f: sum(1 for r in rows if r["truth"] == t and r["found"] == f) for f in labels} for t in labels}
+    effect_rows = [r for r in rows if r["truth"] != "none"]
+    none_rows = [r for r in rows if r["truth"] == "none"]
+    return {
+        "labels": labels, "matrix": matrix,
+        "right_effect_rate": sum(r["found"] == r["truth"] for r in effect_rows) / max(len(effect_rows), 1),
+        "none_rate": sum(r["found"] == "none" for r in none_rows) / max(len(none_rows), 1),
+        "values_within_20pct": sum(r.get("value_error", 1) <= 0.2 for r in effect_rows) / max(len(effect_rows), 1),
+        "rms_down_50pct": sum(r.get("rms_reduction", 0) >= 0.5 for r in effect_rows) / max(len(effect_rows), 1),
+        "max_wall_s": max((r["wall_s"] for r in rows), default=0.0),
+    }
+
+
+@app.command("diagnose-study")
+def diagnose_study_command(
+    folder: Path = typer.Option(Path("out/diagnose_study"), "--folder", help="Where the recordings are made (kept)."),
+    duration: float = typer.Option(20.0, "--duration", help="Trial length (s)."),
+    as_json: bool = typer.Option(False, "--json", help="One JSON object instead of the table."),
+) -> None:
+    """Lab effects x 3 magnitudes x 2 subjects and 10 effect-free trials: the confusion matrix."""
+    from tqdm import tqdm
+
+    folder.mkdir(parents=True, exist_ok=True)
+    rows = [run_case(folder, case, duration) for case in tqdm(study_cases(), desc="study", file=sys.stderr,
+                                                                  disable=not sys.stderr.isatty())]
+    result = {"rows": rows, **confusion(rows)}
+    (folder / "study.json").write_text(json.dumps(result, indent=2) + "\n")
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    labels = result["labels"]
+    typer.echo("truth \\ found".ljust(22) + "".join(label[:10].rjust(11) for label in labels))
+    for t in labels:
+        typer.echo(t.ljust(22) + "".join(str(result["matrix"][t][f]).rjust(11) for f in labels))
+    for key in ("right_effect_rate", "none_rate", "values_within_20pct", "rms_down_50pct", "max_wall_s"):
+        typer.echo(f"{key}: {result[key]:.3g}")

@@ -1,0 +1,105 @@
+"""`exo diagnose` (issue 11) on short lab recordings, passing nothing of the effect: an
+effect-free trial is declared "none"; a payload, a mat gain error and a displaced marker plate
+are each named, valued within 20 % (of the departure from 1 for the gain), located on their
+channel, and modelling them cuts the re-run's residual on that channel by at least half.
+The full matrix (3 magnitudes x 2 subjects per effect, 10 effect-free trials) is
+`exo diagnose-study`; this is its subset."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.slow]
+
+CASES = {
+    "none": ("comfort", "S2", 21, []),
+    "payload": ("high", "C1", 22, ["payload=6"]),
+    "mat_gain": ("comfort", "C1", 23, ["mat_gain=1.25"]),
+    "marker_plate_offset": ("comfort", "S2", 24, ["marker_plate_offset=0.012@l_lower"]),
+}
+TRUTH = {"payload": 6.0, "mat_gain": 1.25, "marker_plate_offset": 0.012}
+
+
+@pytest.fixture(scope="session")
+def diagnosed(tmp_path_factory):
+    from exo_core.lab.effects import parse_effects
+    from exo_core.lab.scenarios import ScenarioRequest
+    from exo_nodes.cli.diagnose_cmds import diagnose_file
+    from exo_nodes.cli.sim_cmds import run_simulation
+
+    folder = tmp_path_factory.mktemp("diagnose")
+    out = {}
+    for name, (condition, subject, seed, effects) in CASES.items():
+        path = folder / f"{name}.mcap"
+        run_simulation(ScenarioRequest("chairless_chair", condition, subject, parse_effects(effects), seed, 12.0), path)
+        out[name] = (path, diagnose_file(path))
+    return out
+
+
+def test_an_effect_free_recording_is_declared_none(diagnosed):
+    data = diagnosed["none"][1].to_json()
+    assert data["verdict"] == "none", data["effects"]
+    assert all(not c.get("beyond_floor") or c["penalised_gain"] <= 0 for c in data["candidates"] if "beyond_floor" in c)
+
+
+@pytest.mark.parametrize("effect", ["payload", "mat_gain", "marker_plate_offset"])
+def test_each_effect_is_named_valued_located_and_modelled(diagnosed, effect):
+    from exo_nodes.cli.diagnose_cmds import value_error
+
+    data = diagnosed[effect][1].to_json()
+    assert data["verdict"] == "effect"
+    found = data["effects"][0]
+    assert found["name"] == effect, data["candidates"][:3]
+    assert value_error(effect, TRUTH[effect], found["value"]) <= 0.2, found
+    assert found["ci"][0] <= found["value"] <= found["ci"][1]
+    assert found["rerun_rms_after"] <= 0.5 * found["rerun_rms_before"], found
+    assert found["heldout_rms_after"] <= 0.5 * found["heldout_rms_before"], found
+    if effect == "marker_plate_offset":
+        assert found["region"] == "exo_l_lower"
+    if effect == "payload":
+        assert "not separable" in found["not_separable"]
+    # the runners-up say why they lost
+    assert all(c["why"] for c in data["candidates"])
+
+
+def test_json_has_issue_11s_fields_and_the_report_is_written(diagnosed, tmp_path):
+    from exo_core.diagnosis.report import write_report
+
+    d = diagnosed["mat_gain"][1]
+    data = json.loads(json.dumps(d.to_json()))
+    assert set(data) >= {"verdict", "effects", "candidates"}
+    assert set(data["effects"][0]) >= {"name", "value", "unit", "ci", "channel", "window_s", "region",
+                                       "heldout_rms_before", "heldout_rms_after"}
+    names = {c["name"] for c in data["candidates"]}
+    assert names >= {"payload", "mat_gain", "mat_creep", "seat_friction", "marker_plate_offset", "tissue_compliance",
+                     "exo_joint_friction", "misalignment", "inertia"}
+    page = write_report(d, tmp_path, "mat_gain")
+    assert "mat_seat_ratio.png" in page.read_text() and (tmp_path / "mat_seat_ratio.png").stat().st_size > 1000
+
+
+def test_the_overlay_models_the_gain_in_the_offline_path(diagnosed, tmp_path):
+    """The overlay divides the mats by the fitted gain: the offline estimator's seat load then
+    matches the effect-free reading of the same plates (the pad forces follow the mats)."""
+    from exo_core.diagnosis.overlay import apply_overlay, load_overlay, write_overlay
+    from exo_core.diagnosis.relations import mat_normal_force  # noqa: F401  (the relation the overlay fixes)
+    from exo_nodes.cli.offline_cmds import read_recording_fast
+
+    path, d = diagnosed["mat_gain"]
+    overlay = load_overlay(write_overlay(d.overlay, tmp_path / "overlay.yaml"))
+    streams, _ = read_recording_fast(path)
+    corrected, _ = apply_overlay(overlay, streams)
+    ratio = corrected.mats["right"].sum() / streams.mats["right"].sum()
+    assert ratio == pytest.approx(1.0 / 1.25, rel=0.02)
+
+
+def test_the_lab_plate_offset_moves_only_that_plate_along_its_own_axis():
+    from exo_core.lab.chair_session import displaced_plate
+
+    labels = ("exo_r_upper_1", "exo_r_upper_2", "exo_r_upper_3", "exo_r_lower_1")
+    positions = np.array([[[0.0, 0, 0], [0.18, 0, 0], [0.09, 0, -0.05], [1.0, 1.0, 1.0]]] * 2)
+    moved = displaced_plate(positions, labels, "r_upper", 0.01)
+    assert np.allclose(moved[:, :3] - positions[:, :3], [0.01, 0.0, 0.0])
+    assert np.array_equal(moved[:, 3], positions[:, 3])
