@@ -1,6 +1,6 @@
 """`exo diagnose` (issue 11) on short lab recordings, passing nothing of the effect: an
-effect-free trial is declared "none"; a payload, a mat gain error and a displaced marker plate
-are each named, valued within 20 % (of the departure from 1 for the gain), located on their
+effect-free trial is declared "none"; a payload, a mat gain error, a displaced marker plate
+and a seat whose friction binds are each named, valued within 20 % (of the departure from 1 for the gain), located on their
 channel, and modelling them cuts the re-run's residual on that channel by at least half.
 The full matrix (3 magnitudes x 2 subjects per effect, 10 effect-free trials) is
 `exo diagnose-study`; this is its subset."""
@@ -19,8 +19,10 @@ CASES = {
     "payload": ("high", "C1", 22, ["payload=6"]),
     "mat_gain": ("comfort", "C1", 23, ["mat_gain=1.25"]),
     "marker_plate_offset": ("comfort", "S2", 24, ["marker_plate_offset=0.012@l_lower"]),
+    "seat_friction": ("high", "S2", 25, ["friction=0.12"]),
 }
-TRUTH = {"payload": 6.0, "mat_gain": 1.25, "marker_plate_offset": 0.012}
+TRUTH = {"payload": 6.0, "mat_gain": 1.25, "marker_plate_offset": 0.012, "seat_friction": 0.12}
+DURATION_S = 10.0
 
 
 @pytest.fixture(scope="session")
@@ -34,7 +36,7 @@ def diagnosed(tmp_path_factory):
     out = {}
     for name, (condition, subject, seed, effects) in CASES.items():
         path = folder / f"{name}.mcap"
-        run_simulation(ScenarioRequest("chairless_chair", condition, subject, parse_effects(effects), seed, 12.0), path)
+        run_simulation(ScenarioRequest("chairless_chair", condition, subject, parse_effects(effects), seed, DURATION_S), path)
         out[name] = (path, diagnose_file(path))
     return out
 
@@ -45,7 +47,7 @@ def test_an_effect_free_recording_is_declared_none(diagnosed):
     assert all(not c.get("beyond_floor") or c["penalised_gain"] <= 0 for c in data["candidates"] if "beyond_floor" in c)
 
 
-@pytest.mark.parametrize("effect", ["payload", "mat_gain", "marker_plate_offset"])
+@pytest.mark.parametrize("effect", ["payload", "mat_gain", "marker_plate_offset", "seat_friction"])
 def test_each_effect_is_named_valued_located_and_modelled(diagnosed, effect):
     from exo_nodes.cli.diagnose_cmds import value_error
 

@@ -9,9 +9,10 @@ samples. Effect-free, every relation reads its nominal value (0, or 1 for the ma
 | payload | kg | a mass carried that the model lacks: the plates carry m g more in every phase | vertical_total |
 | mat_gain | ratio | the mats read `gain` times the true normal pressure | mat_seat_ratio |
 | mat_creep | 1/min (linear) or 1/decade (log-time) | the mat reading grows with loading time: r0 (1 + c t/60 s) or r0 (1 + c log10(1 + t/1 s)); the law is the one with the better held-out fit | mat_seat_ratio |
+| seat_friction | mu | the seat holds at most mu N of shear: the measured shear ratio is min(demand, mu), the demand being the estimate's; "does not bind" when mu exceeds every demand | seat_shear |
 | marker_plate_offset | m (which plate) | one plate's markers sit d along its part's x axis from the drawing: the leg's loops open by d along that axis | plate loops |
 
-seat_friction, tissue_compliance, exo_joint_friction, misalignment and inertia have no model in
+tissue_compliance, exo_joint_friction, misalignment and inertia have no model in
 this version: they are listed as candidates that were not fitted, never silently dropped.
 """
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from exo_core.diagnosis.relations import GRAVITY, Relation
 
-NOT_MODELLED = ("seat_friction", "tissue_compliance", "exo_joint_friction", "misalignment", "inertia")
+NOT_MODELLED = ("tissue_compliance", "exo_joint_friction", "misalignment", "inertia")
 LOG_REFERENCE_S = 1.0  # log-time creep law: log10(1 + t / this); the usual one-second reference
 
 
@@ -123,6 +124,41 @@ def _mat_creep(law: str) -> Candidate:
                      law=law)
 
 
+# --- seat friction -----------------------------------------------------------------------------
+def _seat_friction() -> Candidate:
+    """The seat holds at most mu N of shear: measured ratio = min(demand, mu). Fitted by a 1-D
+    search; when the best mu is above every demand the friction does not bind (and says so)."""
+    floor_change = 0.02  # mean shear-ratio deficit it explains: below it, it is the estimate's own bias
+
+    def capped(demand, mu):
+        return np.minimum(demand, mu) - demand
+
+    def fit(rel, masks):
+        r = rel["seat_shear"]
+        keep = masks["seat_shear"]
+        demand, y = r.extra["demand"][keep], r.y[keep]
+        top = float(np.max(demand))
+        grid = np.linspace(0.02, top + 0.01, 200)
+        sse = [float(np.sum((y - capped(demand, mu)) ** 2)) for mu in grid]
+        mu = float(grid[int(np.argmin(sse))])
+        return Fitted(np.array([mu, top]), mu, "mu", "binds" if mu < top else "does not bind")
+
+    def predict(rel, f):
+        r = rel["seat_shear"]
+        return {"seat_shear": capped(r.extra["demand"], f.params[0])}
+
+    def beyond(f, rel):
+        r = rel["seat_shear"]
+        change = float(np.mean(-capped(r.extra["demand"], f.params[0])))
+        if f.params[0] >= f.params[1]:
+            return False, f"does not bind: the seat held every shear demanded (mu >= {f.params[1]:.2f})"
+        return bool(change >= floor_change), (f"binds at mu = {f.value:.3f}; mean shear-ratio deficit {change:.3f} "
+                                              f"vs practical floor {floor_change}")
+
+    return Candidate("seat_friction", "mu", lambda rel: ["seat_shear"] if "seat_shear" in rel else [], 1,
+                     fit, predict, beyond)
+
+
 # --- marker plates ------------------------------------------------------------------------------
 # Which loops a displaced plate opens, and with which sign along its part's x axis
 # (relations.plate_closures: knee = upper - lower origin, pad_joint = pad point - upper end,
@@ -164,7 +200,7 @@ def _plate(side: str, part: str) -> Candidate:
 
 
 def library() -> list[Candidate]:
-    return [_payload(), _mat_gain(), _mat_creep("linear"), _mat_creep("log-time"),
+    return [_payload(), _seat_friction(), _mat_gain(), _mat_creep("linear"), _mat_creep("log-time"),
             *(_plate(s, p) for s in ("r", "l") for p in ("seat", "upper", "lower"))]
 
 

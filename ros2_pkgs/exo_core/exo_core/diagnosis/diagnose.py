@@ -7,6 +7,7 @@ object. Nothing of the lab is read: only the recording's channels and /recording
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -14,17 +15,21 @@ import numpy as np
 
 from exo_core.diagnosis.candidates import NOT_MODELLED, library, nominal
 from exo_core.diagnosis.channels import RecordedChannels
-from exo_core.diagnosis.overlay import apply_overlay, body_mass, overlay_dict
+from exo_core.diagnosis.overlay import apply_overlay, body_mass, contact_for, overlay_dict
 from exo_core.diagnosis.phases import Phases, find_phases
 from exo_core.diagnosis.relations import (GRAVITY, LEG_MASS_KG, PLATE_BLOCK, Relation, RelationError,
-                                          mat_seat_ratio, plate_closures, vertical_total)
+                                          mat_seat_ratio, plate_closures, seat_shear, vertical_total)
 from exo_core.diagnosis.select import Scored, choose, score
 from exo_core.kinematics.fit_session import OfflineFit
 from exo_core.models.human import build_human
-from exo_core.studies.replay import offline_fit
+from exo_core.estimation.estimator import EstimatorSettings, InterfaceEstimator
+from exo_core.studies.offline import estimate_frames
+from exo_core.studies.replay import frames_from_fit, offline_fit
 from exo_core.studies.sweep import RecordingStreams
 
 Step = Callable[[str], None]
+SHEAR_EVERY = 3  # the seat-shear relation estimates every third paired mat frame (20 Hz): the
+# shear ratio moves with the posture, slowly, and the diagnosis keeps to its time budget
 NOT_SEPARABLE = {
     "payload": "a payload and a subject mass in /recording/info too low by the same amount give the same "
                "plate forces: not separable with these channels",
@@ -118,7 +123,7 @@ class Diagnosis:
 
 
 def _relations(streams: RecordingStreams, channels: RecordedChannels, mass_kg: float, step: Step,
-               fit: OfflineFit | None = None) -> tuple[Phases, dict[str, Relation], dict[str, np.ndarray], list[str],
+               fit: OfflineFit | None = None, overlay: dict | None = None) -> tuple[Phases, dict[str, Relation], dict[str, np.ndarray], list[str],
                                                        OfflineFit]:
     if fit is None:
         step("fitting markers (offline pass)")
@@ -149,6 +154,17 @@ def _relations(streams: RecordingStreams, channels: RecordedChannels, mass_kg: f
                if p is not None and all(f"exo_{x}_seat" in p.poses for x in ("r", "l"))}
     try:
         r = mat_seat_ratio(streams, channels, t0, phases, pads_at, fit.stamps_ns)
+        relations[r.name] = r
+        keep[r.name] = np.ones(len(r.t), bool)
+    except RelationError as err:
+        problems.append(str(err))
+    step("estimating (the model's seat forces)")
+    human = build_human(streams.subject)
+    replay = frames_from_fit(streams, human, fit)
+    estimator = InterfaceEstimator(human, EstimatorSettings.from_config(), contact_for(overlay))
+    estimates = estimate_frames(estimator, replay.frames[::SHEAR_EVERY], Counter())
+    try:
+        r = seat_shear(channels, t0, estimates, replay.frames, weight)
         relations[r.name] = r
         keep[r.name] = np.ones(len(r.t), bool)
     except RelationError as err:
@@ -193,7 +209,7 @@ def diagnose(streams: RecordingStreams, channels: RecordedChannels, step: Step =
         corrected, _human = apply_overlay(overlay, streams)
         markers_changed = chosen.candidate.name == "marker_plate_offset"
         rerun = _relations(corrected, channels, body_mass(overlay, streams), step,
-                           None if markers_changed else fit)[1]
+                           None if markers_changed else fit, overlay)[1]
     return Diagnosis(phases, relations, located, scored, chosen, overlay, rerun, keep, problems)
 
 

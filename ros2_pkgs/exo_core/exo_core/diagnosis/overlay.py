@@ -6,6 +6,7 @@ An overlay is a small YAML file: `{effect, value, unit, law, params, qualifier}`
 - payload: the human model carries the mass at the upper trunk's frame origin (where on the
   trunk is not observable from the plates: stated, not guessed), and the relations' body mass
   includes it;
+- seat_friction: the estimator's friction coefficient (its VFP cones) is the fitted mu;
 - mat_gain: every mat reading is divided by the gain;
 - mat_creep: every reading is divided by its creep factor at the time the seat has been loaded
   (from the first loaded mat frame), by the chosen law;
@@ -23,6 +24,7 @@ import pinocchio as pin
 import yaml
 
 from exo_core.diagnosis.candidates import LOG_REFERENCE_S
+from exo_core.estimation.contact import ContactConfig, load_contact_config
 from exo_core.models.human import HumanModel, build_human
 from exo_core.studies.sweep import RecordingStreams
 
@@ -33,7 +35,7 @@ class OverlayError(ValueError):
         self.path, self.problem = path, problem
 
 
-KNOWN = ("payload", "mat_gain", "mat_creep", "marker_plate_offset")
+KNOWN = ("payload", "seat_friction", "mat_gain", "mat_creep", "marker_plate_offset")
 
 
 def overlay_dict(effect: str, value: float, unit: str, law: str, params: list[float], qualifier: str) -> dict:
@@ -100,6 +102,8 @@ def apply_overlay(overlay: dict, streams: RecordingStreams) -> tuple[RecordingSt
     human = build_human(streams.subject)
     if effect == "payload":
         return streams, _with_mass(human, value)
+    if effect == "seat_friction":  # a model change only: contact_for gives the estimator's cones
+        return streams, human
     if effect == "mat_gain":
         return _corrected_mats(streams, lambda side: np.full(len(streams.mats[side]), value)), human
     if effect == "mat_creep":
@@ -112,9 +116,16 @@ def apply_overlay(overlay: dict, streams: RecordingStreams) -> tuple[RecordingSt
     return _moved_plate(streams, overlay["qualifier"], value), human
 
 
+def contact_for(overlay: dict | None) -> ContactConfig | None:
+    """The estimator's contact configuration with the overlay's seat friction (else None: the default)."""
+    if not overlay or overlay["effect"] != "seat_friction":
+        return None
+    return replace(load_contact_config(), friction_coefficient=float(overlay["value"]))
+
+
 def body_mass(overlay: dict | None, streams: RecordingStreams) -> float:
     extra = float(overlay["value"]) if overlay and overlay["effect"] == "payload" else 0.0
     return streams.subject.mass + extra
 
 
-__all__ = ["OverlayError", "overlay_dict", "write_overlay", "load_overlay", "apply_overlay", "body_mass"]
+__all__ = ["OverlayError", "overlay_dict", "write_overlay", "load_overlay", "apply_overlay", "body_mass", "contact_for"]

@@ -10,6 +10,8 @@ recording's departure from it:
   trough geometry, devices/seat_pad.py normals) over the seat force the exo plate implies (its
   force less the legs' weight), both along the pads' mean normal, which leaves the unmeasured
   shear out. One when the mat reads true.
+- `seat_shear` (-): measured minus modelled shear-to-normal ratio of the seat (exo plate vs
+  the estimator's pad forces, the estimate's predicted twin of the exo plate);
 - `plate_closure_<plate>` (m): the chair leg as drawn closes three loops, each seen by two
   plates or a plate and the floor (CONTRACT.md Devices): the knee (upper and lower halves'
   origins coincide), the pad joint (pad point (0.06, 0, -0.03) = upper half's far end), the
@@ -122,6 +124,44 @@ def mat_seat_ratio(streams: RecordingStreams, channels: RecordedChannels, t0_ns:
                     times, ratio, max(noise, 1e-5), "all mat rows", {"loading_s": np.maximum(loaded, 0.0)})
 
 
+def seat_shear(channels: RecordedChannels, t0_ns: int, estimates, inputs, weight_n: float) -> Relation:
+    """Measured minus modelled seat shear ratio |S|/N along the pads (N: along their mean normal,
+    S: along their mean x, the thigh's direction): measured from the exo plate's full force
+    (less the legs' weight), modelled by the estimator's pad forces (its friction cone is wide,
+    CONTRACT's mu = 0.5), i.e. the shear the posture demands. A seat that cannot hold that
+    shear (lower friction) caps the measured ratio at its mu: the departure is then negative
+    where the demand exceeds mu and zero elsewhere."""
+    if "exo" not in channels.plates:
+        raise RelationError("seat_shear", "needs the exo plate")
+    exo = channels.plates["exo"]
+    by_stamp = {f.stamp_ns: f for f in inputs}
+    t, y, demand = [], [], []
+    for e in estimates:
+        frame = by_stamp.get(e.stamp_ns)
+        if frame is None:
+            continue
+        k = int(np.clip(np.searchsorted(exo.stamps_ns, e.stamp_ns), PLATE_BLOCK, len(exo.stamps_ns) - PLATE_BLOCK))
+        seat = exo.force[k - PLATE_BLOCK // 2:k + PLATE_BLOCK // 2].mean(axis=0) - np.array([0, 0, 2 * LEG_MASS_KG * GRAVITY])
+        n = frame.pad_poses["right"][:3, 2] + frame.pad_poses["left"][:3, 2]
+        n /= np.linalg.norm(n)
+        x = frame.pad_poses["right"][:3, 0] + frame.pad_poses["left"][:3, 0]
+        x -= (x @ n) * n
+        x /= np.linalg.norm(x)
+        model = e.support.force
+        if seat @ n < 0.3 * weight_n or model @ n < 0.05 * weight_n:  # seated (measured); a model seat load
+            continue
+        measured, wanted = abs(seat @ x) / (seat @ n), abs(model @ x) / (model @ n)
+        t.append((e.stamp_ns - t0_ns) / 1e9)
+        y.append(measured - wanted)
+        demand.append(wanted)
+    if len(t) < 30:
+        raise RelationError("seat_shear", f"only {len(t)} loaded frames estimated")
+    y = np.array(y)
+    noise = float(np.std(np.diff(y)) / np.sqrt(2))
+    return Relation("seat_shear", "/force_plate/exo vs the estimate's pad forces", "-", np.array(t), y,
+                    max(noise, 1e-5), "both pads, along the thigh", {"demand": np.array(demand)})
+
+
 def plate_closures(fit: OfflineFit, t0_ns: int, info: dict, floor_z: float) -> list[Relation]:
     """Per side, the three loop gaps (m, world vectors) of the chair leg as drawn."""
     lengths = info.get("exo") or {}
@@ -152,4 +192,4 @@ def plate_closures(fit: OfflineFit, t0_ns: int, info: dict, floor_z: float) -> l
     return out
 
 
-__all__ = ["Relation", "RelationError", "vertical_total", "mat_seat_ratio", "plate_closures", "mat_normal_force"]
+__all__ = ["Relation", "RelationError", "vertical_total", "seat_shear", "mat_seat_ratio", "plate_closures", "mat_normal_force"]

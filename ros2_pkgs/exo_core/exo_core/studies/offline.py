@@ -19,7 +19,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Callable, Iterable
 
-from exo_core.estimation.contact import ContactInputError
+from exo_core.estimation.contact import ContactConfig, ContactInputError
 from exo_core.estimation.estimator import (EstimationError, EstimatorSettings, FrameEstimate, FrameInput,
                                            InterfaceEstimator)
 from exo_core.kinematics.fit_session import OfflineFit
@@ -66,11 +66,12 @@ def estimate_frames(estimator: InterfaceEstimator, inputs: Iterable[FrameInput],
 
 
 def run_offline(streams: RecordingStreams, settings: EstimatorSettings | None = None,
-                human: HumanModel | None = None, progress: Progress = _no_progress) -> OfflineRun:
+                human: HumanModel | None = None, progress: Progress = _no_progress,
+                contact: ContactConfig | None = None) -> OfflineRun:
     """Fit and estimate the whole recording; `seconds` holds startup / fit / pair / estimate."""
     t0 = time.perf_counter()
     human = human or build_human(streams.subject)
-    estimator = InterfaceEstimator(human, settings or EstimatorSettings.from_config())
+    estimator = InterfaceEstimator(human, settings or EstimatorSettings.from_config(), contact)
     t1 = time.perf_counter()
     fit = offline_fit(streams, human)
     t2 = time.perf_counter()

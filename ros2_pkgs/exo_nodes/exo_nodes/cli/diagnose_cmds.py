@@ -20,7 +20,7 @@ import typer
 
 from exo_nodes.cli.app import app
 
-STAGES = 6
+STAGES = 7
 
 
 def _bar(enabled: bool):
@@ -94,6 +94,7 @@ MAGNITUDES = {
     "mat_gain": ("mat_gain", (0.8, 1.15, 1.3)),
     "mat_creep": ("mat_creep", (0.05, 0.1, 0.2)),
     "marker_plate_offset": ("marker_plate_offset", (0.008, 0.015, 0.025)),
+    "seat_friction": ("friction", (0.1, 0.15, 0.2)),  # binding values: at 0.3 the lab's seat never binds
 }
 PLATES = ("r_upper", "l_lower", "r_seat")
 
@@ -143,6 +144,7 @@ def run_case(folder: Path, case, duration: float) -> dict:
     data = diagnose_file(path).to_json()  # nothing of the effect is passed
     wall = time.perf_counter() - started
     true_name, true_value = truth_of(args)
+    true_name = "seat_friction" if true_name == "friction" else true_name  # the lab's name for it
     found = data["effects"][0] if data["effects"] else None
     row = {"case": name, "truth": true_name, "truth_value": true_value, "found": found["name"] if found else "none",
            "value": found["value"] if found else None, "wall_s": round(wall, 1)}
@@ -172,13 +174,21 @@ def diagnose_study_command(
     folder: Path = typer.Option(Path("out/diagnose_study"), "--folder", help="Where the recordings are made (kept)."),
     duration: float = typer.Option(20.0, "--duration", help="Trial length (s)."),
     as_json: bool = typer.Option(False, "--json", help="One JSON object instead of the table."),
+    shard: str = typer.Option("1/1", "--shard", help="K/N: run every N-th case from the K-th (parallel runs); "
+                              "each row is appended to FOLDER/rows.jsonl as it is done."),
 ) -> None:
-    """Lab effects x 3 magnitudes x 2 subjects and 10 effect-free trials: the confusion matrix."""
+    """Lab effects x 3 magnitudes x 2 subjects and 10 effect-free trials: the confusion matrix
+    (of the rows in FOLDER/rows.jsonl, this run's and earlier shards')."""
     from tqdm import tqdm
 
+    k, n = (int(x) for x in shard.split("/"))
     folder.mkdir(parents=True, exist_ok=True)
-    rows = [run_case(folder, case, duration) for case in tqdm(study_cases(), desc="study", file=sys.stderr,
-                                                                  disable=not sys.stderr.isatty())]
+    log = folder / "rows.jsonl"
+    for case in tqdm(study_cases()[k - 1::n], desc="study", file=sys.stderr, disable=not sys.stderr.isatty()):
+        row = run_case(folder, case, duration)
+        with open(log, "a") as fh:
+            fh.write(json.dumps(row) + "\n")
+    rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
     result = {"rows": rows, **confusion(rows)}
     (folder / "study.json").write_text(json.dumps(result, indent=2) + "\n")
     if as_json:

@@ -177,12 +177,14 @@ def offline_command(
     t0 = time.perf_counter()
     streams, _channels = read_recording_fast(recording)
     decode_s = time.perf_counter() - t0
-    human = None
+    human = contact = None
     if overlay is not None:
-        from exo_core.diagnosis.overlay import apply_overlay, load_overlay
+        from exo_core.diagnosis.overlay import apply_overlay, contact_for, load_overlay
 
-        streams, human = apply_overlay(load_overlay(overlay), streams)
-    run = run_offline(streams, human=human, progress=_progress)
+        loaded = load_overlay(overlay)
+        streams, human = apply_overlay(loaded, streams)
+        contact = contact_for(loaded)
+    run = run_offline(streams, human=human, progress=_progress, contact=contact)
     t1 = time.perf_counter()
     messages = write_outputs(run, out, {"frames_estimated": str(len(run.estimates)),
                                         **{f"drop:{k}": str(n) for k, n in (run.skipped + run.failed).items()}})
