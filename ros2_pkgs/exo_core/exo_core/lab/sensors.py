@@ -91,6 +91,7 @@ class MatSettings:
     resolution_pa: float  # reading quantisation step
     cell_gain_spread: float  # fixed per-cell gain non-uniformity (standard deviation)
     creep_reference_s: float  # time scale of the creep law
+    creep_law: str = "log10"  # "log10": creep per decade of loading time; "linear": creep per minute
 
 
 def loading_time(pressure: np.ndarray, times: np.ndarray, threshold_pa: float) -> np.ndarray:
@@ -110,7 +111,11 @@ def measure_mat(pressure: np.ndarray, times: np.ndarray, settings: MatSettings, 
     applies the threshold, the range clips at saturation.
     """
     cell_gain = 1.0 + settings.cell_gain_spread * rng.standard_normal(pressure.shape[1:])
-    creep_factor = 1.0 + creep * np.log10(1.0 + loading_time(pressure, times, settings.threshold_pa) / settings.creep_reference_s)
+    loaded_s = loading_time(pressure, times, settings.threshold_pa)
+    if settings.creep_law == "linear":  # another mat's law (a lab variant): creep per minute loaded
+        creep_factor = 1.0 + creep * loaded_s / 60.0
+    else:
+        creep_factor = 1.0 + creep * np.log10(1.0 + loaded_s / settings.creep_reference_s)
     response = pressure * cell_gain[None] * gain * creep_factor
     noisy = response + rng.normal(0.0, settings.noise_pa, pressure.shape)
     quantised = quantise(noisy, settings.resolution_pa)

@@ -150,7 +150,7 @@ def _sensors(raw: dict) -> SensorSettings:
             radius_m=(float(brace["radius_m"][0]), float(brace["radius_m"][1])),
             angle_jitter_rad=float(np.radians(brace["angle_jitter_deg"])), height_m=float(brace["height_m"]),
         ),
-        mats=MatSettings(**{k: float(v) for k, v in raw["mats"].items()}),
+        mats=MatSettings(**{k: (v if isinstance(v, str) else float(v)) for k, v in raw["mats"].items()}),
         plates=PlateSettings(**{k: float(v) for k, v in raw["plates"].items()}),
         encoder_counts=int(raw["encoders"]["counts_per_turn"]),
     )
