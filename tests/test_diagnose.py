@@ -105,3 +105,36 @@ def test_the_lab_plate_offset_moves_only_that_plate_along_its_own_axis():
     moved = displaced_plate(positions, labels, "r_upper", 0.01)
     assert np.allclose(moved[:, :3] - positions[:, :3], [0.01, 0.0, 0.0])
     assert np.array_equal(moved[:, 3], positions[:, 3])
+
+
+def test_the_sliding_window_gives_the_full_recordings_verdict(diagnosed):
+    """Live core (issue 11 item 6): the recording fed sample by sample into LiveWindow, whose
+    window (calibration + the last 6 s) diagnosed at the end names the same effect."""
+    from exo_core.diagnosis.diagnose import diagnose
+    from exo_core.diagnosis.live import LiveWindow
+    from exo_nodes.cli.offline_cmds import read_recording_fast
+
+    path, full = diagnosed["mat_gain"]
+    streams, channels = read_recording_fast(path)
+    live = LiveWindow(channels.info, window_s=6.0, period_s=2.0)
+    events = [(t, "markers", (labels, xyz)) for t, labels, xyz in streams.marker_frames]
+    events += [(int(t), f"mat_{side}", image) for side in streams.mats
+               for t, image in zip(streams.mat_stamps[side], streams.mats[side])]
+    events += [(int(t), f"plate_{name}", (p.force[k], p.moment[k])) for name, p in channels.plates.items()
+               for k, t in enumerate(p.stamps_ns)]
+    verdicts = 0
+    for stamp, kind, payload in sorted(events, key=lambda e: e[0]):
+        if kind == "markers":
+            live.add_markers(stamp, *payload)
+        elif kind.startswith("mat_"):
+            live.add_mat(kind[4:], stamp, payload)
+        else:
+            live.add_plate(kind[6:], stamp, *payload)
+        verdicts += live.due(stamp)
+    assert verdicts >= 1
+    window_streams, window_channels = live.snapshot()
+    span = (window_streams.marker_frames[-1][0] - window_streams.marker_frames[0][0]) / 1e9
+    assert len(window_streams.marker_frames) < len(streams.marker_frames) and span > 6.0
+    found = diagnose(window_streams, window_channels).to_json()["effects"]
+    assert found and found[0]["name"] == full.to_json()["effects"][0]["name"] == "mat_gain"
+    assert found[0]["value"] == pytest.approx(1.25, rel=0.03)
