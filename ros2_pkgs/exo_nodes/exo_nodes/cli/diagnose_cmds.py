@@ -109,10 +109,12 @@ def study_cases(subjects=("C1", "S2"), clean_seeds=(11, 12, 13, 14, 15)) -> list
                 arg = f"{key}={value}" + (f"@{PLATES[(k + j) % len(PLATES)]}" if key == "marker_plate_offset" else "")
                 cases.append((f"{effect}_{value}_{subject}", "comfort" if j == 0 else "high", subject, 100 + 10 * k + j, [arg]))
     conditions = ("low", "comfort", "high")
-    for i, seed in enumerate(clean_seeds):
-        for j, subject in enumerate(subjects):
-            cases.append((f"none_{seed}_{subject}", conditions[(i + j) % 3], subject, seed, []))
-    return cases
+    clean = [(f"none_{seed}_{subject}", conditions[(i + j) % 3], subject, seed, [])
+             for i, seed in enumerate(clean_seeds) for j, subject in enumerate(subjects)]
+    # Round-robin over the groups (each effect, and the effect-free trials), so a study cut
+    # short still covers every one of them.
+    groups = [cases[k:k + 6] for k in range(0, len(cases), 6)] + [clean[:5], clean[5:]]
+    return [g[i] for i in range(max(len(g) for g in groups)) for g in groups if i < len(g)]
 
 
 def truth_of(effect_args: list[str]) -> tuple[str, float]:
@@ -184,7 +186,9 @@ def diagnose_study_command(
     k, n = (int(x) for x in shard.split("/"))
     folder.mkdir(parents=True, exist_ok=True)
     log = folder / "rows.jsonl"
-    for case in tqdm(study_cases()[k - 1::n], desc="study", file=sys.stderr, disable=not sys.stderr.isatty()):
+    done = {json.loads(line)["case"] for line in log.read_text().splitlines() if line.strip()} if log.is_file() else set()
+    todo = [c for c in study_cases() if c[0] not in done]
+    for case in tqdm(todo[k - 1::n], desc="study", file=sys.stderr, disable=not sys.stderr.isatty()):
         row = run_case(folder, case, duration)
         with open(log, "a") as fh:
             fh.write(json.dumps(row) + "\n")

@@ -1,0 +1,88 @@
+"""The effect choice on synthetic relations (no lab): noise-only series give "none"; a constant
+offset on the total force is a payload of offset/g kg; a mat ratio that grows with log loading
+time is creep by the log-time law and one that grows linearly by the linear law; a plate loop
+that opens along the upper half's axis is that plate; a capped shear ratio is friction."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from exo_core.diagnosis.candidates import library
+from exo_core.diagnosis.relations import GRAVITY, Relation
+from exo_core.diagnosis.select import choose, score
+
+RNG = np.random.default_rng(4)
+T = np.linspace(5.0, 20.0, 900)
+
+
+def _relations(total_offset=0.0, ratio=None, loop_offset=0.0, shear_cap=None):
+    noise = {"vertical_total": 0.8, "mat_seat_ratio": 0.002, "loop": 2e-4, "seat_shear": 0.004}
+    loading = T - 4.0
+    rel = {
+        "vertical_total": Relation("vertical_total", "plates", "N", T, total_offset + RNG.normal(0, noise["vertical_total"], T.size),
+                                   noise["vertical_total"]),
+        "mat_seat_ratio": Relation("mat_seat_ratio", "mats", "-", T,
+                                   (np.ones_like(T) if ratio is None else ratio(loading)) + RNG.normal(0, noise["mat_seat_ratio"], T.size),
+                                   noise["mat_seat_ratio"], extra={"loading_s": loading}),
+    }
+    axis = np.tile([0.8, 0.0, -0.6], (T.size, 1))
+    other = np.tile([0.0, 0.0, -1.0], (T.size, 1))
+    extra = {"x_seat": np.tile([1.0, 0, 0], (T.size, 1)), "x_upper": axis, "x_lower": other}
+    for loop, sign in (("knee", 1.0), ("pad_joint", -1.0)):
+        y = sign * loop_offset * axis + RNG.normal(0, noise["loop"], (T.size, 3))
+        rel[f"plate_loop_r_{loop}"] = Relation(f"plate_loop_r_{loop}", "markers", "m", T, y, noise["loop"], extra=extra)
+    rel["plate_loop_r_floor"] = Relation("plate_loop_r_floor", "markers", "m", T, RNG.normal(0, noise["loop"], T.size),
+                                         noise["loop"], extra=extra)
+    demand = 0.2 + 0.05 * np.sin(T)
+    measured = demand if shear_cap is None else np.minimum(demand, shear_cap)
+    rel["seat_shear"] = Relation("seat_shear", "exo plate", "-", T, measured - demand + RNG.normal(0, noise["seat_shear"], T.size),
+                                 noise["seat_shear"], extra={"demand": demand})
+    return rel
+
+
+def _choose(rel):
+    keep = {n: np.ones(len(r.t), bool) for n, r in rel.items()}
+    scored = [s for s in (score(c, rel, keep) for c in library()) if s is not None]
+    return choose(scored), scored
+
+
+def test_noise_only_relations_give_none_and_every_candidate_says_why():
+    chosen, scored = _choose(_relations())
+    assert chosen is None
+    assert all(s.reason for s in scored)
+    friction = next(s for s in scored if s.candidate.name == "seat_friction")
+    assert "does not bind" in friction.reason or "floor" in friction.reason
+
+
+def test_a_constant_extra_load_is_a_payload_of_that_mass():
+    chosen, _ = _choose(_relations(total_offset=4.0 * GRAVITY))
+    assert chosen.candidate.name == "payload" and chosen.fitted.value == pytest.approx(4.0, rel=0.01)
+    assert chosen.ci[0] < 4.0 < chosen.ci[1] or abs(chosen.fitted.value - 4.0) < 0.01
+
+
+@pytest.mark.parametrize("law, ratio, value", [
+    ("log-time", lambda t: 1.0 + 0.1 * np.log10(1.0 + t), 0.1),
+    ("linear", lambda t: 1.0 + 0.2 * t / 60.0, 0.2),
+])
+def test_creep_is_named_with_the_law_the_data_follow(law, ratio, value):
+    chosen, _ = _choose(_relations(ratio=ratio))
+    assert chosen.candidate.name == "mat_creep" and chosen.candidate.law == law
+    assert chosen.fitted.value == pytest.approx(value, rel=0.1)
+
+
+def test_a_constant_mat_ratio_is_a_gain_not_creep():
+    chosen, scored = _choose(_relations(ratio=lambda t: np.full_like(t, 1.2)))
+    assert chosen.candidate.name == "mat_gain" and chosen.fitted.value == pytest.approx(1.2, rel=0.01)
+    assert all(not s.beyond_floor for s in scored if s.candidate.name == "mat_creep")
+
+
+def test_loops_opening_along_the_upper_half_name_the_upper_plate():
+    chosen, _ = _choose(_relations(loop_offset=0.01))
+    assert chosen.candidate.name == "marker_plate_offset" and chosen.candidate.qualifier == "exo_r_upper"
+    assert chosen.fitted.value == pytest.approx(0.01, rel=0.05)
+
+
+def test_a_capped_shear_ratio_is_seat_friction_at_the_cap():
+    chosen, _ = _choose(_relations(shear_cap=0.17))
+    assert chosen.candidate.name == "seat_friction" and chosen.fitted.value == pytest.approx(0.17, abs=0.01)
