@@ -138,3 +138,47 @@ def test_the_sliding_window_gives_the_full_recordings_verdict(diagnosed):
     found = diagnose(window_streams, window_channels).to_json()["effects"]
     assert found and found[0]["name"] == full.to_json()["effects"][0]["name"] == "mat_gain"
     assert found[0]["value"] == pytest.approx(1.25, rel=0.03)
+
+
+@pytest.mark.ros
+def test_the_diagnosis_node_publishes_the_windows_verdict(diagnosed, monkeypatch):
+    """The node's adapter: the recording's raw CDR into its handlers in stamp order (no
+    transport), a verdict per period from its worker thread, and the final window's one; each
+    published on /diagnostics and /exo/diagnosis. The payload is named in the final verdict."""
+    import time
+
+    from std_msgs.msg import String
+
+    from exo_msgs_py import topics
+    from exo_msgs_py.mcap_io import BagReader
+    from exo_nodes.diagnosis_node import INPUTS, DiagnosisNode
+    from exo_nodes.graph import new_context
+    from rclpy.parameter import Parameter
+    from test_graph_helpers import use_graph_env
+
+    use_graph_env(monkeypatch)
+    path, _ = diagnosed["payload"]
+    reader = BagReader(path)
+    context = new_context([])
+    node = DiagnosisNode(context, [Parameter("window_s", value=6.0), Parameter("period_s", value=100.0)])
+    try:
+        node._on_info(String(data=next(reader.messages([topics.INFO])).decode().data))
+        handlers = {t: node._taking(t) for t in INPUTS}
+        for message in reader.messages([t for t in INPUTS if t in reader.topics]):
+            handlers[message.topic](message.data)
+        assert node._in.counts[topics.MARKERS] == sum(1 for _ in reader.messages([topics.MARKERS]))
+        assert node._worker is not None  # the window filled: a periodic verdict started
+        node._worker.join(timeout=120)
+        node._tick()
+        assert len(node.verdicts) == 1 and not node.verdicts[0]["final"]
+        node._start(final=True)
+        node._worker.join(timeout=120)
+        node._tick()
+        assert len(node.verdicts) == 2 and node.verdicts[-1]["final"]
+        final = node.verdicts[-1]
+        assert final["verdict"] == "effect" and final["effects"][0]["name"] == "payload", final.get("problems")
+        assert final["effects"][0]["value"] == pytest.approx(6.0, rel=0.1)
+        assert not node._drops
+    finally:
+        node.destroy_node()
+        context.try_shutdown()
