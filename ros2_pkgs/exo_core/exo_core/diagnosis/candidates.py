@@ -26,6 +26,7 @@ import numpy as np
 from exo_core.diagnosis.relations import GRAVITY, Relation
 
 NOT_MODELLED = ("tissue_compliance", "exo_joint_friction", "misalignment", "inertia")
+PINNED = 0.5  # seat friction: a cap must fit at least twice as well as a constant offset
 LOG_REFERENCE_S = 1.0  # log-time creep law: log10(1 + t / this); the usual one-second reference
 
 
@@ -152,6 +153,13 @@ def _seat_friction() -> Candidate:
         change = float(np.mean(-capped(r.extra["demand"], f.params[0])))
         if f.params[0] >= f.params[1]:
             return False, f"does not bind: the seat held every shear demanded (mu >= {f.params[1]:.2f})"
+        # A cap pins the measured ratio at mu while the demand moves; a measured ratio that
+        # follows the demand at an offset is the estimate's own bias, not friction.
+        sse_cap = float(np.sum((r.y - capped(r.extra["demand"], f.params[0])) ** 2))
+        sse_offset = float(np.sum((r.y - np.mean(r.y)) ** 2))
+        if sse_cap > PINNED * sse_offset:
+            return False, (f"not a cap: the measured ratio follows the demand (a cap at mu = {f.value:.3f} fits "
+                           f"{sse_cap / max(sse_offset, 1e-12):.2f} x worse than a constant offset)")
         return bool(change >= floor_change), (f"binds at mu = {f.value:.3f}; mean shear-ratio deficit {change:.3f} "
                                               f"vs practical floor {floor_change}")
 
