@@ -24,6 +24,7 @@ setup(
             "exo_kinematic_fitter = exo_nodes.kinematic_fitter:main",
             "exo_interface_estimator = exo_nodes.interface_estimator:main",
             "exo_lift_estimator = exo_nodes.lift_estimator:main",
+            "exo_diagnosis = exo_nodes.diagnosis_node:main",
         ],
     },
 )

@@ -5,9 +5,11 @@ from exo_nodes.cli import (  # noqa: F401  (imported for their command registrat
     compare_cmds,
     demo_cmds,
     design_cmds,
+    diagnose_cmds,
     estimate_cmds,
     fit_cmds,
     io_cmds,
+    offline_cmds,
     sim_cmds,
     sweep_cmds,
 )
