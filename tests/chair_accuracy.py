@@ -58,7 +58,7 @@ def _thirds(image: np.ndarray) -> np.ndarray:
 def quiet_inputs(bag: Path):
     """(human, quiet-phase FrameInputs, truth arrays, stamp -> truth time offset)."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ros2_pkgs" / "exo_nodes"))
-    from exo_nodes.cli.sweep_cmds import read_recording
+    from exo_nodes.recordings import read_recording
 
     streams = read_recording(Path(bag))
     truth = dict(np.load(Path(bag).with_suffix(".truth.npz")))

@@ -28,7 +28,7 @@ def recording(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def frames(recording) -> BenchFrames:
-    from exo_nodes.cli.sweep_cmds import read_recording
+    from exo_nodes.recordings import read_recording
 
     return recording_frames(read_recording(recording))
 

@@ -87,11 +87,11 @@ def test_the_overlay_models_the_gain_in_the_offline_path(diagnosed, tmp_path):
     matches the effect-free reading of the same plates (the pad forces follow the mats)."""
     from exo_core.diagnosis.overlay import apply_overlay, load_overlay, write_overlay
     from exo_core.diagnosis.relations import mat_normal_force  # noqa: F401  (the relation the overlay fixes)
-    from exo_nodes.cli.offline_cmds import read_recording_fast
+    from exo_nodes.recordings import read_chair_recording
 
     path, d = diagnosed["mat_gain"]
     overlay = load_overlay(write_overlay(d.overlay, tmp_path / "overlay.yaml"))
-    streams, _ = read_recording_fast(path)
+    streams, _ = read_chair_recording(path)
     corrected, _ = apply_overlay(overlay, streams)
     ratio = corrected.mats["right"].sum() / streams.mats["right"].sum()
     assert ratio == pytest.approx(1.0 / 1.25, rel=0.02)
@@ -112,10 +112,10 @@ def test_the_sliding_window_gives_the_full_recordings_verdict(diagnosed):
     window (calibration + the last 6 s) diagnosed at the end names the same effect."""
     from exo_core.diagnosis.diagnose import diagnose
     from exo_core.diagnosis.live import LiveWindow
-    from exo_nodes.cli.offline_cmds import read_recording_fast
+    from exo_nodes.recordings import read_chair_recording
 
     path, full = diagnosed["mat_gain"]
-    streams, channels = read_recording_fast(path)
+    streams, channels = read_chair_recording(path)
     live = LiveWindow(channels.info, window_s=6.0, period_s=2.0)
     events = [(t, "markers", (labels, xyz)) for t, labels, xyz in streams.marker_frames]
     events += [(int(t), f"mat_{side}", image) for side in streams.mats

@@ -18,7 +18,8 @@ from exo_msgs_py import convert, topics
 from exo_msgs_py.mcap_io import BagReader
 from exo_core.kinematics.fit_session import SessionSettings
 from exo_core.kinematics.gap_fill import GapFillSettings
-from exo_nodes.cli.fit_cmds import MarkerRecording, fit_markers, fit_recording, joint_rmse, read_markers
+from exo_nodes.cli.fit_cmds import joint_rmse
+from exo_nodes.recordings import MarkerRecording, fit_markers, fit_recording, read_markers
 
 EXO = str(Path(sys.executable).with_name("exo"))
 

@@ -20,7 +20,8 @@ from exo_core.models.human import ScaleError, build_human
 from exo_core.kinematics.scaling import (FLOOR, MarkerProtocol, ScalingError, ScalingSettings, Scaler, distance,
                               estimate_scale)
 from exo_core.subject import BUILTIN_SUBJECTS, Subject
-from exo_nodes.cli.fit_cmds import MarkerRecording, fit_markers, joint_rmse, marker_residual_rms_mm, read_markers, truth_path
+from exo_nodes.cli.fit_cmds import joint_rmse, marker_residual_rms_mm, truth_path
+from exo_nodes.recordings import MarkerRecording, fit_markers, read_markers
 
 EXO = str(Path(sys.executable).with_name("exo"))
 S4 = BUILTIN_SUBJECTS["S4"]

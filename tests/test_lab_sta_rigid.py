@@ -23,7 +23,8 @@ from exo_core.lab.scenarios import ScenarioRequest
 from exo_core.lab.settings import lab_settings
 from exo_core.models.human import build_human
 from exo_core.subject import BUILTIN_SUBJECTS
-from exo_nodes.cli.fit_cmds import fit_recording, joint_rmse
+from exo_nodes.cli.fit_cmds import joint_rmse
+from exo_nodes.recordings import fit_recording
 from exo_nodes.cli.sim_cmds import run_simulation
 
 SIDES = {s: (f"hip_flexion_{s}", f"knee_flexion_{s}") for s in ("r", "l")}

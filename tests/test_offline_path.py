@@ -27,13 +27,14 @@ def offline(tmp_path_factory):
     from exo_core.lab.effects import Effects
     from exo_core.lab.scenarios import ScenarioRequest
     from exo_core.studies.offline import run_offline
-    from exo_nodes.cli.offline_cmds import read_recording_fast, write_outputs
+    from exo_nodes.cli.offline_cmds import write_outputs
+    from exo_nodes.recordings import read_chair_recording
     from exo_nodes.cli.sim_cmds import run_simulation
 
     folder = tmp_path_factory.mktemp("offline")
     recording, _, _ = run_simulation(ScenarioRequest("chairless_chair", "comfort", None, Effects(), 5, 6.5),
                                      folder / "comfort.mcap")
-    streams, channels = read_recording_fast(recording)
+    streams, channels = read_chair_recording(recording)
     run = run_offline(streams)
     out = folder / "offline.mcap"
     count = write_outputs(run, out, {"frames_estimated": str(len(run.estimates))})

@@ -30,7 +30,7 @@ from exo_msgs_py.mcap_io import BagReader, InvalidRecording
 from exo_msgs_py.stamped_cdr import wrench_stamped_from_cdr
 from exo_msgs_py.validate import InvalidMessage, StampGuard, validate, validate_joint_state
 from exo_nodes.cli.app import app, bench_app
-from exo_nodes.cli.fit_cmds import fit_markers, read_markers
+from exo_nodes.recordings import fit_markers, read_markers
 
 TABLE5_ROWS = (("lumbar_clbl", "Lumbar (CLBL) moment reduction"), ("hip", "Hip moment reduction"),
                ("lumbar_plbl", "Peak lumbar moment (PLBL) reduction"))

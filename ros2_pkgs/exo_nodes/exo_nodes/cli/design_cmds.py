@@ -108,7 +108,7 @@ def read_recorded_lift(path: Path):
     from exo_msgs_py import topics
     from exo_msgs_py.mcap_io import BagReader
     from exo_msgs_py.stamped_cdr import wrench_stamped_from_cdr
-    from exo_nodes.cli.fit_cmds import fit_recording
+    from exo_nodes.recordings import fit_recording
 
     human, recording, fit = fit_recording(path, scale=False)
     info = recording.info

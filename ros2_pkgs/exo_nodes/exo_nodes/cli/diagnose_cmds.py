@@ -31,11 +31,11 @@ def _bar(enabled: bool):
 
 def diagnose_file(path: Path, progress: bool = False):
     from exo_core.diagnosis.diagnose import diagnose
-    from exo_nodes.cli.offline_cmds import read_recording_fast
+    from exo_nodes.recordings import read_chair_recording
 
     bar = _bar(progress)
     bar.set_postfix_str("decoding")
-    streams, channels = read_recording_fast(path)
+    streams, channels = read_chair_recording(path)
     bar.update(1)
 
     def step(text: str) -> None:

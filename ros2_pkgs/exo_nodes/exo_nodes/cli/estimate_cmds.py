@@ -54,7 +54,7 @@ def bench_qp_command(
     if synthetic:
         bench_frames = synthetic_frames(frames or SYNTHETIC_FRAMES)
     else:
-        from exo_nodes.cli.sweep_cmds import read_recording
+        from exo_nodes.recordings import read_recording
 
         if not recording.is_file():
             raise typer.BadParameter(f"no recording at {recording} (exo simulate-demo-bags writes the demo)",

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
@@ -22,15 +21,12 @@ import numpy as np
 import typer
 
 from exo_core.studies.bench_fit import bench_fit
-from exo_core.kinematics.fit_session import OfflineFit, SessionSettings, fit_offline
+from exo_core.kinematics.fit_session import OfflineFit
 from exo_core.models.human import HumanModel
-from exo_core.kinematics.scaling import ScalingError, scaler_for
-from exo_msgs_py import topics
-from exo_msgs_py.marker_cdr import markers_from_cdr
-from exo_msgs_py.mcap_io import BagReader, InvalidRecording
-from exo_msgs_py.validate import StampGuard, validate_markers
+from exo_core.kinematics.scaling import ScalingError
+from exo_msgs_py.mcap_io import InvalidRecording
 from exo_nodes.cli.app import app, bench_app
-from exo_nodes.kinematic_fitter import session_for
+from exo_nodes.recordings import MarkerRecording, fit_recording
 
 NS_PER_S = 1_000_000_000
 
@@ -38,48 +34,6 @@ NS_PER_S = 1_000_000_000
 def _error(message: str, code: int = 2) -> typer.Exit:
     typer.echo(f"error: {message}", err=True)
     return typer.Exit(code=code)
-
-
-@dataclass(frozen=True)
-class MarkerRecording:
-    info: dict
-    frames: list[tuple[int, tuple[str, ...], np.ndarray]]  # (stamp ns, labels, positions)
-
-
-def read_markers(path: Path, seconds: float | None = None) -> MarkerRecording:
-    """The checked marker frames of a recording (stamps strictly increasing, as the node)."""
-    reader = BagReader(path)
-    guard = StampGuard()
-    frames = []
-    for message in reader.messages(topics=[topics.MARKERS]):
-        checked = validate_markers(topics.MARKERS, markers_from_cdr(message.data))
-        if checked.stamp_ns is None or not guard.check(topics.MARKERS, checked.stamp_ns).accepted:
-            continue
-        if seconds is not None and frames and checked.stamp_ns - frames[0][0] > seconds * NS_PER_S:
-            break
-        frames.append((checked.stamp_ns, tuple(checked.value.labels), checked.value.positions))
-    if not frames:
-        raise InvalidRecording(path, f"no {topics.MARKERS} frame")
-    return MarkerRecording(dict(reader.info or {}), frames)
-
-
-def fit_recording(path: Path, seconds: float | None = None, settings: SessionSettings | None = None,
-                  scale: bool | None = None) -> tuple[HumanModel, MarkerRecording, OfflineFit]:
-    """Fit a recording; `scale` overrides config `scaling.enabled`. The human model returned is
-    the one fitted with (the scaled one when scaling was on)."""
-    recording = read_markers(path, seconds)
-    return fit_markers(recording, settings, scale)
-
-
-def fit_markers(recording: MarkerRecording, settings: SessionSettings | None = None, scale: bool | None = None
-                ) -> tuple[HumanModel, MarkerRecording, OfflineFit]:
-    """fit_recording on frames already read (the recording's info picks model and plates)."""
-    settings = settings or SessionSettings.load()
-    human, session = session_for(recording.info, settings)
-    fit = fit_offline(human.model, human.q_neutral(), session.window, recording.frames,
-                      session.plates.layout if session.plates is not None else None, settings,
-                      scaler_for(human.subject, settings.scaling, scale))
-    return (fit.scaled.human if fit.scaled is not None else human), recording, fit
 
 
 def marker_residual_rms_mm(fit: OfflineFit) -> float:

@@ -1,8 +1,7 @@
 """`exo offline RECORDING --out OUT.mcap`: the graph's fitter and estimator without ROS transport.
 
 Decoding and writing live here (the ROS-aware layer); the work is exo_core.studies.offline.
-The recording is decoded from raw CDR (exo_msgs_py.marker_cdr / stamped_cdr, no rclpy message
-objects), the outputs are the chair graph's topics (exo_nodes.pipelines.chair_pipeline records
+The recording is decoded by exo_nodes.recordings (raw CDR, no rclpy message objects), the outputs are the chair graph's topics (exo_nodes.pipelines.chair_pipeline records
 them) converted by exo_msgs_py.convert and written by BagWriter, each with log time = its
 stamp. OUT.summary.json gives counts, stage times and `realtime_factor`: recorded seconds per
 wall second of decode + fit + pairing + estimation + writing (start-up, i.e. imports and the
@@ -28,68 +27,6 @@ def _progress(items: Iterable, description: str) -> Iterable:
     from tqdm import tqdm
 
     return tqdm(items, desc=description, file=sys.stderr, leave=False, disable=not sys.stderr.isatty())
-
-
-def read_recording_fast(path: Path):
-    """(RecordingStreams, RecordedChannels) of a chairless-chair recording, from raw CDR."""
-    from exo_core.diagnosis.channels import PlateChannel, RecordedChannels
-    from exo_core.studies.sweep import RecordingStreams
-    from exo_core.subject import Subject
-    from exo_msgs_py import topics
-    from exo_msgs_py.marker_cdr import markers_from_cdr
-    from exo_msgs_py.mcap_io import BagReader
-    from exo_msgs_py.stamped_cdr import image_from_cdr, wrench_stamped_from_cdr
-
-    reader = BagReader(path)
-    info = reader.info or {}
-    s = info.get("subject") or {}
-    subject = Subject(str(s.get("id", "?")), float(s["mass"]), float(s["height"]), str(s.get("sex", "male")))
-    calibration = info.get("calibration") or {"start": 0.0, "end": 2.0}
-    origins = {n: np.asarray(p["origin"], float) for n, p in (info.get("force_plates") or {}).items()}
-    markers, mats = [], {"right": [], "left": []}
-    plates: dict[str, list] = {}
-    encoders: list = []
-    mat_topics = {topics.MAT_RIGHT: "right", topics.MAT_LEFT: "left"}
-    plate_topics = {topics.force_plate_topic(n): n for n in ("feet", "exo")}
-    wanted = [topics.MARKERS, *mat_topics, *plate_topics, topics.EXO_JOINTS]
-    for message in reader.messages([t for t in wanted if t in reader.topics]):
-        topic, stamp = message.topic, message.log_time_ns
-        if topic == topics.MARKERS:
-            frame = markers_from_cdr(message.data)
-            if frame.labels:
-                markers.append((stamp, tuple(frame.labels), frame.positions))
-        elif topic in mat_topics:
-            image = image_from_cdr(message.data)
-            dtype = ">f4" if image.is_bigendian else "<f4"
-            mats[mat_topics[topic]].append((stamp, np.frombuffer(image.data, dtype).reshape(image.height, image.width)))
-        elif topic in plate_topics:
-            w = wrench_stamped_from_cdr(message.data).wrench
-            plates.setdefault(plate_topics[topic], []).append(
-                (stamp, (w.force.x, w.force.y, w.force.z), (w.torque.x, w.torque.y, w.torque.z)))
-        else:
-            msg = message.decode()
-            encoders.append((stamp, tuple(msg.name), np.asarray(msg.position, float)))
-    feet = plates.get("feet", [])
-    streams = RecordingStreams(
-        condition=str(info.get("condition", path.stem)),
-        subject=subject,
-        calibration_s=(float(calibration["start"]), float(calibration["end"])),
-        plate_origins=origins,
-        marker_frames=markers,
-        mat_stamps={k: np.array([t for t, _ in v], dtype=np.int64) for k, v in mats.items() if v},
-        mats={k: np.array([m for _, m in v], dtype=float) for k, v in mats.items() if v},
-        feet_stamps=np.array([t for t, _, _ in feet], dtype=np.int64),
-        feet_force=np.array([f for _, f, _ in feet], dtype=float).reshape(-1, 3),
-    )
-    channels = RecordedChannels(
-        plates={n: PlateChannel(np.array([t for t, _, _ in v], dtype=np.int64), np.array([f for _, f, _ in v]),
-                                np.array([m for _, _, m in v])) for n, v in plates.items()},
-        encoder_stamps_ns=np.array([t for t, _, _ in encoders], dtype=np.int64),
-        encoder_names=encoders[0][1] if encoders else (),
-        encoder_positions=np.array([p for _, _, p in encoders]) if encoders else np.zeros((0, 0)),
-        info=info,
-    )
-    return streams, channels
 
 
 def output_messages(run) -> Iterable[tuple[str, object, int]]:
@@ -171,11 +108,12 @@ def offline_command(
     """Run the fitter (offline pass) and the interface estimator over the whole recording in
     one process, write the graph's output topics and a summary with the realtime factor."""
     from exo_core.studies.offline import run_offline
+    from exo_nodes.recordings import read_chair_recording
 
     if not recording.is_file():
         raise typer.BadParameter(f"no recording at {recording}", param_hint="RECORDING")
     t0 = time.perf_counter()
-    streams, _channels = read_recording_fast(recording)
+    streams, _channels = read_chair_recording(recording)
     decode_s = time.perf_counter() - t0
     human = contact = None
     if overlay is not None:

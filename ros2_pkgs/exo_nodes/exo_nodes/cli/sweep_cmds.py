@@ -26,56 +26,9 @@ def _error(message: str, code: int = 2) -> typer.Exit:
     return typer.Exit(code=code)
 
 
-def read_recording(path: Path):
-    """A chairless-chair recording as exo_core.studies.sweep.RecordingStreams (decoded here, in the
-    ROS-aware layer)."""
-    from exo_core.models.chair import LegLengths
-    from exo_core.subject import Subject
-    from exo_core.studies.sweep import RecordingStreams
-    from exo_msgs_py import convert, topics
-    from exo_msgs_py.mcap_io import BagReader
-
-    reader = BagReader(path)
-    info = reader.info or {}
-    s = info.get("subject") or {}
-    subject = Subject(str(s.get("id", "?")), float(s["mass"]), float(s["height"]), str(s.get("sex", "male")))
-    calibration = info.get("calibration") or {"start": 0.0, "end": 2.0}
-    plates = {n: np.asarray(p["origin"], float) for n, p in (info.get("force_plates") or {}).items()}
-    markers, mats, feet = [], {"right": [], "left": []}, []
-    wrenches: dict[str, list] = {n: [] for n in plates}
-    plate_topics = {topics.force_plate_topic(n): n for n in plates}
-    wanted = [topics.MARKERS, topics.MAT_RIGHT, topics.MAT_LEFT, *plate_topics]
-    for message in reader.messages([t for t in wanted if t in reader.topics]):
-        msg = message.decode()
-        if message.topic == topics.MARKERS:
-            labels, xyz = convert.markers_from_msg(msg)
-            if labels:
-                markers.append((message.log_time_ns, tuple(labels), xyz))
-        elif message.topic in (topics.MAT_RIGHT, topics.MAT_LEFT):
-            side = "right" if message.topic == topics.MAT_RIGHT else "left"
-            mats[side].append((message.log_time_ns, convert.image_from_msg(msg)))
-        else:
-            force, moment = convert.wrench_from_msg(msg)[:2]
-            wrenches[plate_topics[message.topic]].append((message.log_time_ns, np.concatenate([force, moment])))
-            if plate_topics[message.topic] == "feet":
-                feet.append((message.log_time_ns, force))
-    return RecordingStreams(
-        condition=str(info.get("condition", path.stem)),
-        subject=subject,
-        calibration_s=(float(calibration["start"]), float(calibration["end"])),
-        plate_origins=plates,
-        marker_frames=markers,
-        mat_stamps={k: np.array([t for t, _ in v], dtype=np.int64) for k, v in mats.items() if v},
-        mats={k: np.array([m for _, m in v], dtype=float) for k, v in mats.items() if v},
-        feet_stamps=np.array([t for t, _ in feet], dtype=np.int64),
-        feet_force=np.array([f for _, f in feet], dtype=float).reshape(-1, 3),
-        leg_lengths=LegLengths.from_info(info) if "exo" in info else LegLengths(),
-        plates={n: (np.array([t for t, _ in w], dtype=np.int64), np.array([x for _, x in w], float).reshape(-1, 6))
-                for n, w in wrenches.items() if w},
-    )
-
-
 def quiet_frames(recordings: dict[str, Path]) -> dict:
+    from exo_nodes.recordings import read_recording
+
     from exo_core.studies.sweep import quiet_frame
 
     return {cond: quiet_frame(read_recording(path)) for cond, path in recordings.items()}
@@ -112,6 +65,7 @@ def sweep_command(
     from exo_core.estimation.estimator import EstimatorSettings
     from exo_core.studies.sweep import DEFAULT_S0, SWEEP_CRITERION, all_rows, run_sweep, write_csv, write_optimal
     from exo_nodes.pipelines import find_recordings
+    from exo_nodes.recordings import read_recording
 
     if recording:
         recordings = {}
@@ -183,4 +137,4 @@ def bench_latency_command(
         raise typer.Exit(code=1)
 
 
-__all__ = ["read_recording", "quiet_frames"]
+__all__ = ["quiet_frames"]
