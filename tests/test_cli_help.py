@@ -23,7 +23,8 @@ PATHS = _command_paths(typer.main.get_command(app))
 def test_the_documented_commands_exist():
     expected = {("run",), ("simulate",), ("simulate-demo-bags",), ("demo",), ("sweep",), ("fit-report",),
                 ("bag", "info"), ("bag", "repair"),
-                ("bench", "io"), ("bench", "qp"), ("bench", "fit"), ("bench", "pipeline"), ("bench", "latency")}
+                ("bench", "io"), ("bench", "qp"), ("bench", "fit"), ("bench", "pipeline"), ("bench", "latency"),
+                ("bench", "lift"), ("offline",), ("diagnose",), ("diagnose-study",), ("compare",), ("design",)}
     assert expected <= set(PATHS)
 
 
