@@ -46,13 +46,14 @@ def _by_stamp(path, topic):
 
 
 def _fitted_recording(recording, run, path):
-    """The recording's info and mats plus the offline fit as the fitter's /exo/pose_fitted."""
+    """The recording's info, mats and plates plus the offline fit as the fitter's /exo/pose_fitted."""
     from exo_core.kinematics.fitted_state import BASE_FRAME, EXO_POSE_TOPIC, pack_pose_state
 
     human = run.human
     reader = BagReader(recording)
     info = next(reader.messages([topics.INFO]))
-    rows = [(m.log_time_ns, m.topic, m.type_name, m.data) for m in reader.messages([topics.MAT_RIGHT, topics.MAT_LEFT])]
+    channels = [topics.MAT_RIGHT, topics.MAT_LEFT, *(topics.force_plate_topic(n) for n in ("feet", "exo"))]
+    rows = [(m.log_time_ns, m.topic, m.type_name, m.data) for m in reader.messages(channels)]
     for k, stamp in enumerate(run.fit.stamps_ns):
         q, v = run.fit.q[k], run.fit.v[k]
         poses = {BASE_FRAME: pin.XYZQUATToSE3(q[:7]).homogeneous}
@@ -96,7 +97,7 @@ def test_offline_estimates_equal_the_graphs_on_the_same_fitted_frames(offline):
     from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC
 
     estimator = NodeSpec("exo_nodes.interface_estimator", "interface_estimator", {},
-                         subscribes=ie.INPUTS, publishes=ie.OUTPUTS)
+                         subscribes=ie.inputs_for(), publishes=ie.OUTPUTS)
     # check="stamps": /exo/pose_fitted is no contract input for the player to validate; the
     # estimator node checks it (and the mats) itself.
     specs = default_graph(fitted, graph_out, list(ie.OUTPUTS), fast=True, check="stamps", processing=[estimator])

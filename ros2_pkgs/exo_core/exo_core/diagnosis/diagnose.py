@@ -161,7 +161,10 @@ def _relations(streams: RecordingStreams, channels: RecordedChannels, mass_kg: f
     step("estimating (the model's seat forces)")
     human = build_human(streams.subject)
     replay = frames_from_fit(streams, human, fit)
-    estimator = InterfaceEstimator(human, EstimatorSettings.from_config(), contact_for(overlay))
+    # Predictive mode: the model's seat forces from the other channels. In measured mode the
+    # exo plate itself enters the solve, and comparing it with its own fit would hide the shear
+    # the model cannot explain (a binding seat friction read as "none").
+    estimator = InterfaceEstimator(human, EstimatorSettings.from_config(mode="predictive"), contact_for(overlay))
     estimates = estimate_frames(estimator, replay.frames[::SHEAR_EVERY], Counter())
     try:
         r = seat_shear(channels, t0, estimates, replay.frames, weight)
