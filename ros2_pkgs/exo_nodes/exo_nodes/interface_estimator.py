@@ -67,7 +67,7 @@ from exo_core.estimation.pairing import DEFAULT_HALF_WINDOW, JointSample, Paired
 from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
 from exo_msgs_py.marker_cdr import CdrError
-from exo_msgs_py.stamped_cdr import image_from_cdr
+from exo_msgs_py.stamped_cdr import CdrError, image_from_cdr, wrench_stamped_from_cdr
 from exo_msgs_py.validate import InvalidMessage, validate, validate_joint_state
 from exo_nodes.flow import DEFAULT_WINDOW, FlowReporter, FlowWindow, report_values
 from exo_nodes.graph import SuiteNode, data_qos, drain_subscription, run_main
@@ -256,10 +256,12 @@ class InterfaceEstimatorNode(SuiteNode):
                     EXO_POSE_TOPIC: self._on_pose,
                     **{topics.force_plate_topic(n): self._on_plate(n) for n in PLATES}}
         for topic in self._inputs:
-            mat = topic in (topics.MAT_RIGHT, topics.MAT_LEFT)  # raw: exo_msgs_py.stamped_cdr decodes
-            type_name = topics.type_of(topic) if mat or topic in PLATE_INPUTS else topics.JOINT_STATE
+            # Mats and plates raw: exo_msgs_py.stamped_cdr reads them without building rclpy
+            # message objects (the plates are 2 kHz of the input, most of the node's messages).
+            raw = topic in (topics.MAT_RIGHT, topics.MAT_LEFT) or topic in PLATE_INPUTS
+            type_name = topics.type_of(topic) if raw else topics.JOINT_STATE
             drain_subscription(self, message_class(type_name), topic, self._taking(topic, handlers[topic]),
-                               data_qos(depth), raw=mat, max_batch=MAX_BATCH)
+                               data_qos(depth), raw=raw, max_batch=MAX_BATCH)
         self._ready: deque[PairedFrame] = deque()
         self.create_timer(0.001, self._work)
         self.create_timer(0.02, self._check_end)
@@ -318,7 +320,12 @@ class InterfaceEstimatorNode(SuiteNode):
         dropped and counted (it must not enter a solve)."""
         topic = topics.force_plate_topic(name)
 
-        def handler(msg) -> None:
+        def handler(data: bytes) -> None:
+            try:
+                msg = wrench_stamped_from_cdr(data)
+            except CdrError:
+                self._drops[(topic, "malformed message")] += 1
+                return
             force, moment = convert.wrench_from_msg(msg)
             wrench = np.concatenate([force, moment])
             if not np.all(np.isfinite(wrench)):
