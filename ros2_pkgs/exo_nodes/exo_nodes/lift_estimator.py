@@ -41,6 +41,7 @@ from std_msgs.msg import String
 from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC, unpack_pose_state
 from exo_core.lift.estimator import LiftEstimate, LiftEstimationError, LiftEstimator
 from exo_core.lift.loads import LumbarLoadMeter
+from exo_core.lift.passive import PassiveSettings, beam_table
 from exo_core.lift.stream import ACCELERATION_HALF_WINDOW, LiftStream, measured_exo_hip, state_vector
 from exo_core.models.human import build_human
 from exo_core.models.spinal import INTERFACES
@@ -107,6 +108,10 @@ class LiftEstimatorNode(SuiteNode):
                                data_qos(depth), raw=raw, max_batch=MAX_BATCH)
         self.create_timer(0.001, self._work)
         self.create_timer(0.02, self._check_end)
+        if self._exo_param != "false":
+            # The beam table (exact N = 8 solves on a grid, 1-3.5 s) is built before READY, not
+            # at the first worn frame: start-up, not a stall of the live stream.
+            beam_table(PassiveSettings.prototype())
         self._in.announce_ready()
 
     # --- inputs -------------------------------------------------------------------------------
