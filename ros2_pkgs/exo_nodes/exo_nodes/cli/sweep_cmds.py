@@ -12,7 +12,6 @@ import json
 from pathlib import Path
 from typing import List, Optional
 
-import numpy as np
 import typer
 
 from exo_nodes.cli.app import app, bench_app
@@ -96,6 +95,17 @@ def sweep_command(
                + ", ".join(str(f) for f in figures))
 
 
+def _print_bench(report: dict, as_json: bool) -> None:
+    """One JSON object, or a line per figure; exit 1 when the report's bar is not met."""
+    if as_json:
+        typer.echo(json.dumps(report))
+        return
+    for key, value in report.items():
+        typer.echo(f"{key}: {value}")
+    if not report.get("bar_met", False):
+        raise typer.Exit(code=1)
+
+
 @bench_app.command("pipeline")
 def bench_pipeline_command(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -108,14 +118,7 @@ def bench_pipeline_command(
 
     if scenario not in BUNDLED:
         raise _error(f"--scenario {scenario!r}: expected one of {', '.join(BUNDLED)}")
-    report = run_bench(recording, scenario=scenario)
-    if as_json:
-        typer.echo(json.dumps(report))
-        return
-    for key, value in report.items():
-        typer.echo(f"{key}: {value}")
-    if not report.get("bar_met", False):
-        raise typer.Exit(code=1)
+    _print_bench(run_bench(recording, scenario=scenario), as_json)
 
 
 @bench_app.command("latency")
@@ -127,14 +130,7 @@ def bench_latency_command(
     publication to the last output computed from it: p50_ms, p99_ms, max_ms, late_frames."""
     from exo_nodes.bench_latency import run_bench
 
-    report = run_bench(recording)
-    if as_json:
-        typer.echo(json.dumps(report))
-        return
-    for key, value in report.items():
-        typer.echo(f"{key}: {value}")
-    if not report.get("bar_met", False):
-        raise typer.Exit(code=1)
+    _print_bench(run_bench(recording), as_json)
 
 
 __all__ = ["quiet_frames"]
