@@ -8,20 +8,16 @@ and the project's own lab held to the same bars.
 With the pelvis brace's earlier position weight (config/fitting.yaml, 4; now 0.2) this test
 fails: skin_lag_pelvis comfort 61 S3 worst joint 3.19 deg seated, pelvis_bulge low 62 S5 2.47
 (lumbar flexion 2.26); with 0.2 they are within the bars (pelvis_bulge worst 0.56). Measured with
-`EXO_CONFIG_DIR=<config with pelvis 4> python tests/fitting_bias.py --variant NAME CASE`.
+`EXO_CONFIG_DIR=<config with pelvis 4> exo fit-bias --variant NAME CONDITION:SEED:SUBJECT`.
 """
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fitting_bias import fitted, joint_bias, lab_trial  # noqa: E402
-
-from exo_core.lab.variants import variant_settings  # noqa: E402
+from exo_core.lab.variants import variant_settings
+from exo_core.studies.fit_bias import SAGITTAL_JOINTS, joint_bias, lab_trial
+from exo_nodes.recordings import MarkerRecording, fit_markers
 
 pytestmark = [pytest.mark.slow]
 
@@ -36,12 +32,8 @@ CASES = {  # variant, condition, seed, subject: none of these seeds is used by t
 def bias(request):
     variant, condition, seed, subject = CASES[request.param]
     trial = lab_trial(condition, seed, subject, variant_settings(variant) if variant else None)
-    human, _recording, fit = fitted(trial)
+    human, _recording, fit = fit_markers(MarkerRecording(trial.info, trial.frames))
     return request.param, joint_bias(trial, human, fit)
-
-
-SAGITTAL = ("hip_flexion_r", "hip_flexion_l", "knee_flexion_r", "knee_flexion_l", "ankle_dorsiflexion_r",
-            "ankle_dorsiflexion_l", "lumbar_flexion")
 
 
 def test_every_joint_within_one_degree_seated_and_standing_unharmed(bias):
@@ -49,5 +41,5 @@ def test_every_joint_within_one_degree_seated_and_standing_unharmed(bias):
     for window in ("quiet", "standing"):
         over = {j: round(v, 2) for j, v in rows[window].items() if abs(v) > 1.0}
         assert not over, (name, window, over)
-    standing = {j: round(rows["standing"][j], 2) for j in SAGITTAL if abs(rows["standing"][j]) > 0.3}
+    standing = {j: round(rows["standing"][j], 2) for j in SAGITTAL_JOINTS if abs(rows["standing"][j]) > 0.3}
     assert not standing, (name, standing)

@@ -183,3 +183,30 @@ def bench_fit_command(
                f"p99 {result.p99_ms:.3f} ms, {result.mean_iterations:.2f} iterations; cold start "
                f"(baseline, {result.baseline_frames} frames) median {result.baseline_median_ms:.3f} ms: "
                f"x{result.ratio:.1f}")
+
+
+@app.command("fit-bias")
+def fit_bias_command(
+    cases: list[str] = typer.Argument(..., help="simulated chair trials as CONDITION:SEED:SUBJECT, e.g. comfort:61:S3"),
+    variant: Optional[str] = typer.Option(None, help="a lab variant of exo_core.lab.variants (another lab's skin artefacts)"),
+) -> None:
+    """The fitter's seated and standing joint bias on simulated trials (median fitted - true, deg).
+
+    Each trial is simulated in-process (its truth is read here, never by the estimator), fitted
+    offline with config/fitting.yaml as `exo fit-report` does, and reported per joint over quiet
+    sitting and the standing calibration window."""
+    from exo_core.lab.variants import variant_settings
+    from exo_core.studies.fit_bias import bias_line, joint_bias, lab_trial
+    from exo_nodes.recordings import fit_markers
+
+    settings = variant_settings(variant) if variant else None
+    for case in cases:
+        try:
+            condition, seed, subject = case.split(":")
+            trial = lab_trial(condition, int(seed), subject, settings)
+        except (ValueError, KeyError) as exc:
+            raise _error(f"{case!r}: expected CONDITION:SEED:SUBJECT with a built-in subject ({exc})")
+        human, _recording, fit = fit_markers(MarkerRecording(trial.info, trial.frames))
+        for window, row in joint_bias(trial, human, fit).items():
+            typer.echo(bias_line(case, variant, window, row))
+
