@@ -281,6 +281,12 @@ class FlowReporter:
             self._unacked = 0
             self._send(ACK, self.counts)
 
+    def heartbeat(self) -> None:
+        """Publish the counts even if they did not move: a consumer busy with a long piece of
+        work (the diagnosis node's worker) says it is alive, so its producer keeps waiting."""
+        self._unacked = 0
+        self._send(ACK, self.counts)
+
     def announce_done(self) -> None:
         self._send(DONE, dict(self.counts))
 
