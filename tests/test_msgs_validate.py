@@ -150,3 +150,25 @@ def test_one_stray_future_stamp_costs_a_few_frames_not_the_rest_of_the_stream():
     for t in (100, 200, 50, 300, 60, 400, 70, 500, 80, 600, 90):
         scattered.check("/b", t)
     assert scattered.resynced["/b"] == 0 and scattered.dropped_count("/b") == 5
+
+
+@pytest.mark.parametrize("topic", ["/force_plate/feet", "/force_plate/exo", topics.BOX_HANDLE])
+def test_wrench_bytes_check_agrees_with_decode_and_validate(topic):
+    """The player's byte-level check of a wrench accepts exactly what decode + validate accepts
+    unchanged, with the same stamp; anything else (wrong frame, non-finite, short, another
+    topic) it leaves to validate (None), which says why."""
+    from exo_msgs_py.protocol import WORLD_FRAME, force_plate_frame
+
+    frame = WORLD_FRAME if topic == topics.BOX_HANDLE else force_plate_frame(topics.force_plate_name(topic))
+    stamp = 1_700_000_000_123_456_789
+    good = serialize_message(convert.wrench_to_msg([1.0, -2.0, 700.0], [0.1, 0.2, -0.3], stamp, frame))
+    assert v.valid_wrench_cdr_stamp(topic, good) == stamp == v.validate(topic, convert.wrench_to_msg(
+        [1.0, -2.0, 700.0], [0.1, 0.2, -0.3], stamp, frame)).stamp_ns
+    bad = [serialize_message(convert.wrench_to_msg([1.0, 0.0, 0.0], [0.0, np.inf, 0.0], stamp, frame)),
+           serialize_message(convert.wrench_to_msg([np.nan, 0.0, 0.0], [0.0, 0.0, 0.0], stamp, frame)),
+           serialize_message(convert.wrench_to_msg([1.0, 0.0, 0.0], [0.0, 0.0, 0.0], stamp, frame + "x")),
+           serialize_message(convert.wrench_to_msg([1.0, 0.0, 0.0], [0.0, 0.0, 0.0], stamp, "")),
+           good[:-8]]
+    for data in bad:
+        assert v.valid_wrench_cdr_stamp(topic, data) is None
+    assert v.valid_wrench_cdr_stamp(topics.MARKERS, good) is None

@@ -23,6 +23,7 @@ Rules (the same text is in each Repair's `rule`):
 
 from __future__ import annotations
 
+import struct
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -227,6 +228,42 @@ def validate(topic: str, msg: object) -> Validated:
     if topic.startswith(topics.FORCE_PLATE_PREFIX):
         return validate_wrench(topic, msg, force_plate_frame(topics.force_plate_name(topic)))
     raise InvalidMessage(topic, "topic", "not an input channel of the contract")
+
+
+def _wrench_frame(topic: str) -> str | None:
+    if topic == topics.BOX_HANDLE:
+        return WORLD_FRAME
+    if topic.startswith(topics.FORCE_PLATE_PREFIX):
+        return force_plate_frame(topics.force_plate_name(topic))
+    return None
+
+
+_WRENCH_HEAD = struct.Struct("<4siII")  # encapsulation, header stamp, frame_id length
+_SIX = struct.Struct("<6d")
+_wrench_frame_bytes: dict[str, bytes | None] = {}  # topic -> its frame_id as CDR string bytes
+
+
+def valid_wrench_cdr_stamp(topic: str, data: bytes) -> int | None:
+    """Stamp (ns) of WrenchStamped CDR bytes that `validate` would accept unchanged on `topic`
+    (little-endian, the topic's frame_id, six finite values), read off the bytes (~1 us,
+    against ~25 us to decode and validate); None when that cannot be told so cheaply (another
+    topic, another frame_id, a non-finite value, bytes too short): then decode and `validate`,
+    which say why. For the 1 kHz plates, most of a recording's messages."""
+    frame = _wrench_frame_bytes.get(topic, b"")
+    if frame == b"":
+        name = _wrench_frame(topic)
+        frame = None if name is None else name.encode() + b"\0"
+        _wrench_frame_bytes[topic] = frame
+    if frame is None or len(data) < 16 + len(frame):
+        return None
+    encapsulation, sec, nanosec, length = _WRENCH_HEAD.unpack_from(data, 0)
+    if encapsulation != b"\x00\x01\x00\x00" or length != len(frame) or data[16:16 + length] != frame:
+        return None
+    start = 16 + length
+    start += -(start - 4) % 8  # CDR alignment counts from after the encapsulation
+    if len(data) < start + 48 or not all(map(isfinite, _SIX.unpack_from(data, start))):
+        return None
+    return sec * 1_000_000_000 + nanosec
 
 
 # --- stamps -----------------------------------------------------------------------------------

@@ -51,7 +51,8 @@ from exo_msgs_py.marker_cdr import CdrError, markers_from_cdr, markers_to_cdr
 from exo_msgs_py.mcap_io import BagMessage, BagReader
 from exo_msgs_py.stamped_cdr import image_from_cdr, wrench_stamped_from_cdr
 from exo_msgs_py.protocol import mat_frame
-from exo_msgs_py.validate import InvalidMessage, MarkersValue, STAMP_RESYNCED, StampGuard, Validated, validate
+from exo_msgs_py.validate import (InvalidMessage, MarkersValue, STAMP_RESYNCED, StampGuard, Validated, valid_wrench_cdr_stamp,
+                                  validate)
 
 from exo_nodes.flow import DEFAULT_WINDOW, FlowWindow, report_values
 from exo_nodes.graph import GraphError, StampReader, SuiteNode, data_qos, run_main, stream_qos
@@ -114,6 +115,10 @@ class InputCheck:
         if not self.full:
             stamp = self.stamps.stamp_ns(message.type_name, message.data)
             return message.data if self._in_order(message.topic, stamp) else None
+        if message.type_name == topics.WRENCH_STAMPED:  # the 1 kHz plates: checked on the bytes
+            stamp = valid_wrench_cdr_stamp(message.topic, message.data)
+            if stamp is not None:
+                return message.data if self._in_order(message.topic, stamp) else None
         try:
             checked = validate(message.topic, _decode(message))
         except InvalidMessage as bad:
