@@ -225,6 +225,10 @@ def run_bench(recording: Path | None = None, bags: Path = Path("bags")) -> dict:
         "mat": mat.report() | mat.decomposed(markers, tolerance_ns),
         "markers": markers.report(),
         "messages_lost": summary.get("lost"),
+        # CPU (user + system) of each node process over the 1x replay, start-up included: what
+        # a live run costs, and the figure to compare changes by on a loaded machine.
+        "cpu_s_by_node": ({node: round(t, 2) for node, t in outcome["result"].cpu_s.items()}
+                          if "result" in outcome else {}),
         "load_average_1m_before": round(load_before[0], 2),
         "load_average_1m_after": round(os.getloadavg()[0], 2),
         "cores": os.cpu_count(),

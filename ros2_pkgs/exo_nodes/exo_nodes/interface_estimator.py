@@ -121,7 +121,8 @@ _JOIN_LIMIT = 3000
 # under the thigh, so the last seen pad-in-thigh placement (kept for up to PAD_HOLD_NS) is
 # moved with the thigh's fitted pose.
 PAD_HOLD_NS = 2_000_000_000
-FRAMES_PER_TICK = 3  # estimates per 1 ms timer tick (~10 ms of work at most between flow reads)
+FRAMES_PER_TICK = 3  # estimates per _work call (~10 ms of work at most between flow reads)
+BUSY_PERIOD_S = 0.001  # _work's timer while frames wait; cancelled when none does (see _work)
 MAX_BATCH = 64  # messages taken per subscription wake-up
 
 
@@ -291,7 +292,9 @@ class InterfaceEstimatorNode(EstimatorNode):
                                data_qos(depth), raw=True, max_batch=MAX_BATCH)
         self._ready: deque[PairedFrame] = deque()  # live frames, paired, in stamp order
         self._static_ready: deque[PairedFrame] = deque()  # the static trial's, paired
-        self.create_timer(0.001, self._work)
+        # Runs only while paired frames wait (FRAMES_PER_TICK reached, plates not yet there):
+        # a 1 kHz timer ticking throughout cost ~75 us a call here, 7 % of a core doing nothing.
+        self._busy = self.create_timer(BUSY_PERIOD_S, self._work)
         self._in.announce_ready()
 
     # --- inputs -------------------------------------------------------------------------------
@@ -355,6 +358,8 @@ class InterfaceEstimatorNode(EstimatorNode):
                 return
             self._plate_samples[name].add(stamp, wrench, self._plate_horizon_ns)
             self._plate_newest[name] = max(stamp, self._plate_newest.get(name, stamp))
+            if self._ready or self._static_ready:  # a frame may wait for these samples
+                self._work()
         return handler
 
     def _readings(self, stamp_ns: int) -> tuple[PlateReading, ...]:
@@ -390,6 +395,7 @@ class InterfaceEstimatorNode(EstimatorNode):
         if kind.startswith("mat_"):
             stamp, image = msg  # checked by _on_mat
             self._pairer.push_mat(kind[4:], stamp, image)
+            self._work()
             return
         stamp = convert.header_stamp_ns(msg)
         if self._static_end_ns is None:  # the fitter's first output: the first frame of its static trial
@@ -398,11 +404,15 @@ class InterfaceEstimatorNode(EstimatorNode):
         sample = self._join.add(stamp, state)
         if sample is not None:
             self._pairer.push_joints(sample)
+            self._work()
 
     # --- the work -----------------------------------------------------------------------------
     def _work(self) -> None:
-        """A few frames per timer tick: callbacks stay short, so the executor keeps serving
+        """A few frames per call: callbacks stay short, so the executor keeps serving
         /exo/flow (a long callback lets the flow topic's history overwrite an END marker).
+        Called when an input may have made a frame ready (a mat, a fitted state, a plate
+        sample while frames wait) and from the busy timer, which runs only while frames wait:
+        outputs depend on stamps only, never on when this runs.
 
         Live frames first: the fitter can fit nothing before its static trial ends and then
         publishes the whole trial at once (~120 mat frames to estimate here); estimated first,
@@ -430,6 +440,9 @@ class InterfaceEstimatorNode(EstimatorNode):
             if not live and self._static_ready and self._plates_cover(self._static_ready[0].stamp_ns):
                 self._estimate(self._static_ready.popleft())
         self._release()
+        waiting = bool(self._ready or self._static_ready)
+        if waiting == self._busy.is_canceled():
+            self._busy.reset() if waiting else self._busy.cancel()
 
     def _is_static(self, stamp_ns: int) -> bool:
         """A frame of the static trial, estimated after the live ones (parameter live_first)."""

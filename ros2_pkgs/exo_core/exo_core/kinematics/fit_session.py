@@ -99,6 +99,7 @@ class _Pending:
     stamp_ns: int
     labels: tuple[str, ...]
     positions: np.ndarray
+    plates: PlatePoses | None = None  # fitted on arrival while buffered (they need no calibration)
 
 
 @dataclass
@@ -156,6 +157,9 @@ class FitSession:
             self._t0_ns = frame.stamp_ns
         if self.fitter is None:
             if self._seconds(frame.stamp_ns) <= self.window[1]:
+                # The plates' rigid fits need no calibration: done now, so the burst at the
+                # window's end (which every live frame waits for) holds only the body's fits.
+                frame.plates = self._plate_poses(frame)
                 self._buffer.append(frame)
                 return []
             self._calibrate()
@@ -211,8 +215,11 @@ class FitSession:
         t_s = frame.stamp_ns / NS_PER_S
         d = self._derivatives.update(t_s, result.q)
         q = self._positions.update(t_s, result.q)
-        plates = self.plates.fit(frame.labels, frame.positions) if self.plates is not None else None
+        plates = frame.plates if frame.plates is not None else self._plate_poses(frame)
         return [FrameOutput(frame.stamp_ns, q, d.velocity, d.acceleration, result, plates)]
+
+    def _plate_poses(self, frame: _Pending) -> PlatePoses | None:
+        return self.plates.fit(frame.labels, frame.positions) if self.plates is not None else None
 
     def _account(self, result: FitResult) -> None:
         self.counts.fitted += 1
