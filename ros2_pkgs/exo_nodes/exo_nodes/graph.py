@@ -111,9 +111,11 @@ def drain_subscription(
     qos: QoSProfile,
     raw: bool = True,
     max_batch: int = 512,
+    after_batch: Callable[[], None] | None = None,
 ):
     """A subscription whose callback also takes every message already queued (up to
-    `max_batch`), so one executor wake-up serves a burst instead of one message.
+    `max_batch`), so one executor wake-up serves a burst instead of one message; then
+    `after_batch()`, if given (work that the batch as a whole may have made due).
 
     `max_batch=1` is plain rclpy dispatch (kept for the benchmark's baseline).
     Uses `Subscription.handle.take_message`, the call rclpy's own executor makes.
@@ -127,8 +129,10 @@ def drain_subscription(
             with sub.handle:
                 taken = sub.handle.take_message(sub.msg_type, sub.raw)
             if taken is None:
-                return
+                break
             handler(taken[0])
+        if after_batch is not None:
+            after_batch()
 
     holder.append(node.create_subscription(msg_type, topic, on_message, qos, raw=raw))
     return holder[0]

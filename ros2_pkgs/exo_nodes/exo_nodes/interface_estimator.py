@@ -288,8 +288,11 @@ class InterfaceEstimatorNode(EstimatorNode):
             # Every input raw: exo_msgs_py.stamped_cdr reads them without building rclpy
             # message objects (the plates are 2 kHz of the input, most of the node's messages).
             type_name = topics.JOINT_STATE if topic == EXO_POSE_TOPIC else topics.type_of(topic)
+            # A mat or fitted state may release a frame: worked on at once if none was waiting
+            # (plates only complete a frame that waits, which the busy timer serves).
+            kick = None if topic.startswith(topics.FORCE_PLATE_PREFIX) else self._kick
             drain_subscription(self, message_class(type_name), topic, self._taking(topic, handlers[topic]),
-                               data_qos(depth), raw=True, max_batch=MAX_BATCH)
+                               data_qos(depth), raw=True, max_batch=MAX_BATCH, after_batch=kick)
         self._ready: deque[PairedFrame] = deque()  # live frames, paired, in stamp order
         self._static_ready: deque[PairedFrame] = deque()  # the static trial's, paired
         # Runs only while paired frames wait (FRAMES_PER_TICK reached, plates not yet there):
@@ -321,6 +324,7 @@ class InterfaceEstimatorNode(EstimatorNode):
         held, self._held = self._held, []
         for kind, msg_held in held:
             self._dispatch(kind, msg_held)
+        self._work()
 
     def _on_mat(self, side: str):
         """Mats are checked here as well as in the player: the node is the one that uses the
@@ -358,8 +362,6 @@ class InterfaceEstimatorNode(EstimatorNode):
                 return
             self._plate_samples[name].add(stamp, wrench, self._plate_horizon_ns)
             self._plate_newest[name] = max(stamp, self._plate_newest.get(name, stamp))
-            if self._ready or self._static_ready:  # a frame may wait for these samples
-                self._work()
         return handler
 
     def _readings(self, stamp_ns: int) -> tuple[PlateReading, ...]:
@@ -395,7 +397,6 @@ class InterfaceEstimatorNode(EstimatorNode):
         if kind.startswith("mat_"):
             stamp, image = msg  # checked by _on_mat
             self._pairer.push_mat(kind[4:], stamp, image)
-            self._work()
             return
         stamp = convert.header_stamp_ns(msg)
         if self._static_end_ns is None:  # the fitter's first output: the first frame of its static trial
@@ -404,15 +405,20 @@ class InterfaceEstimatorNode(EstimatorNode):
         sample = self._join.add(stamp, state)
         if sample is not None:
             self._pairer.push_joints(sample)
-            self._work()
 
     # --- the work -----------------------------------------------------------------------------
+    def _kick(self) -> None:
+        """After a batch of mats or fitted states: work now if no frame was waiting (else the
+        busy timer is running and serves them, FRAMES_PER_TICK a tick, as before)."""
+        if self._busy.is_canceled():
+            self._work()
+
     def _work(self) -> None:
         """A few frames per call: callbacks stay short, so the executor keeps serving
         /exo/flow (a long callback lets the flow topic's history overwrite an END marker).
-        Called when an input may have made a frame ready (a mat, a fitted state, a plate
-        sample while frames wait) and from the busy timer, which runs only while frames wait:
-        outputs depend on stamps only, never on when this runs.
+        Called after a batch of mats or fitted states when no frame was waiting (`_kick`), and
+        from the busy timer, which runs only while frames wait (FRAMES_PER_TICK reached, or
+        plate samples not there yet): outputs depend on stamps only, never on when this runs.
 
         Live frames first: the fitter can fit nothing before its static trial ends and then
         publishes the whole trial at once (~120 mat frames to estimate here); estimated first,

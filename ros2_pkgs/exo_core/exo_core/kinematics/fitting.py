@@ -284,7 +284,7 @@ class KinematicFitter:
 
     def _worst_outlier(self, evaluation: "_Evaluation", frame: "_Frame") -> int | None:
         """The seen marker farthest from the model if it is beyond `swap.outlier_m`, else None."""
-        distance = np.where(frame.seen, np.linalg.norm(evaluation.virtual - np.nan_to_num(frame.measured), axis=1), 0.0)
+        distance = np.where(frame.seen, np.linalg.norm(evaluation.virtual - frame.filled, axis=1), 0.0)
         worst = int(np.argmax(distance)) if distance.size else 0
         return worst if distance.size and distance[worst] > self.settings.swap.outlier_m else None
 
