@@ -121,7 +121,8 @@ _JOIN_LIMIT = 3000
 # under the thigh, so the last seen pad-in-thigh placement (kept for up to PAD_HOLD_NS) is
 # moved with the thigh's fitted pose.
 PAD_HOLD_NS = 2_000_000_000
-FRAMES_PER_TICK = 3  # estimates per 1 ms timer tick (~10 ms of work at most between flow reads)
+FRAMES_PER_TICK = 3  # estimates per _work call (~10 ms of work at most between flow reads)
+BUSY_PERIOD_S = 0.001  # _work's timer while frames wait; cancelled when none does (see _work)
 MAX_BATCH = 64  # messages taken per subscription wake-up
 
 
@@ -287,11 +288,16 @@ class InterfaceEstimatorNode(EstimatorNode):
             # Every input raw: exo_msgs_py.stamped_cdr reads them without building rclpy
             # message objects (the plates are 2 kHz of the input, most of the node's messages).
             type_name = topics.JOINT_STATE if topic == EXO_POSE_TOPIC else topics.type_of(topic)
+            # A mat or fitted state may release a frame: worked on at once if none was waiting
+            # (plates only complete a frame that waits, which the busy timer serves).
+            kick = None if topic.startswith(topics.FORCE_PLATE_PREFIX) else self._kick
             drain_subscription(self, message_class(type_name), topic, self._taking(topic, handlers[topic]),
-                               data_qos(depth), raw=True, max_batch=MAX_BATCH)
+                               data_qos(depth), raw=True, max_batch=MAX_BATCH, after_batch=kick)
         self._ready: deque[PairedFrame] = deque()  # live frames, paired, in stamp order
         self._static_ready: deque[PairedFrame] = deque()  # the static trial's, paired
-        self.create_timer(0.001, self._work)
+        # Runs only while paired frames wait (FRAMES_PER_TICK reached, plates not yet there):
+        # a 1 kHz timer ticking throughout cost ~75 us a call here, 7 % of a core doing nothing.
+        self._busy = self.create_timer(BUSY_PERIOD_S, self._work)
         self._in.announce_ready()
 
     # --- inputs -------------------------------------------------------------------------------
@@ -318,6 +324,7 @@ class InterfaceEstimatorNode(EstimatorNode):
         held, self._held = self._held, []
         for kind, msg_held in held:
             self._dispatch(kind, msg_held)
+        self._work()
 
     def _on_mat(self, side: str):
         """Mats are checked here as well as in the player: the node is the one that uses the
@@ -400,9 +407,18 @@ class InterfaceEstimatorNode(EstimatorNode):
             self._pairer.push_joints(sample)
 
     # --- the work -----------------------------------------------------------------------------
+    def _kick(self) -> None:
+        """After a batch of mats or fitted states: work now if no frame was waiting (else the
+        busy timer is running and serves them, FRAMES_PER_TICK a tick, as before)."""
+        if self._busy.is_canceled():
+            self._work()
+
     def _work(self) -> None:
-        """A few frames per timer tick: callbacks stay short, so the executor keeps serving
+        """A few frames per call: callbacks stay short, so the executor keeps serving
         /exo/flow (a long callback lets the flow topic's history overwrite an END marker).
+        Called after a batch of mats or fitted states when no frame was waiting (`_kick`), and
+        from the busy timer, which runs only while frames wait (FRAMES_PER_TICK reached, or
+        plate samples not there yet): outputs depend on stamps only, never on when this runs.
 
         Live frames first: the fitter can fit nothing before its static trial ends and then
         publishes the whole trial at once (~120 mat frames to estimate here); estimated first,
@@ -430,6 +446,9 @@ class InterfaceEstimatorNode(EstimatorNode):
             if not live and self._static_ready and self._plates_cover(self._static_ready[0].stamp_ns):
                 self._estimate(self._static_ready.popleft())
         self._release()
+        waiting = bool(self._ready or self._static_ready)
+        if waiting == self._busy.is_canceled():
+            self._busy.reset() if waiting else self._busy.cancel()
 
     def _is_static(self, stamp_ns: int) -> bool:
         """A frame of the static trial, estimated after the live ones (parameter live_first)."""
