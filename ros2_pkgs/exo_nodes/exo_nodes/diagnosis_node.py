@@ -29,7 +29,7 @@ from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
 from exo_msgs_py.marker_cdr import CdrError, markers_from_cdr
 from exo_msgs_py.stamped_cdr import image_from_cdr, wrench_stamped_from_cdr
-from exo_nodes.flow import ACK, DEFAULT_WINDOW, FlowReporter, FlowWindow
+from exo_nodes.flow import DEFAULT_WINDOW, FlowReporter, FlowWindow
 from exo_nodes.graph import SuiteNode, data_qos, drain_subscription, run_main
 
 NODE_NAME = "diagnosis"
@@ -179,7 +179,7 @@ class DiagnosisNode(SuiteNode):
         busy = self._worker is not None and self._worker.is_alive()
         if busy and time.monotonic() - self._heard_s > HEARTBEAT_S:
             self._heard_s = time.monotonic()
-            self._in._send(ACK, self._in.counts)  # FlowReporter.ack() sends only when counts moved
+            self._in.heartbeat()  # ack() sends only when counts moved; a busy worker still shows it is alive
         if not self._final and not busy and self._live is not None:
             self._start(final=True)
         elif self.verdicts and self.verdicts[-1].get("final") and not busy:
