@@ -9,7 +9,7 @@ estimates' largest difference in any interface force is printed too (the table's
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -29,6 +29,10 @@ class LiftBench:
     @property
     def speedup(self) -> float:
         return self.baseline_median_ms / self.median_ms
+
+    def to_dict(self) -> dict:
+        """JSON-ready: the medians, p90, the ratio (`speedup`) and the force difference."""
+        return {**asdict(self), "speedup": self.speedup}
 
 
 def bench_lift(human: HumanModel, frames: list[LiftFrameInput], exo_worn: bool = True, repeats: int = 1) -> LiftBench:

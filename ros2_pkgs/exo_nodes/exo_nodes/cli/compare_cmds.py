@@ -14,6 +14,7 @@ interface's peak forces against Table 4, and writes Figs. 5-8 as PNGs plus `comp
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
@@ -198,7 +199,8 @@ def compare_command(with_exo: Path = typer.Argument(..., help="lift recording wi
 
 @bench_app.command("lift")
 def bench_lift_command(bag: Optional[Path] = typer.Argument(None, help="lift recording (default bags/lift_stoop_exo.mcap)"),
-                       repeats: int = typer.Option(1, help="passes over the frames")) -> None:
+                       repeats: int = typer.Option(1, help="passes over the frames"),
+                       as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")) -> None:
     """Per-frame lift estimate: median ms (table beam) and ratio against the per-frame beam solve."""
     from exo_core.lift.bench import bench_lift
 
@@ -208,6 +210,9 @@ def bench_lift_command(bag: Optional[Path] = typer.Argument(None, help="lift rec
     except (InvalidRecording, FileNotFoundError) as exc:
         raise _error(str(exc)) from exc
     result = bench_lift(human, frames, worn, repeats)
+    if as_json:
+        typer.echo(json.dumps({"bag": str(bag), "repeats": repeats, "exo_worn": worn, **result.to_dict()}, indent=2))
+        return
     typer.echo(f"lift estimate on {bag}: {result.frames} frames x {repeats}, exo worn: {worn}")
     typer.echo(f"  median {result.median_ms:.3f} ms/frame (p90 {result.p90_ms:.3f}); baseline (beam solved per frame) "
                f"{result.baseline_median_ms:.3f} ms; ratio {result.speedup:.2f}x")
