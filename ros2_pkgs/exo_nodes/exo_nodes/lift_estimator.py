@@ -5,7 +5,10 @@ paired with the handle wrench) -> one `LiftEstimator.estimate` per fitted marker
 (exo_core.lift.estimator: seed 001's loop closure, passive elements, MTGs) -> messages.
 
 Inputs:
-- `/recording/info` (latched, outside flow control): the subject (builds the model);
+- `/recording/info` (latched, outside flow control): the subject (builds the model) and the
+  exoskeleton design it declares, if any (`design`, exo_core.lift.recorded_design: an optimal
+  motion of `exo design` PO/DC: passive parameters, added pelvis mass, the hip motors' torque
+  schedule);
 - whether the exoskeleton is worn: parameter `exo_worn`, `auto` (default) = worn when the first
   fitted frame carries an exoskeleton plate pose (`exo_pelvis`, `exo_torso_plate`, ...: the
   fitter fits the exo's marker plates on a spinal_lift), `true` / `false` force it;
@@ -43,6 +46,7 @@ from exo_core.lift.estimator import LiftEstimate, LiftEstimator
 from exo_core.lift.loads import LumbarLoadMeter
 from exo_core.lift.passive import PassiveSettings, beam_table
 from exo_core.kinematics.fitted_state import state_vector
+from exo_core.lift.recorded_design import RecordedDesign
 from exo_core.lift.stream import ACCELERATION_HALF_WINDOW, LiftStream, measured_exo_hip
 from exo_core.models.human import build_human
 from exo_core.models.spinal import INTERFACES
@@ -84,6 +88,7 @@ class LiftEstimatorNode(EstimatorNode):
         self._use_encoders = bool(p("use_encoders", True).value)
         self._stream = LiftStream(int(p("acceleration_half_window", ACCELERATION_HALF_WINDOW).value))
         self._human = None
+        self._design: RecordedDesign | None = None  # /recording/info `design` (None: the prototype)
         self._estimator: LiftEstimator | None = None
         self._meter = LumbarLoadMeter()
         self._limits: Counter = Counter()  # "<interface>:<normal|shear>" -> frames over Table 4
@@ -113,6 +118,7 @@ class LiftEstimatorNode(EstimatorNode):
             return
         try:
             info = yaml.safe_load(msg.data) or {}
+            self._design = RecordedDesign.from_info(info)
             self._human = build_human(subject_from_info(info))
         except Exception as exc:  # a bad info message: one clear line, frames stay held
             self.get_logger().error(f"/recording/info unusable: {exc}")
@@ -164,7 +170,8 @@ class LiftEstimatorNode(EstimatorNode):
         stamp = convert.header_stamp_ns(msg)
         state = unpack_pose_state(list(msg.name), np.asarray(msg.position), np.asarray(msg.velocity))
         if self._estimator is None:
-            self._estimator = LiftEstimator(self._human, exo_worn=exo_worn_from(state.poses, self._exo_param))
+            self._estimator = LiftEstimator(self._human, exo_worn=exo_worn_from(state.poses, self._exo_param),
+                                            design=self._design)
         qv = state_vector(self._human, state)
         if qv is None:
             self._drops[(EXO_POSE_TOPIC, "no pelvis pose")] += 1

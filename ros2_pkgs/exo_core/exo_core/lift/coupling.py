@@ -91,6 +91,21 @@ class Coupling:
         self.hdata, self.edata = self.hmodel.createData(), self.emodel.createData()
         self._q_start = exo.q_neutral()
 
+    def add_mass(self, interface: str, mass: float, at: np.ndarray | None = None) -> None:
+        """`mass` (kg, a point) carried by the exo part welded at `interface`, at `at` (m, in the
+        frame of the human segment there; None: that segment's COM). Seed 001 DC: +3 kg on the
+        pelvis module. The weld fixes where that point sits on the exo part."""
+        seg_id = self.human.frame_id(INTERFACE_SEGMENT[interface])
+        point = self.human.segments[INTERFACE_SEGMENT[interface]].com if at is None else at
+        com_joint = self.hmodel.frames[seg_id].placement.act(np.asarray(point, float))
+        attach = self.hmodel.frames[self._attach[interface]].placement
+        exo_frame = self.emodel.frames[self._exo_frames[interface]]
+        point = exo_frame.placement.act(attach.actInv(com_joint))  # in the exo part's joint frame
+        self.emodel = pin.Model(self.emodel)
+        self.emodel.inertias[exo_frame.parentJoint] = (self.emodel.inertias[exo_frame.parentJoint]
+                                                       + pin.Inertia(float(mass), point, np.zeros((3, 3))))
+        self.edata = self.emodel.createData()
+
     # ------------------------------------------------------------------ human side
     def human_targets(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> dict[str, tuple]:
         """Per interface: (pose, planar Jacobian (3, nv), planar acceleration G_h a + k_h)."""

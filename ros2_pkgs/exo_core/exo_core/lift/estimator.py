@@ -37,6 +37,7 @@ import pinocchio as pin
 
 from exo_core.config import load
 from exo_core.lift.coupling import CLOSED, Coupling, ExoMotion
+from exo_core.lift.recorded_design import RecordedDesign
 from exo_core.lift.mtg_recruitment import MTGRecruiter, MTGRecruitment
 from exo_core.lift.passive import PassiveElementError, PassiveElements, PassiveSettings, PassiveState
 from exo_core.models.human import SIDES, HumanModel
@@ -134,11 +135,20 @@ class LiftEstimator:
     """The lift estimator of one subject wearing (or not) the spinal exoskeleton."""
 
     def __init__(self, human: HumanModel, exo_worn: bool = True, passive: PassiveSettings | None = None,
-                 limits: ContactLimits | None = None) -> None:
+                 limits: ContactLimits | None = None, design: RecordedDesign | None = None) -> None:
+        """`design`: the device a recording declares (lift/recorded_design.py; None = the
+        prototype): its passive parameters replace `passive`'s, its added pelvis mass rides on
+        the pelvis module."""
         self.human = human
         self.model = human.model
         self.data = human.model.createData()
+        self.design = design
         self.coupling = Coupling(human, build_spinal(human.subject, human)) if exo_worn else None
+        if self.coupling is not None and design is not None and design.added_pelvis_mass > 0.0:
+            self.coupling.add_mass("pelvis", design.added_pelvis_mass, design.added_mass_at)
+        passive = passive or PassiveSettings.prototype()
+        if design is not None:
+            passive = passive.with_design(design)
         self.passive = PassiveElements(self.coupling.exo, passive) if exo_worn else None
         self.limits = limits or ContactLimits.table4()
         self.recruiter = MTGRecruiter(human)
@@ -155,7 +165,9 @@ class LiftEstimator:
         lumbar = frame.q[h.idx_q["lumbar_flexion"]]
 
         def device(motion):
-            return self.passive.forces(motion.q, float(lumbar), float(hips), frame.exo_hip)
+            return self.passive.forces(motion.q, float(lumbar), float(hips), frame.exo_hip, motor)
+
+        motor = self.design.hip_motor_at(frame.stamp_ns) if self.design is not None else 0.0
 
         motion, lam = self.coupling.solve(frame.q, frame.v, frame.a, device)
         if lam is None:

@@ -18,8 +18,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import copy
+from dataclasses import dataclass, replace
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +30,9 @@ from exo_core.devices.beam import BeamInputError, BeamParameters, BeamSolution, 
 from exo_core.devices.misalignment import MisalignmentModel, exo_state
 from exo_core.devices.passive_hip import PassiveHipParameters, torque as hip_torque
 from exo_core.models.spinal import SpinalModel
+
+if TYPE_CHECKING:
+    from exo_core.lift.recorded_design import RecordedDesign
 
 DEFLECTIONS = ("kinematic", "regression")
 _TIP_TOLERANCE = 1e-8  # rad, fixed point of the load direction (force to ~1e-8 relative)
@@ -62,6 +67,10 @@ class PassiveSettings:
         order = int(load("spinal_exo", ("beam",))["beam"]["polynomial_order"])
         return PassiveSettings(PassiveHipParameters.prototype(), BeamParameters.prototype(), MisalignmentModel.table3(),
                                order, deflection, table)
+
+    def with_design(self, design: "RecordedDesign") -> "PassiveSettings":
+        """These settings with a recorded design's passive hip and beam parameters."""
+        return replace(self, hip=design.hip(self.hip), beam=design.beam(self.beam))
 
 
 @dataclass(frozen=True)
@@ -114,12 +123,22 @@ class BeamTable:
                 v = solver.load(*end_position(float(d), float(th)))
                 values[:, i, j] = (v.transverse, v.axial, v.torque, v.force, v.alpha)
         self._splines = [RectBivariateSpline(self.d, self.th, values[k]) for k in range(5)]
+        self._scale = np.ones(5)
+
+    def scaled(self, stiffness: float, count: float) -> "BeamTable":
+        """The same table for beams `stiffness` times as stiff (EI) and `count` times as many.
+        At a fixed end position the elastica's shape (hence alpha) does not depend on EI and
+        every load is proportional to it (eqs. 13-16 are linear in F / EI): one beam's force
+        and all beams' loads and torque scale by EI, the latter also by the number of beams."""
+        out = copy.copy(self)
+        out._scale = self._scale * np.array([stiffness * count] * 3 + [stiffness, 1.0])
+        return out
 
     def covers(self, distance: float, deflection: float) -> bool:
         return bool(self.d[0] <= distance <= self.d[-1] and self.th[0] <= deflection <= self.th[-1])
 
     def load(self, distance: float, deflection: float) -> BeamLoadValue:
-        return BeamLoadValue(*(float(s.ev(distance, deflection)) for s in self._splines))
+        return BeamLoadValue(*(float(k * s.ev(distance, deflection)) for k, s in zip(self._scale, self._splines)))
 
 
 class TipNormalBeam:
@@ -165,8 +184,14 @@ class TipNormalBeam:
 
 
 def beam_table(settings: PassiveSettings) -> BeamTable:
-    """One table per beam and polynomial order per process (built in 1-3 s)."""
-    return _table(settings.beam, settings.order)
+    """One table per polynomial order per process (built in 1-3 s) for the prototype's beams;
+    another beam (an optimised radius, seed 001 Table 6 PO/DC) reads it scaled by EI and count."""
+    reference = BeamParameters.prototype()
+    table = _table(reference, settings.order)
+    if settings.beam == reference:
+        return table
+    return table.scaled(settings.beam.bending_stiffness / reference.bending_stiffness,
+                        settings.beam.count / reference.count)
 
 
 @lru_cache(maxsize=4)
@@ -194,9 +219,10 @@ class PassiveElements:
         return value, self.direct.solves, self.direct.fallback
 
     def forces(self, q_e: np.ndarray, lumbar_flexion: float, hip_flexion: float,
-               measured_hip: float | None = None) -> np.ndarray:
+               measured_hip: float | None = None, hip_motor: float = 0.0) -> np.ndarray:
         """(nv_e,) generalized forces at exo coordinates q_e and the human angles of eqs. 22-23;
-        `measured_hip` (rad, the exo's encoders) replaces eq. (23)'s exo hip angle when given."""
+        `measured_hip` (rad, the exo's encoders) replaces eq. (23)'s exo hip angle when given;
+        `hip_motor` (N m, both sides, + flexing) is a design's hip motors (seed 001 DC)."""
         idx = self.exo.idx_v
         regression = exo_state(self.s.regression, lumbar_flexion, hip_flexion)
         alpha_hip = float(regression.exo_hip) if measured_hip is None else float(measured_hip)
@@ -207,7 +233,7 @@ class PassiveElements:
             l_x, l_y = end_position(float(np.hypot(l_x, l_y)), float(regression.torso_connector))
         value, solves, fallback = self.beam_load(float(l_x), float(l_y))
         out = np.zeros(self.exo.model.nv)
-        out[idx["exo_hip"]] = -2.0 * tau_hip  # both sides on the lumped bar, resisting flexion
+        out[idx["exo_hip"]] = -2.0 * tau_hip + hip_motor  # both sides on the lumped bar, resisting flexion
         out[idx["exo_beam_transverse"]] = value.transverse
         out[idx["exo_beam_axial"]] = value.axial
         self.last = PassiveState(alpha_hip, tau_hip, (float(l_x), float(l_y)), float(np.arctan2(l_y, l_x)), value.force,

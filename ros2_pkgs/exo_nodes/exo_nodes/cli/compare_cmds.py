@@ -22,9 +22,10 @@ from typing import Optional
 import numpy as np
 import typer
 
-from exo_core.lift.estimator import ContactLimits, LiftFrameInput
+from exo_core.lift.estimator import ContactLimits, LiftEstimator, LiftFrameInput
 from exo_core.lift.loads import reductions
 from exo_core.lift.offline import LiftSeries, Samples, estimate_series, frames_of
+from exo_core.lift.recorded_design import RecordedDesign
 from exo_core.lift.stream import measured_exo_hip
 from exo_msgs_py import topics
 from exo_msgs_py.mcap_io import BagReader, InvalidRecording
@@ -84,7 +85,8 @@ class LiftRecording:
 
 def lift_frames(path: Path, encoders: bool = True) -> tuple[object, list[LiftFrameInput], bool]:
     """Offline fit of a lift recording -> estimator inputs; worn = exo plates were fitted.
-    `encoders=False` ignores /exo/joint_states (the passive hip then follows eq. 23)."""
+    `encoders=False` ignores /exo/joint_states (the passive hip then follows eq. 23).
+    The recording's declared design (`recorded_design`) is not in the frames: read it apart."""
     recording = read_markers(path)
     if recording.info.get("scenario") != "spinal_lift":
         raise InvalidRecording(path, f"scenario {recording.info.get('scenario')!r}, expected spinal_lift")
@@ -95,9 +97,16 @@ def lift_frames(path: Path, encoders: bool = True) -> tuple[object, list[LiftFra
     return human, frames, worn
 
 
+def recorded_design(path: Path) -> RecordedDesign | None:
+    """The device `path`'s /recording/info declares (None: the prototype)."""
+    return RecordedDesign.from_info(BagReader(path).info)
+
+
 def estimate_recording(path: Path, encoders: bool = True) -> LiftRecording:
+    """Every frame of `path` estimated offline, with the exoskeleton design it declares."""
     human, frames, worn = lift_frames(path, encoders)
-    return LiftRecording(path, human, frames, estimate_series(human, frames, worn), worn)
+    estimator = LiftEstimator(human, exo_worn=worn, design=recorded_design(path))
+    return LiftRecording(path, human, frames, estimate_series(human, frames, worn, estimator), worn)
 
 
 def table5(with_exo: LiftSeries, without: LiftSeries) -> dict[str, float]:
