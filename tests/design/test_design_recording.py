@@ -26,7 +26,7 @@ def test_channels_and_rates_are_the_contracts(solved):
     result, ref, rec = solved
     assert rec.info["format"] == "exo-recording/1" and rec.info["scenario"] == "spinal_lift"
     assert rec.info["box"]["mass"] == ref.box_mass and set(rec.info["force_plates"]) == {"feet", "box"}
-    duration = CALIBRATION_S + QUIET_S + result.t[-1]
+    duration = CALIBRATION_S + QUIET_S + result.t[-1] + QUIET_S  # calibration, quiet, motion, still
     for topic, rate in (("/force_plate/feet", "plates"), ("/mocap/markers", "markers"), ("/exo/joint_states", "encoders")):
         assert rec.streams[topic].stamps.size == pytest.approx(duration * RATES_HZ[rate], abs=1)
     labels = rec.streams["/mocap/markers"].labels

@@ -2,7 +2,11 @@
 the lift graph.
 
 Timeline: the contract's calibration trial (2 s standing, every joint angle 0) and 0.5 s quiet
-standing, then the optimal motion (bend, build-up, lift). The optimal joint angles are
+standing, then the optimal motion (bend, build-up, lift), then 0.5 s standing still in its
+last posture with the box (the motion ends at rest), so that the motion's last node is not the
+recording's last frame: a filter or slope window there would otherwise see only one side (on
+S2 PO the offline beam torque at that node read 0.32 for the OCP's 0.50 N m, the pelvis
+moment 4.9 % of its peak off, every other node within 0.1 %). The optimal joint angles are
 interpolated between the collocation nodes by quintic Hermite pieces (node angles,
 velocities and accelerations), and every load is recomputed from that motion with the OCP's own model
 (planar.py), so plates, handle force and motion close Newton-Euler exactly:
@@ -15,10 +19,14 @@ velocities and accelerations), and every load is recomputed from that motion wit
   one fixed seed) and the exo's marker plates (lab.lift_exo.wear), at the optimal posture,
   noise free and never occluded;
 - `/exo/joint_states` (exo scenarios): exo hip angle (eq. 23), beam deflection (as the OCP
-  uses it) and the connector's slider travel from its calibration value.
+  uses it) and the connector's slider travel from its calibration value;
+- `/recording/info` `design` (PO, DC): the optimised device, so the lift graph models it
+  (exo_core.lift.recorded_design).
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -32,6 +40,7 @@ from exo_core.lab.lift_exo import wear
 from exo_core.lab.marker_layout import human_layout
 from exo_core.lab.recording import JointStream, MarkerStream, RecordingStreams, WrenchStream
 from exo_core.lab.settings import lab_settings
+from exo_core.lift.recorded_design import PARAMETERS, RecordedDesign
 from exo_core.models.spinal import build_spinal
 
 CALIBRATION_S, QUIET_S = 2.0, 0.5
@@ -128,7 +137,7 @@ def optimal_recording(result: DesignResult, ref: Reference) -> RecordingStreams:
     lab = lab_settings()
     sim = LiftSimulation(LiftTrialSpec("stoop", subject, exo=False))
     human = sim.human
-    duration = CALIBRATION_S + QUIET_S + float(result.t[-1])
+    duration = CALIBRATION_S + QUIET_S + float(result.t[-1]) + QUIET_S
     loads = _loads_function(chain, ref.box_mass)
     feet_mass = human.segments["r_foot"].mass + human.segments["l_foot"].mass
     feet_com_x = float(np.mean([human.frame_positions(human.q_neutral(), [f"{s}_foot"])[0, 0] + human.segments[f"{s}_foot"].com[0]
@@ -180,4 +189,33 @@ def optimal_recording(result: DesignResult, ref: Reference) -> RecordingStreams:
             "subject": {"id": subject.id, "mass": subject.mass, "height": subject.height, "sex": subject.sex},
             "calibration": {"start": 0.0, "end": CALIBRATION_S}, "box": {"mass": ref.box_mass},
             "force_plates": {name: {"origin": [float(v) for v in o]} for name, o in sim.plate_origins.items()}}
+    if result.scenario in ("PO", "DC"):
+        info["design"] = recorded_design(result, settings, lab.start_ns, _pelvis_point(human, chain)).to_info()
     return RecordingStreams(info, int(lab.start_ns), streams)
+
+
+def _pelvis_point(human, chain: PlanarChain) -> tuple[float, float, float]:
+    """Where the OCP puts DC's added mass (planar.py `with_extra_mass`: the chain's pelvis body
+    COM, human pelvis and the exo parts on it, at the neutral posture), in the human pelvis
+    segment's frame."""
+    import pinocchio as pin
+
+    data = human.model.createData()
+    pin.framesForwardKinematics(human.model, data, human.q_neutral())
+    frame = data.oMf[human.frame_id("pelvis")]
+    x, z = chain.body("pelvis").com
+    return tuple(float(v) for v in frame.actInv(np.array([x, frame.translation[1], z])))
+
+
+def recorded_design(result: DesignResult, settings: DesignSettings, start_ns: int,
+                    mass_at: tuple[float, float, float] | None = None) -> RecordedDesign:
+    """The device of a PO/DC solution as the recording declares it (lift/recorded_design.py):
+    the optimised passive parameters; in DC the added pelvis mass (at `mass_at`, pelvis frame)
+    and the motors' torque at the nodes (the OCP's `motor` adds to the passive hip torque
+    against flexion: + flexing is its negative), on the recording's stamps."""
+    design = RecordedDesign(result.scenario, {k: float(result.design[k]) for k in PARAMETERS})
+    if result.scenario != "DC":
+        return design
+    stamps = start_ns + np.round((CALIBRATION_S + QUIET_S + np.asarray(result.t, float)) * 1e9).astype(np.int64)
+    return replace(design, added_pelvis_mass=float(settings.dc_added_mass), added_mass_at=mass_at, motor_stamps_ns=tuple(int(t) for t in stamps),
+                   motor_torque=tuple(float(-m) for m in np.asarray(result.motor, float).ravel()))
