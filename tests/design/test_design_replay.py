@@ -89,7 +89,10 @@ def _errors(result, ours: dict[str, np.ndarray], keep: np.ndarray) -> dict[str, 
 @pytest.mark.xfail(strict=True, reason="issue 14 bar not met on the live path since the fitter's pelvis brace "
                    "weight went 4 -> 0.2 (issue 10 item 8, config/fitting.yaml: the brace slides on the sacrum in "
                    "other labs' recordings): torso shear 5.02 % of its peak (bar 5 %), every other component "
-                   "<= 2.5 %; with the weight 4 all are <= 4.1 %. The offline path meets it (next test)")
+                   "<= 2.5 %; with the weight 4 all are <= 4.1 %. The offline path meets it (next test). Cause (S7): "
+                   "the worst nodes (0.53-0.80 s) precede the live fitter's first layout refinement (0.79 s); the "
+                   "live q carries them (thoracic +3.2 deg, pelvis x -9 mm against the refined fit), not v or a: "
+                   "the fitter's static-trial layout, docs/design.md")
 def test_live_graph_replay_reproduces_the_ocps_interface_forces_within_5_percent(replay):
     result, _, frames, refinements = replay
     t = frames["pelvis"][0]
@@ -117,3 +120,112 @@ def test_offline_estimate_of_the_replay_reproduces_them_at_every_node(replay):
     ours = {n: at_nodes(t, c[:, [0, 1, 5]], result.t) for n, c in series.contacts.items()}
     errors = _errors(result, ours, np.ones(result.t.size, bool))
     assert max(errors.values()) < BAR, errors
+
+
+# --- PO and DC: the recording declares the optimised device (/recording/info `design`) ---------
+
+@pytest.fixture(scope="module", params=["PO", "DC"])
+def designed(request, tmp_path_factory):
+    from exo_nodes.cli.sim_cmds import write_recording
+
+    ref = lab_reference("S2", 31)
+    result = DesignProblem(BUILTIN_SUBJECTS["S2"], request.param, ref).solve()
+    assert result.stats.success
+    recording = tmp_path_factory.mktemp(f"replay_{request.param}") / f"optimal_{request.param}.mcap"
+    streams = optimal_recording(result, ref)
+    write_recording(streams, recording)
+    return result, recording, streams.info
+
+
+def _offline_errors(result, recording, design) -> dict[str, float]:
+    from exo_core.lift.estimator import LiftEstimator
+    from exo_core.lift.offline import estimate_series
+    from exo_nodes.cli.compare_cmds import lift_frames
+
+    human, inputs, worn = lift_frames(Path(recording))
+    series = estimate_series(human, inputs, worn, LiftEstimator(human, exo_worn=worn, design=design))
+    ours = {n: at_nodes(series.t - START, c[:, [0, 1, 5]], result.t) for n, c in series.contacts.items()}
+    return _errors(result, ours, np.ones(result.t.size, bool))
+
+
+def test_po_and_dc_recordings_declare_their_design_and_replay_offline_within_5_percent(designed):
+    """The block carries the solution's parameters (and DC's mass and motor schedule); the
+    offline estimate with it meets the bar at every node; modelling the prototype instead
+    (the block ignored) does not: the block is what makes the replay possible."""
+    from exo_core.lift.recorded_design import RecordedDesign
+    from exo_nodes.cli.compare_cmds import recorded_design
+
+    result, recording, info = designed
+    design = recorded_design(Path(recording))
+    assert design == RecordedDesign.from_info(info) and design.scenario == result.scenario
+    assert design.parameters == pytest.approx(result.design)
+    if result.scenario == "DC":
+        assert design.added_pelvis_mass == pytest.approx(3.0) and len(design.motor_torque) == result.t.size
+        assert max(abs(m) for m in design.motor_torque) > 0.5
+    errors = _offline_errors(result, recording, design)
+    assert max(errors.values()) < BAR, errors
+    prototype = _offline_errors(result, recording, None)
+    assert max(prototype.values()) > 2 * BAR, prototype
+
+
+def _node_path(recording, design):
+    """The lift estimator node's computation without ROS (its FitSession, LiftStream and
+    estimator, frame by frame) on a recording: per interface (T, 3) exo-on-human x, y, moment z."""
+    from exo_core.kinematics.fit_session import SessionSettings
+    from exo_core.lift.estimator import LiftEstimator
+    from exo_core.lift.stream import LiftStream
+    from exo_nodes.cli.compare_cmds import read_exo_hip, read_handle
+    from exo_nodes.kinematic_fitter import session_for
+    from exo_nodes.recordings import read_markers
+
+    markers = read_markers(recording)
+    human, session = session_for(markers.info, SessionSettings.load())
+    stream = LiftStream()
+    for stamp, labels, positions in markers.frames:
+        for out in session.push(stamp, labels, positions):
+            stream.push_pose(out.stamp_ns, out.q, out.v)
+    for out in session.flush():
+        stream.push_pose(out.stamp_ns, out.q, out.v)
+    handle, hip = read_handle(recording), read_exo_hip(recording)
+    for stamp, value in zip(handle.stamps_ns, handle.values):
+        stream.push_handle(int(stamp), value[:3], value[3:])
+    for stamp, value in zip(hip.stamps_ns, hip.values):
+        stream.push_exo_hip(int(stamp), float(value[0]))
+    frames = stream.flush()
+    estimator = LiftEstimator(human, design=design)
+    estimates = [estimator.estimate(f) for f in frames]
+    stamps = np.array([f.stamp_ns for f in frames])
+    return stamps, {n: np.array([[e.contacts[n][0][0], e.contacts[n][0][1], e.contacts[n][1][2]] for e in estimates])
+                    for n in ("pelvis", "torso", "r_thigh", "l_thigh")}
+
+
+def test_live_graph_loads_the_design_of_a_dc_recording(designed, tmp_path):
+    """Through the live graph (`exo run`'s lift pipeline) the lift estimator reads the block of
+    a DC recording (optimised parameters, added mass, motors): its /exo/contact outputs are the
+    node's computation with the block, not with the prototype. (Against the OCP the live path
+    misses the 5 % bar, as for O above, and by more: S2 PO/DC 15-17 % on the pelvis moment and
+    11-13 % on the torso shear in the 0.3 s before the fitter's first layout refinement, and
+    ~10 % on the pelvis moment while the trunk straightens at the end; docs/design.md.)"""
+    from exo_msgs_py import convert, topics
+    from exo_msgs_py.mcap_io import BagReader
+    from exo_nodes.cli.compare_cmds import recorded_design
+    from exo_nodes.launcher import Launcher
+    from exo_nodes.pipelines import lift_pipeline
+
+    result, recording, _ = designed
+    if result.scenario != "DC":
+        pytest.skip("one live run: DC has every part of the block (parameters, mass, motors)")
+    out = tmp_path / "estimated.mcap"
+    run = Launcher(lift_pipeline(recording, out), out).run(in_process=True)
+    assert run.ok and run.summary()["dropped"] == {}
+    stamps, with_block = _node_path(recording, recorded_design(Path(recording)))
+    _, prototype = _node_path(recording, None)
+    for name in ("pelvis", "torso", "r_thigh", "l_thigh"):
+        msgs = [m.decode() for m in BagReader(out, require_info=False).messages([topics.contact_topic(name)])]
+        live_stamps = np.array([convert.header_stamp_ns(m) for m in msgs])
+        live = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.torque.z] for m in msgs])
+        assert np.array_equal(live_stamps, stamps), name
+        np.testing.assert_allclose(live, with_block[name], atol=1e-6 * float(np.max(np.abs(with_block[name]))),
+                                   err_msg=name)
+        if name == "pelvis":
+            assert np.max(np.abs(prototype[name] - with_block[name])[:, 2]) > 0.2 * np.max(np.abs(with_block[name][:, 2]))
