@@ -110,9 +110,9 @@ def test_compare_command_prints_table5_and_writes_the_report(pair, tmp_path):
     assert bad.exit_code == 2 and "no exoskeleton plate" in bad.output
 
 
-def _live_lumbar_rms(bag, truth, advance=None) -> float:
+def _live_path(bag, advance=None):
     """The live node's path without ROS (its FitSession, LiftStream and estimator, frame by
-    frame): lumbar flexion moment RMS against truth over the whole recording."""
+    frame): (s after the first marker frame, estimates)."""
     from exo_core.kinematics.fit_session import SessionSettings
     from exo_core.lift.estimator import LiftEstimator
     from exo_core.lift.stream import LiftStream
@@ -135,22 +135,46 @@ def _live_lumbar_rms(bag, truth, advance=None) -> float:
         stream.push_exo_hip(int(stamp), float(value[0]))
     frames = stream.flush()
     estimator = LiftEstimator(human)
-    lumbar = np.array([estimator.estimate(f).lumbar_moment for f in frames])
     t = (np.array([f.stamp_ns for f in frames]) - markers.frames[0][0]) * 1e-9
+    return t, [estimator.estimate(f) for f in frames]
+
+
+def _live_lumbar_rms(bag, truth, advance=None) -> float:
+    """The live path's lumbar flexion moment RMS against truth over the whole recording."""
+    t, estimates = _live_path(bag, advance)
+    lumbar = np.array([e.lumbar_moment for e in estimates])
     at = np.clip(np.searchsorted(truth["time"] - truth["time"][0], t - 1e-6), 0, truth["time"].size - 1)
     true = truth["tau"][at, list(truth["joint_names"]).index("lumbar_flexion")]
     return float(np.sqrt(np.mean((lumbar - true) ** 2)))
 
 
-def test_live_path_on_a_fast_lift_within_5_nm_rms(tmp_path):
+@pytest.fixture(scope="module")
+def fast_lift(tmp_path_factory):
+    from exo_nodes.cli.sim_cmds import run_simulation
+
+    bag, truth, _ = run_simulation(ScenarioRequest("spinal_lift", "free", "S1", Effects(inertia=1.5), 40, None, exo=True),
+                                   tmp_path_factory.mktemp("s1_fast") / "s1_free_fast.mcap")
+    return bag, dict(np.load(truth))
+
+
+def test_live_path_on_a_fast_lift_within_5_nm_rms(fast_lift):
     """Issue 13 on the live path (the fitter's causal rates): S1's free lift run 1.5x faster
     (lab effect inertia=1.5: larger, faster-changing accelerations). The slope of the fitter's
     rates, which lag by its filter's group delay, left 5.2 N m RMS; read 4 frames on (the
     delay, lift/stream.py) it is within the bar, and better than without the advance."""
-    from exo_nodes.cli.sim_cmds import run_simulation
-
-    bag, truth, _ = run_simulation(ScenarioRequest("spinal_lift", "free", "S1", Effects(inertia=1.5), 40, None, exo=True),
-                                   tmp_path / "s1_free_fast.mcap")
-    truth = dict(np.load(truth))
+    bag, truth = fast_lift
     live, lagging = _live_lumbar_rms(bag, truth), _live_lumbar_rms(bag, truth, advance=0)
     assert live < 5.0 and live < lagging - 0.5, (live, lagging)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 13: the live fitter's marker-layout refinement (kinematics/fit_session.py, "
+                   "at 3.04 s here, just before the pelvis peak) steps the fitted pose and its causal filters take "
+                   "the step for motion: pelvis normal peak 14.3 % over truth (S5 squat x1.5: 23.1 %). Re-basing the "
+                   "filters at the refinement (docs/lift.md, S7; S7-LAT's code) gives 0.7 %")
+def test_live_pelvis_normal_peak_on_a_fast_lift_within_10_percent(fast_lift):
+    bag, truth = fast_lift
+    _, estimates = _live_path(bag)
+    true_peak = np.max(np.abs(truth["contact_pelvis_force"][:, 0]))
+    est_peak = np.max(np.abs([e.contacts["pelvis"][0][0] for e in estimates if e.ok]))
+    assert true_peak > 20.0
+    assert abs(est_peak / true_peak - 1.0) < 0.10, (est_peak, true_peak)
