@@ -14,6 +14,7 @@ interface's peak forces against Table 4, and writes Figs. 5-8 as PNGs plus `comp
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
@@ -21,9 +22,10 @@ from typing import Optional
 import numpy as np
 import typer
 
-from exo_core.lift.estimator import ContactLimits, LiftFrameInput
+from exo_core.lift.estimator import ContactLimits, LiftEstimator, LiftFrameInput
 from exo_core.lift.loads import reductions
 from exo_core.lift.offline import LiftSeries, Samples, estimate_series, frames_of
+from exo_core.lift.recorded_design import RecordedDesign
 from exo_core.lift.stream import measured_exo_hip
 from exo_msgs_py import topics
 from exo_msgs_py.mcap_io import BagReader, InvalidRecording
@@ -83,7 +85,8 @@ class LiftRecording:
 
 def lift_frames(path: Path, encoders: bool = True) -> tuple[object, list[LiftFrameInput], bool]:
     """Offline fit of a lift recording -> estimator inputs; worn = exo plates were fitted.
-    `encoders=False` ignores /exo/joint_states (the passive hip then follows eq. 23)."""
+    `encoders=False` ignores /exo/joint_states (the passive hip then follows eq. 23).
+    The recording's declared design (`recorded_design`) is not in the frames: read it apart."""
     recording = read_markers(path)
     if recording.info.get("scenario") != "spinal_lift":
         raise InvalidRecording(path, f"scenario {recording.info.get('scenario')!r}, expected spinal_lift")
@@ -94,9 +97,16 @@ def lift_frames(path: Path, encoders: bool = True) -> tuple[object, list[LiftFra
     return human, frames, worn
 
 
+def recorded_design(path: Path) -> RecordedDesign | None:
+    """The device `path`'s /recording/info declares (None: the prototype)."""
+    return RecordedDesign.from_info(BagReader(path).info)
+
+
 def estimate_recording(path: Path, encoders: bool = True) -> LiftRecording:
+    """Every frame of `path` estimated offline, with the exoskeleton design it declares."""
     human, frames, worn = lift_frames(path, encoders)
-    return LiftRecording(path, human, frames, estimate_series(human, frames, worn), worn)
+    estimator = LiftEstimator(human, exo_worn=worn, design=recorded_design(path))
+    return LiftRecording(path, human, frames, estimate_series(human, frames, worn, estimator), worn)
 
 
 def table5(with_exo: LiftSeries, without: LiftSeries) -> dict[str, float]:
@@ -198,7 +208,8 @@ def compare_command(with_exo: Path = typer.Argument(..., help="lift recording wi
 
 @bench_app.command("lift")
 def bench_lift_command(bag: Optional[Path] = typer.Argument(None, help="lift recording (default bags/lift_stoop_exo.mcap)"),
-                       repeats: int = typer.Option(1, help="passes over the frames")) -> None:
+                       repeats: int = typer.Option(1, help="passes over the frames"),
+                       as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")) -> None:
     """Per-frame lift estimate: median ms (table beam) and ratio against the per-frame beam solve."""
     from exo_core.lift.bench import bench_lift
 
@@ -208,6 +219,9 @@ def bench_lift_command(bag: Optional[Path] = typer.Argument(None, help="lift rec
     except (InvalidRecording, FileNotFoundError) as exc:
         raise _error(str(exc)) from exc
     result = bench_lift(human, frames, worn, repeats)
+    if as_json:
+        typer.echo(json.dumps({"bag": str(bag), "repeats": repeats, "exo_worn": worn, **result.to_dict()}, indent=2))
+        return
     typer.echo(f"lift estimate on {bag}: {result.frames} frames x {repeats}, exo worn: {worn}")
     typer.echo(f"  median {result.median_ms:.3f} ms/frame (p90 {result.p90_ms:.3f}); baseline (beam solved per frame) "
                f"{result.baseline_median_ms:.3f} ms; ratio {result.speedup:.2f}x")
