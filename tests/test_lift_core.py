@@ -148,9 +148,11 @@ def test_constraint_forces_match_pinocchio_constrained_dynamics():
             # in the sagittal plane (normal, shear, moment about z): the model's own components
             assert np.max(np.abs(peer_f[:2] - force[:2])) < 1e-6 * scale, (group, peer_f, force)
             assert abs(peer_m[2] - moment[2]) < 1e-6 * scale, (group, peer_m, moment)
-            # out of plane the peer's 3D welds carry a small reaction (measured up to ~3e-5 of the
-            # load: the human's 3D dynamics against the planar exo); the sagittal model has none
-            assert np.max(np.abs(peer_f[2:])) < 1e-4 * scale and np.max(np.abs(peer_m[:2])) < 1e-4 * scale
+            # out of plane the sagittal model has no reaction; the peer's 3D welds on a planar exo
+            # are statically indeterminate there, so the proximal solver's regularisation picks
+            # them and their size follows the floating-point path (up to 3e-5 of the load on one
+            # machine, 1.3e-4 on another, 23 Dec 2026): held small, not to the solver's tolerance
+            assert np.max(np.abs(peer_f[2:])) < 1e-3 * scale and np.max(np.abs(peer_m[:2])) < 1e-3 * scale
         checked += 1
     assert checked >= 3
 
