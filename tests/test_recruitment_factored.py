@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from exo_core.qp.factored import FactoredMatrix, FactoredShapeError, MatrixBlock, concatenate
+from exo_core.qp.factored import SMALL_BLOCK_COLUMNS, FactoredMatrix, FactoredShapeError, MatrixBlock, concatenate
 
 
 @pytest.fixture()
@@ -61,3 +61,25 @@ def test_grams_reseeded_from_another_matrix_with_the_same_right_factors(matrix):
     # the seed's own grams are left as they were (the next frame must not write into them)
     np.testing.assert_allclose(matrix.assemble_gram(list(g for _, _, g in seed.blocks)), matrix.weighted_gram(w0),
                                rtol=1e-10, atol=1e-10)
+
+
+def test_concatenate_merges_neighbouring_small_blocks_and_keeps_the_large_ones():
+    # dense, dense | large factored | small, small factored | dense: five blocks become four
+    # (the two dense ones and the two small factored ones each merge); the products equal the
+    # dense matrix's, and the large block's right factor is the same array (gram seeds use it).
+    rng = np.random.default_rng(11)
+    m = 7
+    large = MatrixBlock(rng.normal(size=(m, 6)), rng.normal(size=(6, SMALL_BLOCK_COLUMNS + 1)))
+    parts = [FactoredMatrix(m, (b,)) for b in (
+        MatrixBlock(None, rng.normal(size=(m, 3))), MatrixBlock(None, rng.normal(size=(m, 2))), large,
+        MatrixBlock(rng.normal(size=(m, 6)), rng.normal(size=(6, 5))),
+        MatrixBlock(rng.normal(size=(m, 4)), rng.normal(size=(4, 8))), MatrixBlock(None, rng.normal(size=(m, 2))))]
+    joined = concatenate(parts)
+    D = np.hstack([p.dense() for p in parts])
+    assert len(joined.blocks) == 4 and joined.blocks[1].right is large.right
+    x, y, w = rng.normal(size=D.shape[1]), rng.normal(size=m), rng.uniform(0, 2, size=D.shape[1])
+    np.testing.assert_allclose(joined.dense(), D, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(joined.matvec(x), D @ x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(joined.rmatvec(y), D.T @ y, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(joined.assemble_gram(joined.block_grams(np.sqrt(w))), (D * w) @ D.T,
+                               rtol=1e-12, atol=1e-10)

@@ -187,9 +187,50 @@ class GramSeed:
     blocks: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]
 
 
+# A factored block with at most this many columns is merged with its small factored neighbours
+# (see `concatenate`); the seats' (~4,000 columns each) stay on their own.
+SMALL_BLOCK_COLUMNS = 512
+
+
 def concatenate(matrices: list[FactoredMatrix]) -> FactoredMatrix:
-    """Side-by-side concatenation [C_1, C_2, ...]."""
+    """Side-by-side concatenation [C_1, C_2, ...], with neighbouring blocks merged: dense blocks
+    into one dense block, small factored blocks (<= SMALL_BLOCK_COLUMNS columns) into one with
+    the lefts side by side and the rights block-diagonal ([L_1 L_2] blockdiag(R_1, R_2) =
+    [L_1 R_1, L_2 R_2]).
+
+    Why: the products run block by block inside the solver's loop, and on a chair frame (twelve
+    blocks: muscles, generators, two seats, two soles, two chair feet, residuals, leg residuals,
+    plate and mat slacks) numpy's per-call overhead on the small blocks cost more than the
+    seats' arithmetic (a C x took 106 us where the two seats' products take 24 us). Large
+    factored blocks are kept as given: their right factors are device constants that the
+    solver's gram seeds recognise by identity (`reseed_block_grams`)."""
     n_rows = {m.n_rows for m in matrices}
     if len(n_rows) != 1:
         raise FactoredShapeError(-1, f"blocks disagree on the row count: {sorted(n_rows)}")
-    return FactoredMatrix(n_rows.pop(), tuple(b for m in matrices for b in m.blocks))
+    runs: list[list[MatrixBlock]] = []
+    for block in (b for m in matrices for b in m.blocks):
+        group = _merge_group(block)
+        if runs and group is not None and _merge_group(runs[-1][0]) == group:
+            runs[-1].append(block)
+        else:
+            runs.append([block])
+    return FactoredMatrix(n_rows.pop(), tuple(_merged(run) for run in runs))
+
+
+def _merge_group(block: MatrixBlock) -> str | None:
+    if block.left is None:
+        return "dense"
+    return "small" if block.n_cols <= SMALL_BLOCK_COLUMNS else None
+
+
+def _merged(run: list[MatrixBlock]) -> MatrixBlock:
+    if len(run) == 1:
+        return run[0]
+    if run[0].left is None:
+        return MatrixBlock(None, np.hstack([b.right for b in run]))
+    right = np.zeros((sum(b.right.shape[0] for b in run), sum(b.n_cols for b in run)))
+    r = k = 0
+    for b in run:
+        right[r : r + b.right.shape[0], k : k + b.n_cols] = b.right
+        r, k = r + b.right.shape[0], k + b.n_cols
+    return MatrixBlock(np.hstack([b.left for b in run]), right)
