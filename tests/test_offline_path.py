@@ -125,3 +125,29 @@ def test_offline_estimates_equal_the_graphs_on_the_same_fitted_frames(offline):
     assert worst_cop < 1e-4, worst_cop  # m
     summary = json.dumps(result.summary())
     assert "interrupted\": true" not in summary
+
+
+def test_estimates_over_two_processes_equal_the_sequential_ones(offline):
+    # Time chunks over forked processes: every paired frame once, in stamp order, and each
+    # estimate equal to the one-process pass to the solver's tolerance (only the warm start of
+    # the second chunk's first frame differs, and the warm start changes steps, not solutions).
+    from collections import Counter
+
+    from exo_core.estimation.estimator import EstimatorSettings, InterfaceEstimator
+    from exo_core.studies.offline import estimate_in_parallel
+
+    _, _, run, _, _ = offline
+    assert len(run.inputs) >= 100  # two chunks of at least MIN_FRAMES_PER_WORKER
+    runs = {}
+    for workers in (1, 2):
+        failed: Counter = Counter()
+        estimator = InterfaceEstimator(run.human, EstimatorSettings.from_config())
+        runs[workers] = (estimate_in_parallel(estimator, list(run.inputs), failed, workers), failed)
+    (one, failed_one), (two, failed_two) = runs[1], runs[2]
+    assert failed_one == failed_two
+    assert [e.stamp_ns for e in two] == [e.stamp_ns for e in one]
+    assert [e.stamp_ns for e in one] == sorted(e.stamp_ns for e in one)
+    for a, b in zip(one, two):
+        assert np.max(np.abs(a.support.force - b.support.force)) < 1e-3  # N, of ~500 N
+        assert np.max(np.abs(a.joint_moments - b.joint_moments)) < 1e-3  # N m
+        assert a.diagnostics.status == b.diagnostics.status

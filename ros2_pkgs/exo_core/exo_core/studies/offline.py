@@ -4,7 +4,14 @@ in one process, without ROS transport.
   streams -> replay.offline_fit (the fitter's offline pass: gap fill, zero-lag filter)
           -> replay.frames_from_fit (the node's pairing rule)
           -> InterfaceEstimator.estimate per paired frame (the node's core call, warm-started
-             in stamp order as the node does)
+             in stamp order as the node does), over the cores (`estimate_in_parallel`)
+
+Frames are independent once fitted and paired: the estimator's only state is its warm start
+(the previous optimal solve: multipliers, bound pattern, grams), which changes how many Newton
+steps a frame takes, not its solution (the solver stops at |C f - d| <= 1e-10 (1 + |d|)). So the
+paired frames are cut into one contiguous time chunk per core; each chunk runs in order,
+warm-started frame to frame, its first frame from the estimator's state before the run (cold
+for run_offline's fresh estimator, as a live run's first frame is).
 
 A frame the estimator refuses (EstimationError, ContactInputError) is counted by reason, as the
 node counts it, and the run goes on. The ROS-aware layer (exo_nodes/cli/offline_cmds.py) turns
@@ -14,6 +21,9 @@ Timings are kept per stage so the realtime factor can leave start-up (model buil
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+import resource
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -24,6 +34,7 @@ from exo_core.estimation.estimator import (EstimationError, EstimatorSettings, F
                                            InterfaceEstimator)
 from exo_core.kinematics.fit_session import OfflineFit
 from exo_core.models.human import HumanModel, build_human
+from exo_core.qp.blas import limit_blas_threads
 from exo_core.studies.replay import frames_from_fit, offline_fit
 from exo_core.studies.sweep import RecordingStreams
 
@@ -43,6 +54,9 @@ class OfflineRun:
     failed: Counter = field(default_factory=Counter)  # reason -> paired frames not estimated
     skipped: Counter = field(default_factory=Counter)  # reason -> mat frames not paired
     seconds: dict[str, float] = field(default_factory=dict)  # stage -> wall time
+    # stage -> CPU seconds (this process's, plus the estimating children's for "estimate"): what
+    # the load of other processes on the shared cores cannot inflate
+    cpu_seconds: dict[str, float] = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -65,23 +79,91 @@ def estimate_frames(estimator: InterfaceEstimator, inputs: Iterable[FrameInput],
     return out
 
 
+# Fewer frames than this per chunk are not worth a process (a fork and the estimates' return
+# cost ~30 ms; a frame ~4 ms).
+MIN_FRAMES_PER_WORKER = 50
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its affinity, not the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def estimate_in_parallel(estimator: InterfaceEstimator, inputs: list[FrameInput], failed: Counter,
+                         workers: int, progress: Progress = _no_progress) -> list[FrameEstimate]:
+    """`estimate_frames` over `workers` contiguous chunks of `inputs`, the first in this process
+    and each other one in a forked child (which inherits the model and the frames, so nothing
+    is sent to it; it sends back its estimates and refusals). The result is in input order. A
+    child that fails leaves its chunk to this process (estimated here, in order). Without fork
+    (not Linux), or with too few frames, it is `estimate_frames`."""
+    workers = max(1, min(workers, len(inputs) // MIN_FRAMES_PER_WORKER))
+    if workers == 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return estimate_frames(estimator, progress(inputs, "estimating"), failed)
+    cuts = [round(k * len(inputs) / workers) for k in range(workers + 1)]
+    context = multiprocessing.get_context("fork")
+    children = []
+    for lo, hi in zip(cuts[1:-1], cuts[2:]):
+        receive, send = context.Pipe(duplex=False)
+        child = context.Process(target=_estimate_chunk, args=(estimator, inputs[lo:hi], send), daemon=True)
+        child.start()
+        send.close()
+        children.append((child, receive, lo, hi))
+    out = estimate_frames(estimator, progress(inputs[: cuts[1]], "estimating"), failed)
+    for child, receive, lo, hi in children:
+        try:
+            estimates, refused = receive.recv()
+        except (EOFError, OSError):  # the child died: its chunk is estimated here
+            refused = Counter()
+            estimates = estimate_frames(estimator, inputs[lo:hi], refused)
+        finally:
+            receive.close()
+            child.join()
+        out.extend(estimates)
+        failed.update(refused)
+    return out
+
+
+def _estimate_chunk(estimator: InterfaceEstimator, inputs: list[FrameInput], send) -> None:
+    """A forked child's work: its chunk, warm-started from the estimator's state at the fork
+    (a fresh estimator's: cold), the estimates and refusals sent back through `send`."""
+    refused: Counter = Counter()
+    estimates = estimate_frames(estimator, inputs, refused)
+    send.send((estimates, refused))
+    send.close()
+
+
 def run_offline(streams: RecordingStreams, settings: EstimatorSettings | None = None,
                 human: HumanModel | None = None, progress: Progress = _no_progress,
-                contact: ContactConfig | None = None) -> OfflineRun:
-    """Fit and estimate the whole recording; `seconds` holds startup / fit / pair / estimate."""
-    t0 = time.perf_counter()
+                contact: ContactConfig | None = None, workers: int | None = None) -> OfflineRun:
+    """Fit and estimate the whole recording; `seconds` holds startup / fit / pair / estimate.
+    workers: processes that estimate (default: the cores available; 1 = this process only)."""
+    marks = [_clocks()]
+    limit_blas_threads(1)  # the solver's products are small: one BLAS thread per process (qp/blas)
     human = human or build_human(streams.subject)
     estimator = InterfaceEstimator(human, settings or EstimatorSettings.from_config(), contact)
-    t1 = time.perf_counter()
+    marks.append(_clocks())
     fit = offline_fit(streams, human)
-    t2 = time.perf_counter()
+    marks.append(_clocks())
     replay = frames_from_fit(streams, human, fit)
-    t3 = time.perf_counter()
+    marks.append(_clocks())
     failed: Counter = Counter()
-    estimates = estimate_frames(estimator, progress(replay.frames, "estimating"), failed)
-    t4 = time.perf_counter()
-    seconds = {"startup": t1 - t0, "fit": t2 - t1, "pair": t3 - t2, "estimate": t4 - t3}
-    return OfflineRun(human, fit, replay.frames, estimates, failed, replay.skipped, seconds)
+    estimates = estimate_in_parallel(estimator, list(replay.frames), failed,
+                                     available_cores() if workers is None else workers, progress)
+    marks.append(_clocks())
+    stages = ("startup", "fit", "pair", "estimate")
+    seconds = {name: b[0] - a[0] for name, a, b in zip(stages, marks, marks[1:])}
+    cpu = {name: b[1] - a[1] for name, a, b in zip(stages, marks, marks[1:])}
+    return OfflineRun(human, fit, replay.frames, estimates, failed, replay.skipped, seconds, cpu)
 
 
-__all__ = ["OfflineRun", "estimate_frames", "run_offline"]
+def _clocks() -> tuple[float, float]:
+    """(wall, CPU) seconds; CPU counts this process and its ended children (the estimators)."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.perf_counter(), time.process_time() + children.ru_utime + children.ru_stime
+
+
+__all__ = ["MIN_FRAMES_PER_WORKER", "OfflineRun", "available_cores", "estimate_frames", "estimate_in_parallel",
+           "run_offline"]

@@ -103,17 +103,19 @@ def offline_command(
     recording: Path = typer.Argument(..., help="Chairless-chair recording (CONTRACT.md)."),
     out: Path = typer.Option(..., "--out", help="Output MCAP (the chair graph's topics); OUT.summary.json beside it."),
     overlay: Optional[Path] = typer.Option(None, "--overlay", help="Config overlay from `exo diagnose --write-overlay`."),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1,
+                                          help="Processes that estimate (time chunks); default: the cores available."),
 ) -> None:
     """Run the fitter (offline pass) and the interface estimator over the whole recording in
     one process, write the graph's output topics and a summary with the realtime factor."""
-    from exo_core.studies.offline import run_offline
+    from exo_core.studies.offline import available_cores, run_offline
     from exo_nodes.recordings import read_chair_recording
 
     if not recording.is_file():
         raise typer.BadParameter(f"no recording at {recording}", param_hint="RECORDING")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     streams, _channels = read_chair_recording(recording)
-    decode_s = time.perf_counter() - t0
+    decode_s, decode_cpu = time.perf_counter() - t0, time.process_time() - c0
     human = contact = None
     if overlay is not None:
         from exo_core.diagnosis.overlay import apply_overlay, contact_for, load_overlay
@@ -121,13 +123,20 @@ def offline_command(
         loaded = load_overlay(overlay)
         streams, human = apply_overlay(loaded, streams)
         contact = contact_for(loaded)
-    run = run_offline(streams, human=human, progress=_progress, contact=contact)
-    t1 = time.perf_counter()
+    run = run_offline(streams, human=human, progress=_progress, contact=contact, workers=workers)
+    t1, c1 = time.perf_counter(), time.process_time()
     messages = write_outputs(run, out, {"frames_estimated": str(len(run.estimates)),
                                         **{f"drop:{k}": str(n) for k, n in (run.skipped + run.failed).items()}})
-    write_s = time.perf_counter() - t1
+    write_s, write_cpu = time.perf_counter() - t1, time.process_time() - c1
     summary = offline_summary(run, decode_s, write_s, messages, recording, out)
+    cpu = {"decode": decode_cpu, **run.cpu_seconds, "write": write_cpu}
+    summary["cpu_seconds"] = {k: round(v, 3) for k, v in cpu.items()}
+    work_cpu = sum(v for k, v in cpu.items() if k != "startup")
+    # recorded seconds per CPU second of the same stages: the factor one core would give with
+    # nothing else running (the wall factor above also carries the load and the parallel estimate)
+    summary["realtime_factor_cpu"] = round(run.duration_s / work_cpu, 3) if work_cpu > 0 else None
     summary["overlay"] = str(overlay) if overlay else None
+    summary["workers"] = workers or available_cores()
     summary_path = out.with_suffix(".summary.json")
     summary_path.write_text(json.dumps(summary, indent=2) + "\n")
     typer.echo(json.dumps(summary))
