@@ -37,7 +37,14 @@ class DualNewtonOptions:
     max_iterations: int = 100
     max_backtracks: int = 60  # regula-falsi steps of the line search
     ridge_rel: float = 1e-10  # Levenberg term relative to each row's curvature
-    rebuild_fraction: float = 0.1  # rebuild the grams when more columns than this change
+    # Rebuild the grams when more columns than this fraction change, else update them. An update
+    # with c changed columns of a seat's 10 x 4,000 right factor costs ~100 c multiply-adds, a
+    # rebuild ~440,000, so updating pays up to most of the block; the chair frames' Newton steps
+    # change 10-45 % of the seat columns. Measured (warm pass over the demo recording's frames,
+    # same process, interleaved, thread CPU, 10 passes each): median of the full-grid frames'
+    # medians 2.59 ms at 0.1, 2.41 ms at 0.5. The solution does not depend on it (the stop test
+    # is on |C x - d| with C itself, never on the grams).
+    rebuild_fraction: float = 0.5
 
 
 # A step that leaves more than this fraction of the residual counts as stalled: feasible frames
