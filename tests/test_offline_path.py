@@ -137,7 +137,7 @@ def test_estimates_over_two_processes_equal_the_sequential_ones(offline):
     from exo_core.studies.offline import estimate_in_parallel
 
     _, _, run, _, _ = offline
-    assert len(run.inputs) >= 100  # two chunks of at least MIN_FRAMES_PER_WORKER
+    assert len(run.inputs) >= 100  # at least two chunks of MIN_FRAMES_PER_CHUNK
     runs = {}
     for workers in (1, 2):
         failed: Counter = Counter()
@@ -151,3 +151,37 @@ def test_estimates_over_two_processes_equal_the_sequential_ones(offline):
         assert np.max(np.abs(a.support.force - b.support.force)) < 1e-3  # N, of ~500 N
         assert np.max(np.abs(a.joint_moments - b.joint_moments)) < 1e-3  # N m
         assert a.diagnostics.status == b.diagnostics.status
+
+
+_REAL_CHUNK = None
+
+
+def _dying_on_the_first_chunk(lo, hi):
+    """The pool's task, patched: the worker given the first chunk ends its process."""
+    import os
+
+    if lo == 0:
+        os._exit(3)
+    return _REAL_CHUNK(lo, hi)
+
+
+def test_chunks_of_a_worker_that_died_are_estimated_by_the_parent(offline, monkeypatch):
+    # The forked workers inherit the patched task (a module-level function, so the pool can
+    # name it). The run must still give every frame once, in order, equal to one process.
+    from collections import Counter
+
+    from exo_core.estimation.estimator import EstimatorSettings, InterfaceEstimator
+    from exo_core.studies import offline as offline_module
+
+    global _REAL_CHUNK
+    _, _, run, _, _ = offline
+    _REAL_CHUNK = offline_module._estimate_chunk
+    monkeypatch.setattr(offline_module, "_estimate_chunk", _dying_on_the_first_chunk)
+    failed: Counter = Counter()
+    estimator = InterfaceEstimator(run.human, EstimatorSettings.from_config())
+    out = offline_module.estimate_in_parallel(estimator, list(run.inputs), failed, 2)
+    one = offline_module.estimate_frames(InterfaceEstimator(run.human, EstimatorSettings.from_config()),
+                                         list(run.inputs), Counter())
+    assert [e.stamp_ns for e in out] == [e.stamp_ns for e in one]
+    for a, b in zip(one, out):
+        assert np.max(np.abs(a.support.force - b.support.force)) < 1e-3

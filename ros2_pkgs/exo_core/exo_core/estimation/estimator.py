@@ -275,6 +275,10 @@ class InterfaceEstimator:
         other._warm = self._warm
         return other
 
+    def forget_warm_start(self) -> None:
+        """The next estimate starts cold (the first frame of an offline run's time chunk)."""
+        self._warm = None
+
     # -- the pipeline ----------------------------------------------------------------------
     def estimate(self, frame: FrameInput) -> FrameEstimate:
         tau, blocks, problem = self._problem(frame)

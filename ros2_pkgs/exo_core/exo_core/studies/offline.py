@@ -9,9 +9,9 @@ in one process, without ROS transport.
 Frames are independent once fitted and paired: the estimator's only state is its warm start
 (the previous optimal solve: multipliers, bound pattern, grams), which changes how many Newton
 steps a frame takes, not its solution (the solver stops at |C f - d| <= 1e-10 (1 + |d|)). So the
-paired frames are cut into one contiguous time chunk per core; each chunk runs in order,
-warm-started frame to frame, its first frame from the estimator's state before the run (cold
-for run_offline's fresh estimator, as a live run's first frame is).
+paired frames are cut into contiguous time chunks, a few per core, estimated by forked worker
+processes; each chunk runs in order, warm-started frame to frame, its first frame from a cold
+start as a live run's first frame is.
 
 A frame the estimator refuses (EstimationError, ContactInputError) is counted by reason, as the
 node counts it, and the run goes on. The ROS-aware layer (exo_nodes/cli/offline_cmds.py) turns
@@ -26,6 +26,8 @@ import os
 import resource
 import time
 from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Callable, Iterable
 
@@ -79,9 +81,15 @@ def estimate_frames(estimator: InterfaceEstimator, inputs: Iterable[FrameInput],
     return out
 
 
-# Fewer frames than this per chunk are not worth a process (a fork and the estimates' return
-# cost ~30 ms; a frame ~4 ms).
-MIN_FRAMES_PER_WORKER = 50
+# Fewer frames than this per chunk are not worth a task (a chunk's return and its cold first
+# frame cost ~30 ms; a frame ~4 ms).
+MIN_FRAMES_PER_CHUNK = 50
+# Chunks per worker: several, so that the cores stay balanced when frames differ in cost (a
+# seated frame, every cell loaded, costs about twice a standing one: the second half of the demo
+# recording took 2.5 s of CPU where the first took 2.0 s).
+CHUNKS_PER_WORKER = 4
+
+_SHARED: tuple | None = None  # (estimator, inputs) while a pool's forked workers read them
 
 
 def available_cores() -> int:
@@ -94,45 +102,43 @@ def available_cores() -> int:
 
 def estimate_in_parallel(estimator: InterfaceEstimator, inputs: list[FrameInput], failed: Counter,
                          workers: int, progress: Progress = _no_progress) -> list[FrameEstimate]:
-    """`estimate_frames` over `workers` contiguous chunks of `inputs`, the first in this process
-    and each other one in a forked child (which inherits the model and the frames, so nothing
-    is sent to it; it sends back its estimates and refusals). The result is in input order. A
-    child that fails leaves its chunk to this process (estimated here, in order). Without fork
-    (not Linux), or with too few frames, it is `estimate_frames`."""
-    workers = max(1, min(workers, len(inputs) // MIN_FRAMES_PER_WORKER))
-    if workers == 1 or "fork" not in multiprocessing.get_all_start_methods():
+    """`estimate_frames` over contiguous time chunks of `inputs` in `workers` forked processes
+    (they inherit the model and the frames, so nothing is sent to them; each sends back its
+    chunks' estimates and refusals). Every chunk starts cold and runs in order, warm-started
+    frame to frame, so the result does not depend on which worker took it; it is in input
+    order. Chunks of a worker that died are estimated here. Without fork (not Linux), or with
+    too few frames for two chunks, it is `estimate_frames` in this process."""
+    global _SHARED
+    n_chunks = min(workers * CHUNKS_PER_WORKER, len(inputs) // MIN_FRAMES_PER_CHUNK)
+    if workers <= 1 or n_chunks < 2 or "fork" not in multiprocessing.get_all_start_methods():
         return estimate_frames(estimator, progress(inputs, "estimating"), failed)
-    cuts = [round(k * len(inputs) / workers) for k in range(workers + 1)]
-    context = multiprocessing.get_context("fork")
-    children = []
-    for lo, hi in zip(cuts[1:-1], cuts[2:]):
-        receive, send = context.Pipe(duplex=False)
-        child = context.Process(target=_estimate_chunk, args=(estimator, inputs[lo:hi], send), daemon=True)
-        child.start()
-        send.close()
-        children.append((child, receive, lo, hi))
-    out = estimate_frames(estimator, progress(inputs[: cuts[1]], "estimating"), failed)
-    for child, receive, lo, hi in children:
-        try:
-            estimates, refused = receive.recv()
-        except (EOFError, OSError):  # the child died: its chunk is estimated here
-            refused = Counter()
-            estimates = estimate_frames(estimator, inputs[lo:hi], refused)
-        finally:
-            receive.close()
-            child.join()
-        out.extend(estimates)
-        failed.update(refused)
+    cuts = [round(k * len(inputs) / n_chunks) for k in range(n_chunks + 1)]
+    chunks = list(zip(cuts, cuts[1:]))
+    out: list[FrameEstimate] = []
+    _SHARED = (estimator, inputs)
+    try:
+        with ProcessPoolExecutor(min(workers, n_chunks), mp_context=multiprocessing.get_context("fork")) as pool:
+            futures = [pool.submit(_estimate_chunk, lo, hi) for lo, hi in chunks]
+            for (lo, hi), future in progress(list(zip(chunks, futures)), "estimating"):
+                try:
+                    estimates, refused = future.result()
+                except BrokenProcessPool:  # a worker died: its chunks (and the rest) here
+                    estimator.forget_warm_start()
+                    refused = Counter()
+                    estimates = estimate_frames(estimator, inputs[lo:hi], refused)
+                out.extend(estimates)
+                failed.update(refused)
+    finally:
+        _SHARED = None
     return out
 
 
-def _estimate_chunk(estimator: InterfaceEstimator, inputs: list[FrameInput], send) -> None:
-    """A forked child's work: its chunk, warm-started from the estimator's state at the fork
-    (a fresh estimator's: cold), the estimates and refusals sent back through `send`."""
+def _estimate_chunk(lo: int, hi: int) -> tuple[list[FrameEstimate], Counter]:
+    """A forked worker's task: frames lo..hi of the shared inputs, from a cold start."""
+    estimator, inputs = _SHARED
+    estimator.forget_warm_start()
     refused: Counter = Counter()
-    estimates = estimate_frames(estimator, inputs, refused)
-    send.send((estimates, refused))
-    send.close()
+    return estimate_frames(estimator, inputs[lo:hi], refused), refused
 
 
 def run_offline(streams: RecordingStreams, settings: EstimatorSettings | None = None,
@@ -165,5 +171,5 @@ def _clocks() -> tuple[float, float]:
     return time.perf_counter(), time.process_time() + children.ru_utime + children.ru_stime
 
 
-__all__ = ["MIN_FRAMES_PER_WORKER", "OfflineRun", "available_cores", "estimate_frames", "estimate_in_parallel",
+__all__ = ["CHUNKS_PER_WORKER", "MIN_FRAMES_PER_CHUNK", "OfflineRun", "available_cores", "estimate_frames", "estimate_in_parallel",
            "run_offline"]
