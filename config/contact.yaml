@@ -9,12 +9,20 @@ seat:
   c1: 0.8
   c2: 1.2
 feet:
-  # Ground-reaction contact muscles under each sole (seed 000 ref. [8], AnyBody GRF prediction).
-  # Node grid and strength are a project choice (no literature value used): a 5 x 3 grid over a
-  # 0.24 m x 0.09 m sole, normal strength per node 0.1 x body weight (the feet then take ~10-15 %
-  # of the weight in the synthetic seated frames; the sweep tests are calibrated on this value).
+  # Ground-reaction contact muscles under each sole, as seed 000's model has them: the feet's
+  # reaction predicted by AnyBody's GRF prediction (seed 000 section 2.2, its ref. [8]; the
+  # AnyBody Managed Model Repository docs cite Fluit et al. 2014, J Biomech 47(10) 2321-2329).
+  # The AnyBody class template's defaults (github.com/AnyBody/GRF-prediction,
+  # GRFPrediction/FootPlateConditionalContact.any and GRF_example.any): 25 contact nodes per
+  # foot (CreateFootContactNodes25), five actuators per node (normal, n +- mu t), each of
+  # strength 200 N (Settings.Strength), friction coefficient 0.5. Here the 25 nodes are a 5 x 5
+  # grid over a 0.24 m x 0.09 m sole (the grid is ours; AnyBody places its nodes on the foot's
+  # outline). Before (a project choice): 5 x 3 nodes of 0.1 x body weight, whose cubic cost was
+  # ~50 x AnyBody's (cost ~ 1 / (nodes^2 S^3)): any shear or CoP shift at the feet then cost
+  # more than the muscles it spared, which held the seat's CoP forward at high S0 (seed 000
+  # Figs. 2-4 not reproduced; docs/chair.md).
   rows: 5
-  cols: 3
+  cols: 5
   length: 0.24
   width: 0.09
-  node_strength_body_weight: 0.1
+  node_strength_n: 200.0   # N per node, AnyBody's default (or node_strength_body_weight: a fraction of BW)

@@ -5,7 +5,8 @@ import pinocchio as pin
 import pytest
 
 from exo_core.estimation.contact import (
-    ContactConfig, ContactInputError, SeatConfig, contact_block, point_forces, pyramid_directions,
+    ContactConfig, ContactInputError, FeetConfig, SeatConfig, contact_block, contact_config_from_mapping,
+    point_forces, pyramid_directions,
     resultant_wrench, rigid_contact_block, seat_contacts, seat_pressure_image, seat_strength,
     sole_contacts, actuator_wrenches,
 )
@@ -167,13 +168,21 @@ def test_rigid_block_equals_point_jacobian_columns():
     assert np.abs(rigid).max() > 0.1
 
 
+def test_sole_strength_is_newtons_or_a_body_weight_fraction_never_both():
+    assert FeetConfig().node_strength(50.0) == FeetConfig().node_strength(120.0)  # AnyBody's N per node
+    fraction = contact_config_from_mapping({"feet": {"node_strength_body_weight": 0.1}}).feet
+    assert fraction.node_strength(73.8) == pytest.approx(0.1 * 73.8 * 9.81)
+    with pytest.raises(ContactInputError):
+        FeetConfig(node_strength_n=200.0, node_strength_body_weight=0.1)
+
+
 def test_sole_contacts_point_up_and_sit_on_the_floor():
     heel, heading = np.array([0.1, -0.1, 0.02]), np.pi / 6
     soles = sole_contacts("right", heel, heading, 73.8, CONFIG)
     nodes = soles.points
     assert np.all(nodes[:, 2] == 0.0)
     np.testing.assert_allclose(soles.directions[:, 0], [[0, 0, 1]] * len(soles))
-    assert soles.strength[0] == pytest.approx(CONFIG.feet.node_strength_body_weight * 73.8 * 9.81)
+    assert soles.strength[0] == pytest.approx(CONFIG.feet.node_strength(73.8))
     forward = np.array([np.cos(heading), np.sin(heading)])
     extent = (nodes[:, :2] - heel[:2]) @ forward
     assert extent.max() - extent.min() == pytest.approx(CONFIG.feet.length * (1 - 1 / CONFIG.feet.rows))

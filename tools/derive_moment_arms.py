@@ -11,6 +11,13 @@ posture (hip 80 deg, knee 80 deg, ankle 0); a lumped group's arm is the F0-weigh
 members'; r(q) = c0 + c1 q + c2 q^2 + c3 q^3 is its least-squares cubic (q in rad). OpenSim's signs
 are the suite's: positive = the muscle's tension drives the coordinate positive (flexion,
 dorsiflexion); Rajagopal's knee_angle_r is positive in flexion. Prints the YAML lines.
+
+    python tools/derive_moment_arms.py Rajagopal2015.osim --separate
+
+prints every member of the groups as its own muscle instead (Rajagopal's paths one by one, plus
+addmagProx_r, which the adductor-magnus group leaves out): the experiment of docs/chair.md's
+gastrocnemius note. Under a polynomial criterion of power p a lump of n paths is not the n paths
+(a path's force grows as F0^(p/(p-1))), so splitting changes how a demand is shared.
 """
 
 import sys
@@ -30,13 +37,20 @@ GROUPS = {
 }
 
 
-def main(path: str) -> None:
+def separate(groups: dict[str, list[str]]) -> dict[str, list[str]]:
+    """Each member of each group as its own entry (named by its Rajagopal path), addmagProx_r added."""
+    members = [m for ms in groups.values() for m in ms]
+    members.insert(members.index("addmagMid_r") + 1, "addmagProx_r")
+    return {m.removesuffix("_r"): [m] for m in members}
+
+
+def main(path: str, groups: dict[str, list[str]] = GROUPS) -> None:
     import opensim as osim
 
     model = osim.Model(path)
     state = model.initSystem()
     coords, muscles = model.getCoordinateSet(), model.getMuscles()
-    for group, members in GROUPS.items():
+    for group, members in groups.items():
         f0 = np.array([muscles.get(m).getMaxIsometricForce() for m in members])
         print(f"  {group}:  # F0 {f0.sum():.0f} N = " + " + ".join(f"{m} {f:.0f}" for m, f in zip(members, f0)))
         for coord, grid in GRID_DEG.items():
@@ -59,4 +73,4 @@ def main(path: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    main(sys.argv[1], separate(GROUPS) if "--separate" in sys.argv[2:] else GROUPS)

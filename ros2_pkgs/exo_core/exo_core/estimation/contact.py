@@ -56,13 +56,36 @@ class SeatConfig:
 
 @dataclass(frozen=True)
 class FeetConfig:
-    """Sole node grid and strength: project choices, no literature value (config/contact.yaml)."""
+    """Sole node grid and strength; the defaults are config/contact.yaml's (AnyBody's GRF
+    prediction: 25 nodes per foot of 200 N each, the file gives the source).
+
+    A node's strength is `node_strength_n` (N), or, when that is None, `node_strength_body_weight`
+    times the body weight (a mapping giving only the fraction gets the fraction)."""
 
     rows: int = 5
-    cols: int = 3
+    cols: int = 5
     length: float = 0.24  # m
     width: float = 0.09  # m
-    node_strength_body_weight: float = 0.1  # normal strength per node, fraction of body weight
+    node_strength_n: float | None = 200.0  # normal strength per node, N
+    node_strength_body_weight: float | None = None  # per node, fraction of body weight
+
+    def __post_init__(self) -> None:
+        if (self.node_strength_n is None) == (self.node_strength_body_weight is None):
+            raise ContactInputError("feet", "give exactly one of node_strength_n and node_strength_body_weight")
+
+    def node_strength(self, body_mass: float) -> float:
+        """Strength (N) of each node's five actuators for a subject of `body_mass` kg."""
+        if self.node_strength_n is not None:
+            return float(self.node_strength_n)
+        return float(self.node_strength_body_weight) * body_mass * GRAVITY
+
+
+def feet_config_from_mapping(data: Mapping) -> FeetConfig:
+    """config/contact.yaml's `feet`; a mapping with only the body-weight fraction uses it."""
+    data = dict(data)
+    if "node_strength_body_weight" in data and "node_strength_n" not in data:
+        data["node_strength_n"] = None
+    return FeetConfig(**data)
 
 
 @dataclass(frozen=True)
@@ -76,7 +99,7 @@ def contact_config_from_mapping(data: Mapping) -> ContactConfig:
     return ContactConfig(
         friction_coefficient=float(data.get("friction_coefficient", ContactConfig.friction_coefficient)),
         seat=SeatConfig(**data.get("seat", {})),
-        feet=FeetConfig(**data.get("feet", {})),
+        feet=feet_config_from_mapping(data.get("feet", {})),
     )
 
 
@@ -223,7 +246,7 @@ def sole_contacts(side: Side, heel: np.ndarray, heading: float, body_mass: float
     """Ground contact muscles under one foot: a node grid on the floor from the heel point
     forward along `heading` (rad about world z), centred across the sole; normal world z,
     pyramid edges along and across the foot."""
-    strength = config.feet.node_strength_body_weight * body_mass * GRAVITY
+    strength = config.feet.node_strength(body_mass)
     return floor_contacts(f"sole_{side[0]}", heel, heading, strength, config.feet, float(config.friction_coefficient))
 
 
