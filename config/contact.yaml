@@ -9,20 +9,29 @@ seat:
   c1: 0.8
   c2: 1.2
 feet:
-  # Ground-reaction contact muscles under each sole, as seed 000's model has them: the feet's
-  # reaction predicted by AnyBody's GRF prediction (seed 000 section 2.2, its ref. [8]; the
-  # AnyBody Managed Model Repository docs cite Fluit et al. 2014, J Biomech 47(10) 2321-2329).
-  # The AnyBody class template's defaults (github.com/AnyBody/GRF-prediction,
-  # GRFPrediction/FootPlateConditionalContact.any and GRF_example.any): 25 contact nodes per
-  # foot (CreateFootContactNodes25), five actuators per node (normal, n +- mu t), each of
-  # strength 200 N (Settings.Strength), friction coefficient 0.5. Here the 25 nodes are a 5 x 5
-  # grid over a 0.24 m x 0.09 m sole (the grid is ours; AnyBody places its nodes on the foot's
-  # outline). Before (a project choice): 5 x 3 nodes of 0.1 x body weight, whose cubic cost was
-  # ~50 x AnyBody's (cost ~ 1 / (nodes^2 S^3)): any shear or CoP shift at the feet then cost
-  # more than the muscles it spared, which held the seat's CoP forward at high S0 (seed 000
-  # Figs. 2-4 not reproduced; docs/chair.md).
+  # Ground-reaction contact muscles under each sole (seed 000 ref. [8], AnyBody GRF prediction),
+  # as the live estimator has them. Node grid and strength are a project choice (no literature
+  # value used): a 5 x 3 grid over a 0.24 m x 0.09 m sole, normal strength per node 0.1 x body
+  # weight (chosen before the chair was a mechanism, when the feet set the support).
+  rows: 5
+  cols: 3
+  length: 0.24
+  width: 0.09
+  node_strength_body_weight: 0.1
+seed000_feet:
+  # The feet of seed 000's model, used by `exo sweep` (exo_core.studies.sweep), which reproduces
+  # that paper. Seed 000 (section 2.2) predicts the feet's reaction with AnyBody's GRF prediction
+  # (its ref. [8]; the AnyBody Managed Model Repository docs cite Fluit et al. 2014, J Biomech
+  # 47(10) 2321-2329). The AnyBody class template's defaults (github.com/AnyBody/GRF-prediction,
+  # GRFPrediction/FootPlateConditionalContact.any and GRF_example.any): 25 contact nodes per foot
+  # (CreateFootContactNodes25), five actuators per node (normal, n +- mu t), each of strength
+  # 200 N (Settings.Strength), friction 0.5 (the friction_coefficient above). The 5 x 5 grid over
+  # the sole is ours (AnyBody places its nodes on the foot's outline). Why it matters: the cubic
+  # cost of a sole goes as 1 / (nodes^2 S^3), and `feet` above costs ~50 x these; with them any
+  # shear or CoP shift at the feet cost more than the muscles it spared, the seat's CoP stayed
+  # forward at high S0 and seed 000 Figs. 2 and 4 were not reproduced (docs/chair.md).
   rows: 5
   cols: 5
   length: 0.24
   width: 0.09
-  node_strength_n: 200.0   # N per node, AnyBody's default (or node_strength_body_weight: a fraction of BW)
+  node_strength_n: 200.0

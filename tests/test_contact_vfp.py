@@ -169,7 +169,8 @@ def test_rigid_block_equals_point_jacobian_columns():
 
 
 def test_sole_strength_is_newtons_or_a_body_weight_fraction_never_both():
-    assert FeetConfig().node_strength(50.0) == FeetConfig().node_strength(120.0)  # AnyBody's N per node
+    newtons = contact_config_from_mapping({"anybody": {"node_strength_n": 200.0}}, feet="anybody").feet
+    assert newtons.node_strength(50.0) == newtons.node_strength(120.0) == 200.0
     fraction = contact_config_from_mapping({"feet": {"node_strength_body_weight": 0.1}}).feet
     assert fraction.node_strength(73.8) == pytest.approx(0.1 * 73.8 * 9.81)
     with pytest.raises(ContactInputError):

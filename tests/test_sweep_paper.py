@@ -3,7 +3,8 @@
 Input: the lab's quiet-sitting frame of each condition (exo_core.lab.chair at t = 12 s, the
 middle of quiet sitting), i.e. its kinematics, pad poses, chair legs and mat pressure (the
 estimator models each leg as a strut on a small foot, issue 10), with the estimator
-swept over S0 and the three gradients of the paper, with the paper's cubic criterion.
+swept over S0 and the three gradients of the paper, with the paper's cubic criterion and its
+feet (AnyBody's GRF prediction, config/contact.yaml `seed000_feet`; studies/sweep.py).
 
 Where the suite disagrees with the paper the test states the paper's claim and is marked
 xfail(strict=True) with the reason: it documents the disagreement, and turns into a failure
@@ -75,8 +76,8 @@ def test_support_stops_rising_past_the_vertex(rows):
     slightly". From four times the vertex strength up to 150 N the support never rises (by more
     than 0.1 % BW a step) and falls by less than 3 % BW (the pads fixed to the world, before
     issue 10, rose by 10-30 % BW there). The kneedle vertex sits on the grid point before the
-    curve's round knee, so the plateau is taken from 4x its strength. Measured (AnyBody's feet,
-    config/contact.yaml): falls of 0.9-2.3 % BW from 50 to 150 N."""
+    curve's round knee, so the plateau is taken from 4x its strength. Measured (seed 000's
+    feet): falls of 0.9-2.3 % BW from 50 to 150 N."""
     for condition, gradient, c in _curves(rows):
         k = vertex_index(c)
         plateau = [r.support_pct for r in c if r.S0 >= 4.0 * c[k].S0]
@@ -133,9 +134,9 @@ def test_gradient_offset_is_less_than_one_centimetre_in_the_optimal_zone(rows):
 def test_strong_contact_muscles_concentrate_pressure_above_the_discomfort_threshold(rows):
     """Seed 000 section 2.3 (Fig. 2): at S0 = 150 N the pressure in the small area of contact far
     exceeds the 2 N/cm2 discomfort threshold; at low strength the load is spread (pressure: each
-    cell's normal load over its 0.51 x 0.51 cm2, seed 000 section 2.1). It needs feet that can
-    take shear cheaply (AnyBody's 25 x 200 N nodes, config/contact.yaml): with the earlier
-    15 x 0.1 BW soles the peak stayed at 1.6-2.0 N/cm2 on the low and comfort seats."""
+    cell's normal load over its 0.51 x 0.51 cm2, seed 000 section 2.1). It needs feet that take
+    shear cheaply, as seed 000's do (AnyBody's 25 x 200 N nodes): with the live estimator's
+    15 x 0.1 BW soles the peak stays at 1.6-2.0 N/cm2 on the low and comfort seats."""
     for condition, gradient, c in _curves(rows):
         assert _at(c, 150.0).peak_pressure_pa > 20_000.0, (condition, gradient)
         assert _at(c, 5.0).peak_pressure_pa < 20_000.0, (condition, gradient)
@@ -193,8 +194,8 @@ def test_gastrocnemius_activation_rises_as_strength_grows(rows):
     is off up to the vertex and switches on past it, where the CoP moves rearward and the knee
     demand turns to flexion (low seat, flat: 0 % at 10 N, 1.7 % at 20 N, 1.8 % at 150 N); it
     never falls from the weakest seat to the vertex, and the strongest seat's is clearly higher.
-    With the earlier soles (15 x 0.1 BW) it stayed at 0 everywhere: the hamstrings' knee flexion
-    exceeded the net knee demand, so the vasti counteracted it (docs/chair.md)."""
+    With the live estimator's soles (15 x 0.1 BW) it stays at 0 everywhere: the hamstrings' knee
+    flexion exceeds the net knee demand, so the vasti counteract it (docs/chair.md)."""
     for condition, gradient, c in _curves(rows):
         k = vertex_index(c)
         gas = [r.gastrocnemius_act for r in c]

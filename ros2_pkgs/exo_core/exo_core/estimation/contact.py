@@ -56,18 +56,18 @@ class SeatConfig:
 
 @dataclass(frozen=True)
 class FeetConfig:
-    """Sole node grid and strength; the defaults are config/contact.yaml's (AnyBody's GRF
-    prediction: 25 nodes per foot of 200 N each, the file gives the source).
+    """Sole node grid and strength; the defaults are config/contact.yaml's `feet` (a project
+    choice); its `seed000_feet` are seed 000's (AnyBody's GRF prediction), which the sweep uses.
 
-    A node's strength is `node_strength_n` (N), or, when that is None, `node_strength_body_weight`
-    times the body weight (a mapping giving only the fraction gets the fraction)."""
+    A node's strength is `node_strength_n` (N) or `node_strength_body_weight` times the body
+    weight: exactly one of the two is given."""
 
     rows: int = 5
-    cols: int = 5
+    cols: int = 3
     length: float = 0.24  # m
     width: float = 0.09  # m
-    node_strength_n: float | None = 200.0  # normal strength per node, N
-    node_strength_body_weight: float | None = None  # per node, fraction of body weight
+    node_strength_body_weight: float | None = 0.1  # normal strength per node, fraction of body weight
+    node_strength_n: float | None = None  # normal strength per node, N
 
     def __post_init__(self) -> None:
         if (self.node_strength_n is None) == (self.node_strength_body_weight is None):
@@ -81,10 +81,10 @@ class FeetConfig:
 
 
 def feet_config_from_mapping(data: Mapping) -> FeetConfig:
-    """config/contact.yaml's `feet`; a mapping with only the body-weight fraction uses it."""
+    """A feet block of config/contact.yaml: one giving node_strength_n (N) has no fraction."""
     data = dict(data)
-    if "node_strength_body_weight" in data and "node_strength_n" not in data:
-        data["node_strength_n"] = None
+    if "node_strength_n" in data:
+        data.setdefault("node_strength_body_weight", None)
     return FeetConfig(**data)
 
 
@@ -95,17 +95,18 @@ class ContactConfig:
     feet: FeetConfig = FeetConfig()
 
 
-def contact_config_from_mapping(data: Mapping) -> ContactConfig:
+def contact_config_from_mapping(data: Mapping, feet: str = "feet") -> ContactConfig:
+    """`feet` names the block of the soles ("feet": the live estimator's; "seed000_feet")."""
     return ContactConfig(
         friction_coefficient=float(data.get("friction_coefficient", ContactConfig.friction_coefficient)),
         seat=SeatConfig(**data.get("seat", {})),
-        feet=feet_config_from_mapping(data.get("feet", {})),
+        feet=feet_config_from_mapping(data.get(feet, {})),
     )
 
 
-def load_contact_config() -> ContactConfig:
-    """From config/contact.yaml (exo_core.config finds and parses it)."""
-    return contact_config_from_mapping(config.load("contact", required=("seat", "feet")))
+def load_contact_config(feet: str = "feet") -> ContactConfig:
+    """From config/contact.yaml (exo_core.config finds and parses it), with its `feet` block."""
+    return contact_config_from_mapping(config.load("contact", required=("seat", feet)), feet)
 
 
 @dataclass(frozen=True)

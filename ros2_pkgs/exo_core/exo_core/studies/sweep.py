@@ -12,6 +12,9 @@ within `ZONE_COP_M` of the vertex's.
 
 The criterion defaults to seed 000's polynomial of power 3 (section 2.2) for the sweep, since
 the sweep reproduces that paper; the live estimator's default stays config/estimator.yaml's.
+For the same reason the human's feet are seed 000's (AnyBody's GRF prediction: 25 nodes of
+200 N per foot, config/contact.yaml `seed000_feet`), not the live estimator's `feet`: how cheaply
+the feet take shear decides how far strong seat muscles move the CoP rearward (Figs. 2-4).
 
 Column conventions (sweep.csv):
 - cop_from_front_m: distance of the CoP (mean of both pads) from the seat's front edge along
@@ -40,6 +43,7 @@ import numpy as np
 from exo_core.devices.seat_pad import MAT_X_OFFSET_M, PAD_LENGTH_M
 from exo_core.estimation.estimator import EstimatorSettings, FrameEstimate, FrameInput, InterfaceEstimator, SeatStrength
 from exo_core.estimation.chair_legs import ChairLegError, fitted_leg
+from exo_core.estimation.contact import load_contact_config
 from exo_core.models.chair import LegLengths
 from exo_core.subject import Subject
 
@@ -48,6 +52,7 @@ DEFAULT_S0: tuple[float, ...] = (1.0, 2.0, 3.5, 5.0, 7.5, 10.0, 15.0, 20.0, 30.0
 CONDITIONS: tuple[str, ...] = ("low", "comfort", "high")
 ZONE_COP_M = 0.005  # the optimal zone: CoP within 5 mm of the vertex's
 SWEEP_CRITERION = "cubic"  # seed 000 section 2.2
+SWEEP_FEET = "seed000_feet"  # config/contact.yaml: seed 000's feet (AnyBody GRF prediction)
 
 
 class SweepError(RuntimeError):
@@ -235,11 +240,12 @@ def row_from_estimate(condition: str, seat: SeatStrength, estimate: FrameEstimat
 
 def run_curve(quiet: QuietFrame, gradient: tuple[float, float], s0_values: Sequence[float],
               settings: EstimatorSettings) -> CurveResult:
-    """One task: the estimator along S0 for one seat height and gradient (warm-started)."""
+    """One task: the estimator along S0 for one seat height and gradient (warm-started), with
+    seed 000's feet."""
     from exo_core.models.human import build_human  # in the worker: models do not pickle
 
     human = build_human(quiet.subject)
-    estimator = InterfaceEstimator(human, settings)
+    estimator = InterfaceEstimator(human, settings, load_contact_config(SWEEP_FEET))
     rows, maps = [], {}
     for s0 in sorted(s0_values):
         seat = SeatStrength(float(s0), *gradient)
