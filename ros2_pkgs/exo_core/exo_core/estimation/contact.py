@@ -56,13 +56,36 @@ class SeatConfig:
 
 @dataclass(frozen=True)
 class FeetConfig:
-    """Sole node grid and strength: project choices, no literature value (config/contact.yaml)."""
+    """Sole node grid and strength; the defaults are config/contact.yaml's `feet` (a project
+    choice); its `seed000_feet` are seed 000's (AnyBody's GRF prediction), which the sweep uses.
+
+    A node's strength is `node_strength_n` (N) or `node_strength_body_weight` times the body
+    weight: exactly one of the two is given."""
 
     rows: int = 5
     cols: int = 3
     length: float = 0.24  # m
     width: float = 0.09  # m
-    node_strength_body_weight: float = 0.1  # normal strength per node, fraction of body weight
+    node_strength_body_weight: float | None = 0.1  # normal strength per node, fraction of body weight
+    node_strength_n: float | None = None  # normal strength per node, N
+
+    def __post_init__(self) -> None:
+        if (self.node_strength_n is None) == (self.node_strength_body_weight is None):
+            raise ContactInputError("feet", "give exactly one of node_strength_n and node_strength_body_weight")
+
+    def node_strength(self, body_mass: float) -> float:
+        """Strength (N) of each node's five actuators for a subject of `body_mass` kg."""
+        if self.node_strength_n is not None:
+            return float(self.node_strength_n)
+        return float(self.node_strength_body_weight) * body_mass * GRAVITY
+
+
+def feet_config_from_mapping(data: Mapping) -> FeetConfig:
+    """A feet block of config/contact.yaml: one giving node_strength_n (N) has no fraction."""
+    data = dict(data)
+    if "node_strength_n" in data:
+        data.setdefault("node_strength_body_weight", None)
+    return FeetConfig(**data)
 
 
 @dataclass(frozen=True)
@@ -72,17 +95,18 @@ class ContactConfig:
     feet: FeetConfig = FeetConfig()
 
 
-def contact_config_from_mapping(data: Mapping) -> ContactConfig:
+def contact_config_from_mapping(data: Mapping, feet: str = "feet") -> ContactConfig:
+    """`feet` names the block of the soles ("feet": the live estimator's; "seed000_feet")."""
     return ContactConfig(
         friction_coefficient=float(data.get("friction_coefficient", ContactConfig.friction_coefficient)),
         seat=SeatConfig(**data.get("seat", {})),
-        feet=FeetConfig(**data.get("feet", {})),
+        feet=feet_config_from_mapping(data.get(feet, {})),
     )
 
 
-def load_contact_config() -> ContactConfig:
-    """From config/contact.yaml (exo_core.config finds and parses it)."""
-    return contact_config_from_mapping(config.load("contact", required=("seat", "feet")))
+def load_contact_config(feet: str = "feet") -> ContactConfig:
+    """From config/contact.yaml (exo_core.config finds and parses it), with its `feet` block."""
+    return contact_config_from_mapping(config.load("contact", required=("seat", feet)), feet)
 
 
 @dataclass(frozen=True)
@@ -223,7 +247,7 @@ def sole_contacts(side: Side, heel: np.ndarray, heading: float, body_mass: float
     """Ground contact muscles under one foot: a node grid on the floor from the heel point
     forward along `heading` (rad about world z), centred across the sole; normal world z,
     pyramid edges along and across the foot."""
-    strength = config.feet.node_strength_body_weight * body_mass * GRAVITY
+    strength = config.feet.node_strength(body_mass)
     return floor_contacts(f"sole_{side[0]}", heel, heading, strength, config.feet, float(config.friction_coefficient))
 
 
