@@ -223,27 +223,37 @@ PAD_SIDES = ("right", "left")
 
 def _misalignment() -> Candidate:
     """The pad drifts along the thigh with the hip angle (seed 001's misalignment regression):
-    pad place along the thigh = const + k * hip flexion, k in m/rad, the same law both sides."""
+    pad place along the thigh = c_side + k * hip flexion, k in m/rad, the same law both sides
+    (c_side: where each pad was strapped, which the effect-free model fits as well). The
+    relation holds standing still and seated, so k is read across the sit-down's ~1.3 rad of hip
+    flexion; blocked over time, the standing block held out is predicted from the seated sway
+    alone, so a pad that merely settles elsewhere when seated (a step, not a drift with the hip)
+    does not fit held out."""
     floor_k = 0.01  # 1 cm per rad: the thigh cluster's soft-tissue artefact moves the fitted femur by a few mm over the hip's range
 
     def present(rel):
         return [f"pad_along_thigh_{s}" for s in PAD_SIDES if f"pad_along_thigh_{s}" in rel]
 
     def fit(rel, masks):
-        num = den = 0.0
-        for name in present(rel):
-            hip, y = rel[name].extra["hip"][masks[name]], rel[name].y[masks[name]]
-            num += float(np.sum(hip * y))
-            den += float(np.sum(hip * hip))
-        k = num / den if den > 0 else 0.0
-        return Fitted(np.array([k]), k, "m/rad")
+        names = present(rel)
+        blocks, ys = [], []
+        for i, name in enumerate(names):
+            m = masks[name]
+            block = np.zeros((int(np.count_nonzero(m)), len(names) + 1))
+            block[:, i] = 1.0
+            block[:, -1] = rel[name].extra["hip"][m]
+            blocks.append(block)
+            ys.append(rel[name].y[m])
+        coef, *_ = np.linalg.lstsq(np.vstack(blocks), np.concatenate(ys), rcond=None)
+        return Fitted(np.asarray(coef, float), float(coef[-1]), "m/rad")
 
     def predict(rel, f):
-        return {name: f.params[0] * rel[name].extra["hip"] for name in present(rel)}
+        return {name: f.params[i] + f.params[-1] * rel[name].extra["hip"] for i, name in enumerate(present(rel))}
 
     def beyond(f, rel):
         return bool(abs(f.value) >= floor_k), f"|{100 * f.value:.2f}| cm/rad vs practical floor {100 * floor_k:g} cm/rad"
 
+    # n_params 1: the per-side offsets are the effect-free model's too (free_offset)
     return Candidate("misalignment", "m/rad", present, 1, fit, predict, beyond)
 
 

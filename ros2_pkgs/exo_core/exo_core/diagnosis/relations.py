@@ -194,12 +194,18 @@ def plate_closures(fit: OfflineFit, t0_ns: int, info: dict, floor_z: float) -> l
 
 
 def pad_along_thigh(fit: OfflineFit, human, t0_ns: int, phases: Phases) -> list[Relation]:
-    """Per side, seated: where the pad sits along the thigh (m, the pad frame's origin from the
-    fitted thigh frame's origin, the hip, along the pad's x axis) about its seated mean, with the hip
-    flexion about its mean as the covariate. The model fixes the pad to the thigh (a strapped
-    interface): effect-free the pad's place does not follow the hip angle beyond the thigh
-    cluster's own soft-tissue artefact. Seed 001's misalignment regression: pad drift per rad
-    of hip flexion."""
+    """Per side: where the pad sits along the thigh (m, the pad frame's origin from the fitted
+    thigh frame's origin, the hip, along the pad's own x axis), about its seated mean, in the two
+    quiet postures the trial holds: standing still (the calibration trial, hip ~0) and seated
+    (hip ~1.2-1.4 rad). The hip flexion about its seated mean is the covariate. The model fixes
+    the pad to the thigh (a strapped interface): effect-free the pad's place does not follow the
+    hip angle. A misalignment (seed 001's regression: drift per rad of hip flexion) shows across
+    the sit-down, where the hip flexes by ~1.3 rad, not in quiet sitting's ~0.01 rad of sway.
+    The sit-down itself is left out: the pad is not yet loaded and the thigh moves fast (the
+    fitted thigh and pad disagree by centimetres there on effect-free trials). Samples are
+    0.1 s block means within each posture; the noise is their block-to-block scatter within a
+    posture. `free_offset`: the pad's place is known only up to a constant (where it was
+    strapped), so the effect-free model fits that constant too."""
     import pinocchio as pin
 
     data = human.model.createData()
@@ -211,7 +217,7 @@ def pad_along_thigh(fit: OfflineFit, human, t0_ns: int, phases: Phases) -> list[
         t, along, hip = [], [], []
         for k, (stamp, plates) in enumerate(zip(fit.stamps_ns, fit.plates)):
             ts = (stamp - t0_ns) / 1e9
-            if plates is None or f"exo_{s}_seat" not in plates.poses or not phases.mask(np.array([ts]), "seated")[0]:
+            if plates is None or f"exo_{s}_seat" not in plates.poses:
                 continue
             pin.framesForwardKinematics(human.model, data, fit.q[k])
             thigh = data.oMf[frame]
@@ -221,14 +227,19 @@ def pad_along_thigh(fit: OfflineFit, human, t0_ns: int, phases: Phases) -> list[
             t.append(ts)
             along.append(float((pad[:3, 3] - thigh.translation) @ pad[:3, 0]))
             hip.append(fit.q[k][hip_index])
-        if len(t) < 3 * MARKER_BLOCK:
+        t, along, hip = np.array(t), np.array(along), np.array(hip)
+        parts = {name: phases.mask(t, name) for name in ("calibration", "seated")}
+        if any(np.count_nonzero(m) < 3 * MARKER_BLOCK for m in parts.values()):
             continue
-        t, along, hip = (_blocks(np.array(x), MARKER_BLOCK) for x in (t, along, hip))
-        y = along - along.mean()
-        noise = float(np.std(np.diff(y)) / np.sqrt(2))
+        blocks = {name: [_blocks(x[m], MARKER_BLOCK) for x in (t, along, hip)] for name, m in parts.items()}
+        seated_along, seated_hip = float(blocks["seated"][1].mean()), float(blocks["seated"][2].mean())
+        tb, yb, hb = (np.concatenate([blocks[n][i] for n in parts]) for i in range(3))
+        scatter = np.concatenate([np.diff(blocks[n][1]) for n in parts])
+        noise = float(np.sqrt(np.mean(scatter ** 2) / 2))
         out.append(Relation(f"pad_along_thigh_{side}", f"/mocap/markers exo_{s}_seat vs {s}_thigh cluster", "m",
-                            t, y, max(noise, 1e-5), f"{side} pad vs the {s}_thigh cluster",
-                            {"hip": hip - hip.mean()}))
+                            tb, yb - seated_along, max(noise, 1e-5),
+                            f"{side} pad vs the {s}_thigh cluster, standing still vs seated",
+                            {"hip": hb - seated_hip, "free_offset": True}))
     return out
 
 

@@ -50,6 +50,16 @@ def fold_masks(relation: Relation, keep: np.ndarray) -> list[np.ndarray]:
     return [np.isin(np.arange(len(relation.t)), part) for part in np.array_split(idx, FOLDS)]
 
 
+def baseline(relation: Relation, train: np.ndarray) -> np.ndarray:
+    """The effect-free model of a relation, fitted on the training samples: its nominal value,
+    plus, for a relation known only up to a constant (extra `free_offset`, e.g. where a pad was
+    strapped), that constant's training mean."""
+    base = nominal(relation)
+    if (relation.extra or {}).get("free_offset"):
+        base = base + float(np.mean(relation.y[train] - base[train]))
+    return base
+
+
 def _sq(y: np.ndarray) -> np.ndarray:
     return y ** 2 if y.ndim == 1 else np.sum(y ** 2, axis=1)
 
@@ -70,7 +80,7 @@ def score(candidate: Candidate, relations: dict[str, Relation], keep: dict[str, 
         for n in names:
             r, test = relations[n], folds[n][k]
             err_c[n].append(_sq(r.y[test] - model[n][test]))
-            err_0[n].append(_sq(r.y[test] - nominal(r)[test]))
+            err_0[n].append(_sq(r.y[test] - baseline(r, train[n])[test]))
     fitted = candidate.fit(relations, {n: keep[n] for n in names})
     gain, before, after = 0.0, {}, {}
     for n in names:

@@ -164,7 +164,10 @@ def run_case(folder: Path, case, duration: float) -> dict:
            "value": found["value"] if found else None, "wall_s": round(wall, 1)}
     if found and found["name"] == true_name and true_name != "none":
         row["value_error"] = round(value_error(true_name, true_value, found["value"]), 4)
-        row["rms_reduction"] = round(1.0 - found["rerun_rms_after"] / found["rerun_rms_before"], 4)
+        # The bar's figure: held out (blocked over time) on the located relation; the re-run's
+        # in-sample figure beside it.
+        row["rms_reduction"] = round(1.0 - found["heldout_rms_after"] / found["heldout_rms_before"], 4)
+        row["rerun_reduction"] = round(1.0 - found["rerun_rms_after"] / found["rerun_rms_before"], 4)
     return row
 
 
