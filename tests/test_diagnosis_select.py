@@ -86,3 +86,38 @@ def test_loops_opening_along_the_upper_half_name_the_upper_plate():
 def test_a_capped_shear_ratio_is_seat_friction_at_the_cap():
     chosen, _ = _choose(_relations(shear_cap=0.17))
     assert chosen.candidate.name == "seat_friction" and chosen.fitted.value == pytest.approx(0.17, abs=0.01)
+
+
+def _pad_relations(k=0.0, seated_step=0.0, noise=8e-4):
+    """pad_along_thigh on both sides as relations.pad_along_thigh forms them: 2 s standing still
+    (hip ~0) then 15 s seated (hip ~1.25 rad, swaying 0.03 rad), about the seated means.
+    `k`: a drift with the hip (misalignment); `seated_step`: a pad that settles elsewhere once
+    seated, whatever the hip does."""
+    t = np.concatenate([np.arange(0.0, 2.0, 0.1), np.arange(5.0, 20.0, 0.1)])
+    seated = t >= 5.0
+    rel = {}
+    for side in ("right", "left"):
+        hip = np.where(seated, 1.25 + 0.03 * np.sin(2 * np.pi * 0.3 * t + RNG.uniform(0, 6)), RNG.normal(0, 0.01, t.size))
+        along = 0.02 + k * hip + seated_step * seated + RNG.normal(0, noise, t.size)
+        y = along - along[seated].mean()
+        rel[f"pad_along_thigh_{side}"] = Relation(f"pad_along_thigh_{side}", "markers", "m", t, y, noise,
+                                                  extra={"hip": hip - hip[seated].mean(), "free_offset": True,
+                                                         "seated": seated})
+    return rel
+
+
+def test_a_pad_drifting_with_the_hip_across_the_sit_down_is_misalignment_and_its_residual_halves_held_out():
+    chosen, _ = _choose(_pad_relations(k=0.03))
+    assert chosen is not None and chosen.candidate.name == "misalignment"
+    assert chosen.fitted.value == pytest.approx(0.03, rel=0.1)
+    for name, before in chosen.heldout_rms_before.items():
+        assert chosen.heldout_rms_after[name] < 0.5 * before, (name, before, chosen.heldout_rms_after[name])
+
+
+def test_a_pad_that_only_settles_elsewhere_when_seated_is_not_misalignment():
+    # 1.5 cm further along the thigh once seated, as large a step as a 1.2 cm/rad drift would
+    # give, but the seated sway does not move it: held out, the standing block is not predicted.
+    chosen, scored = _choose(_pad_relations(seated_step=0.015))
+    mis = next(s for s in scored if s.candidate.name == "misalignment")
+    assert chosen is None or chosen.candidate.name != "misalignment", mis.reason
+    assert not mis.beyond_floor, mis.floor_note

@@ -251,7 +251,13 @@ def _misalignment() -> Candidate:
         return {name: f.params[i] + f.params[-1] * rel[name].extra["hip"] for i, name in enumerate(present(rel))}
 
     def beyond(f, rel):
-        return bool(abs(f.value) >= floor_k), f"|{100 * f.value:.2f}| cm/rad vs practical floor {100 * floor_k:g} cm/rad"
+        # The drift must follow the hip within the seated posture too (its sway), the same way:
+        # a pad that settles elsewhere once seated also moves across the sit-down, not with the sway.
+        names = present(rel)
+        sway = fit(rel, {n: rel[n].extra["seated"] for n in names}).value
+        note = (f"|{100 * f.value:.2f}| cm/rad across the sit-down, {100 * sway:.2f} cm/rad within the seated sway, "
+                f"vs practical floor {100 * floor_k:g} cm/rad")
+        return bool(abs(f.value) >= floor_k and abs(sway) >= floor_k and sway * f.value > 0), note
 
     # n_params 1: the per-side offsets are the effect-free model's too (free_offset)
     return Candidate("misalignment", "m/rad", present, 1, fit, predict, beyond)

@@ -239,7 +239,8 @@ def pad_along_thigh(fit: OfflineFit, human, t0_ns: int, phases: Phases) -> list[
         out.append(Relation(f"pad_along_thigh_{side}", f"/mocap/markers exo_{s}_seat vs {s}_thigh cluster", "m",
                             tb, yb - seated_along, max(noise, 1e-5),
                             f"{side} pad vs the {s}_thigh cluster, standing still vs seated",
-                            {"hip": hb - seated_hip, "free_offset": True}))
+                            {"hip": hb - seated_hip, "free_offset": True,
+                             "seated": np.concatenate([np.full(len(blocks[n][0]), n == "seated") for n in parts])}))
     return out
 
 
