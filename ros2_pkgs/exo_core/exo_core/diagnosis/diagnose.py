@@ -99,6 +99,11 @@ class Diagnosis:
             "rerun_rms_before": round(before, 6), "rerun_rms_after": round(after, 6),
             "relation": name,
         }
+        if name in s.heldout_total_before:  # scored on the effect's signature (select.signature)
+            entry["heldout_scored_on"] = self.relations[name].extra.get("signature_name", "signature")
+            entry["heldout_signature_noise"] = round(s.signature_noise[name], 6)
+            entry["heldout_total_rms_before"] = round(s.heldout_total_before[name], 6)
+            entry["heldout_total_rms_after"] = round(s.heldout_total_after[name], 6)
         if s.fitted.law:
             entry["law"] = s.fitted.law
         if s.candidate.name in NOT_SEPARABLE:

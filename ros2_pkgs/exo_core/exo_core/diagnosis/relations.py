@@ -247,6 +247,17 @@ def pad_along_thigh(fit: OfflineFit, human, t0_ns: int, phases: Phases) -> list[
 ENCODER_SMOOTH = 31  # encoder samples (0.3 s at 100 Hz) in the velocity's Savitzky-Golay window
 
 
+SIGNATURE_NAME = ("the residual's mean per direction of the knee's motion (back fast, back, still, forward, "
+                  "forward fast: the encoder velocity against its noise and 10x it)")
+
+
+def motion_bins(omega: np.ndarray, omega_noise: float) -> np.ndarray:
+    """Which way the knee moves, per sample: 0 back fast, 1 back, 2 still (within the velocity's
+    noise), 3 forward, 4 forward fast (beyond 10x the noise). A drive wind-up against the motion
+    is a function of these (Coulomb: of the sign; viscous: of the speed)."""
+    return np.digitize(omega, [-10 * omega_noise, -omega_noise, omega_noise, 10 * omega_noise])
+
+
 def knee_windup(fit: OfflineFit, channels: RecordedChannels, t0_ns: int) -> list[Relation]:
     """Per side: the knee encoder minus the knee angle the leg's two marker plates give (rad).
     The encoder sits behind the knee's drive: a torque at the knee (joint friction) winds the
@@ -284,7 +295,9 @@ def knee_windup(fit: OfflineFit, channels: RecordedChannels, t0_ns: int) -> list
         noise = float(np.std(np.diff(y)) / np.sqrt(2))
         out.append(Relation(f"knee_windup_{side}", f"/exo/joint_states {name} vs exo_{s}_upper/lower plates", "rad",
                             t, y - float(np.median(y)), max(noise, 1e-6), f"{side} exo knee",
-                            {"omega": omega, "omega_noise": max(omega_noise, 1e-4)}))
+                            {"omega": omega, "omega_noise": max(omega_noise, 1e-4),
+                             "signature": motion_bins(omega, max(omega_noise, 1e-4)),
+                             "signature_name": SIGNATURE_NAME}))
     return out
 
 

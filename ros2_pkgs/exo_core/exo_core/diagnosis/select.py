@@ -38,6 +38,10 @@ class Scored:
     heldout_rms_before: dict[str, float] = field(default_factory=dict)
     heldout_rms_after: dict[str, float] = field(default_factory=dict)
     reason: str = ""
+    # Whole residual held out, where the figures above are the effect's signature (`signature`)
+    heldout_total_before: dict[str, float] = field(default_factory=dict)
+    heldout_total_after: dict[str, float] = field(default_factory=dict)
+    signature_noise: dict[str, float] = field(default_factory=dict)  # of the signature's bin means
 
 
 def usable(relation: Relation, masks: dict[str, np.ndarray]) -> np.ndarray:
@@ -60,6 +64,18 @@ def baseline(relation: Relation, train: np.ndarray) -> np.ndarray:
     return base
 
 
+def signature(residual: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """The component of a residual on the effect's signature: each sample replaced by the mean
+    of the residual over the samples that share its label (e.g. the knee moving back, still,
+    forward): what the effect predicts is a function of the label; the scatter within a label
+    (a plate's noise) averages out."""
+    out = np.zeros_like(residual, dtype=float)
+    for b in np.unique(labels):
+        m = labels == b
+        out[m] = residual[m].mean(axis=0)
+    return out
+
+
 def _sq(y: np.ndarray) -> np.ndarray:
     return y ** 2 if y.ndim == 1 else np.sum(y ** 2, axis=1)
 
@@ -71,6 +87,9 @@ def score(candidate: Candidate, relations: dict[str, Relation], keep: dict[str, 
     folds = {n: fold_masks(relations[n], keep[n]) for n in names}
     err_c = {n: [] for n in names}
     err_0 = {n: [] for n in names}
+    sig_c = {n: [] for n in names}
+    sig_0 = {n: [] for n in names}
+    sig_var = {n: [] for n in names}
     values = []
     for k in range(FOLDS):
         train = {n: keep[n] & ~folds[n][k] for n in names}
@@ -79,20 +98,34 @@ def score(candidate: Candidate, relations: dict[str, Relation], keep: dict[str, 
         model = candidate.predict(relations, fitted)
         for n in names:
             r, test = relations[n], folds[n][k]
-            err_c[n].append(_sq(r.y[test] - model[n][test]))
-            err_0[n].append(_sq(r.y[test] - baseline(r, train[n])[test]))
+            res_c, res_0 = r.y[test] - model[n][test], r.y[test] - baseline(r, train[n])[test]
+            err_c[n].append(_sq(res_c))
+            err_0[n].append(_sq(res_0))
+            labels = (r.extra or {}).get("signature")
+            if labels is not None:
+                lab = labels[test]
+                sig_c[n].append(_sq(signature(res_c, lab)))
+                sig_0[n].append(_sq(signature(res_0, lab)))
+                counts = {b: int(np.count_nonzero(lab == b)) for b in np.unique(lab)}
+                sig_var[n].append(np.array([r.noise ** 2 / counts[b] for b in lab]))
     fitted = candidate.fit(relations, {n: keep[n] for n in names})
-    gain, before, after = 0.0, {}, {}
+    gain, before, after, total_before, total_after, sig_noise = 0.0, {}, {}, {}, {}, {}
     for n in names:
         s2 = relations[n].noise ** 2
         mse_c, mse_0 = float(np.mean(np.concatenate(err_c[n]))), float(np.mean(np.concatenate(err_0[n])))
         gain += float(np.log((mse_0 + s2) / (mse_c + s2)))
         before[n], after[n] = float(np.sqrt(mse_0)), float(np.sqrt(mse_c))
+        if sig_c[n]:  # the bar's figure on the effect's signature; the whole residual beside it
+            total_before[n], total_after[n] = before[n], after[n]
+            before[n] = float(np.sqrt(np.mean(np.concatenate(sig_0[n]))))
+            after[n] = float(np.sqrt(np.mean(np.concatenate(sig_c[n]))))
+            sig_noise[n] = float(np.sqrt(np.mean(np.concatenate(sig_var[n]))))
     values = np.array(values)
     se = float(np.sqrt((FOLDS - 1) / FOLDS * np.sum((values - values.mean()) ** 2)))
     beyond, note = candidate.floor(fitted, relations)
     return Scored(candidate, fitted, gain, gain - PENALTY * candidate.n_params, beyond, note,
-                  (fitted.value - 1.96 * se, fitted.value + 1.96 * se), before, after)
+                  (fitted.value - 1.96 * se, fitted.value + 1.96 * se), before, after, "", total_before, total_after,
+                  sig_noise)
 
 
 def choose(scored: list[Scored]) -> Scored | None:
