@@ -121,3 +121,12 @@ def test_a_pad_that_only_settles_elsewhere_when_seated_is_not_misalignment():
     mis = next(s for s in scored if s.candidate.name == "misalignment")
     assert chosen is None or chosen.candidate.name != "misalignment", mis.reason
     assert not mis.beyond_floor, mis.floor_note
+
+
+def test_a_recording_without_a_candidates_relations_is_never_named_with_it():
+    # The knee wind-up and the pad relations are absent (no encoders, no pad plates): a large
+    # departure elsewhere cannot be given to their candidates.
+    rel = _relations(total_offset=60.0)
+    chosen, scored = _choose(rel)
+    assert {s.candidate.name for s in scored}.isdisjoint({"exo_joint_friction", "misalignment"})
+    assert chosen.candidate.name == "payload"

@@ -119,6 +119,12 @@ class Diagnosis:
                 "ci": [round(s.ci[0], 6), round(s.ci[1], 6)], "heldout_gain": round(s.gain, 4),
                 "penalised_gain": round(s.penalised, 4), "beyond_floor": s.beyond_floor, "why": s.reason,
             })
+        scored_ids = {(s.candidate.name, s.candidate.law, s.candidate.qualifier) for s in self.scored}
+        for c in library():  # a candidate whose relations this recording cannot form is never named
+            if (c.name, c.law, c.qualifier) not in scored_ids:
+                candidates.append({"name": c.name, "law": c.law or None, "qualifier": c.qualifier or None, "value": None,
+                                   "why": "not fitted: the recording lacks the channels its relations need "
+                                          "(see problems)"})
         for name, why in NOT_MODELLED.items():
             candidates.append({"name": name, "value": None, "why": why})
         return {
