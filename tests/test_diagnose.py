@@ -105,9 +105,13 @@ def test_interface_and_device_effects_are_named_valued_and_modelled(diagnosed_lo
     assert found["ci"][0] <= found["value"] <= found["ci"][1]
     assert found["relation"].startswith("pad_along_thigh_" if effect == "misalignment" else "knee_windup_")
     assert "not separable" in found["not_separable"]
-    assert found["heldout_rms_after"] < found["heldout_rms_before"], found
-    # Down, not by half: these relations' residual is mostly the plates' own scatter (a quiet
-    # sway of ~0.01 rad of hip, a knee angle from two 3-marker plates); docs/diagnosis.md.
+    # Issue 11's bar, held out (blocked over time): misalignment on the pad's place standing
+    # still vs seated (across the sit-down's ~1.3 rad of hip); the knee wind-up on its signature,
+    # the residual's mean per direction of the knee's motion (the whole residual is mostly the
+    # two plates' knee-angle scatter: down, not by half; docs/diagnosis.md).
+    assert found["heldout_rms_after"] < 0.5 * found["heldout_rms_before"], found
+    if effect == "exo_joint_friction":
+        assert found["heldout_total_rms_after"] < 0.95 * found["heldout_total_rms_before"], found
     assert found["rerun_rms_after"] < 0.95 * found["rerun_rms_before"], found
 
 

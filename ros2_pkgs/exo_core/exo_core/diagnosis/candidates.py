@@ -12,7 +12,7 @@ samples. Effect-free, every relation reads its nominal value (0, or 1 for the ma
 | seat_friction | mu | the seat holds at most mu N of shear: the measured shear ratio is min(demand, mu), the demand being the estimate's; "does not bind" when mu exceeds every demand | seat_shear |
 | marker_plate_offset | m (which plate) | one plate's markers sit d along its part's x axis from the drawing: the leg's loops open by d along that axis | plate loops |
 | exo_joint_friction | rad (Coulomb drive wind-up) | Coulomb + viscous torque at the exo knees winds the encoder's drive up against the motion: encoder - plate knee = c - w sign(omega) - v omega | knee_windup_<side> |
-| misalignment | m/rad | the pad drifts along the thigh with the hip flexion (seed 001's misalignment regression): place = const + k hip | pad_along_thigh_<side> |
+| misalignment | m/rad | the pad drifts along the thigh with the hip flexion (seed 001's misalignment regression): place = c_side + k hip, standing still and seated (across the sit-down), and within the seated sway the same way | pad_along_thigh_<side> |
 
 tissue_compliance and inertia have no model in
 this version: they are listed as candidates that were not fitted, never silently dropped.
