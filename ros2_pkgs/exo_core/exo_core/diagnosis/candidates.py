@@ -12,7 +12,7 @@ samples. Effect-free, every relation reads its nominal value (0, or 1 for the ma
 | seat_friction | mu | the seat holds at most mu N of shear: the measured shear ratio is min(demand, mu), the demand being the estimate's; "does not bind" when mu exceeds every demand | seat_shear |
 | marker_plate_offset | m (which plate) | one plate's markers sit d along its part's x axis from the drawing: the leg's loops open by d along that axis | plate loops |
 | exo_joint_friction | rad (Coulomb drive wind-up) | Coulomb + viscous torque at the exo knees winds the encoder's drive up against the motion: encoder - plate knee = c - w sign(omega) - v omega | knee_windup_<side> |
-| misalignment | m/rad | the pad drifts along the thigh with the hip flexion (seed 001's misalignment regression): place = const + k hip | pad_along_thigh_<side> |
+| misalignment | m/rad | the pad drifts along the thigh with the hip flexion (seed 001's misalignment regression): place = c_side + k hip, standing still and seated (across the sit-down), and within the seated sway the same way | pad_along_thigh_<side> |
 
 tissue_compliance and inertia have no model in
 this version: they are listed as candidates that were not fitted, never silently dropped.
@@ -223,27 +223,43 @@ PAD_SIDES = ("right", "left")
 
 def _misalignment() -> Candidate:
     """The pad drifts along the thigh with the hip angle (seed 001's misalignment regression):
-    pad place along the thigh = const + k * hip flexion, k in m/rad, the same law both sides."""
+    pad place along the thigh = c_side + k * hip flexion, k in m/rad, the same law both sides
+    (c_side: where each pad was strapped, which the effect-free model fits as well). The
+    relation holds standing still and seated, so k is read across the sit-down's ~1.3 rad of hip
+    flexion; blocked over time, the standing block held out is predicted from the seated sway
+    alone, so a pad that merely settles elsewhere when seated (a step, not a drift with the hip)
+    does not fit held out."""
     floor_k = 0.01  # 1 cm per rad: the thigh cluster's soft-tissue artefact moves the fitted femur by a few mm over the hip's range
 
     def present(rel):
         return [f"pad_along_thigh_{s}" for s in PAD_SIDES if f"pad_along_thigh_{s}" in rel]
 
     def fit(rel, masks):
-        num = den = 0.0
-        for name in present(rel):
-            hip, y = rel[name].extra["hip"][masks[name]], rel[name].y[masks[name]]
-            num += float(np.sum(hip * y))
-            den += float(np.sum(hip * hip))
-        k = num / den if den > 0 else 0.0
-        return Fitted(np.array([k]), k, "m/rad")
+        names = present(rel)
+        blocks, ys = [], []
+        for i, name in enumerate(names):
+            m = masks[name]
+            block = np.zeros((int(np.count_nonzero(m)), len(names) + 1))
+            block[:, i] = 1.0
+            block[:, -1] = rel[name].extra["hip"][m]
+            blocks.append(block)
+            ys.append(rel[name].y[m])
+        coef, *_ = np.linalg.lstsq(np.vstack(blocks), np.concatenate(ys), rcond=None)
+        return Fitted(np.asarray(coef, float), float(coef[-1]), "m/rad")
 
     def predict(rel, f):
-        return {name: f.params[0] * rel[name].extra["hip"] for name in present(rel)}
+        return {name: f.params[i] + f.params[-1] * rel[name].extra["hip"] for i, name in enumerate(present(rel))}
 
     def beyond(f, rel):
-        return bool(abs(f.value) >= floor_k), f"|{100 * f.value:.2f}| cm/rad vs practical floor {100 * floor_k:g} cm/rad"
+        # The drift must follow the hip within the seated posture too (its sway), the same way:
+        # a pad that settles elsewhere once seated also moves across the sit-down, not with the sway.
+        names = present(rel)
+        sway = fit(rel, {n: rel[n].extra["seated"] for n in names}).value
+        note = (f"|{100 * f.value:.2f}| cm/rad across the sit-down, {100 * sway:.2f} cm/rad within the seated sway, "
+                f"vs practical floor {100 * floor_k:g} cm/rad")
+        return bool(abs(f.value) >= floor_k and abs(sway) >= floor_k and sway * f.value > 0), note
 
+    # n_params 1: the per-side offsets are the effect-free model's too (free_offset)
     return Candidate("misalignment", "m/rad", present, 1, fit, predict, beyond)
 
 
