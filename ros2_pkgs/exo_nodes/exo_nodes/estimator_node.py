@@ -6,6 +6,11 @@ of a node that takes streams under flow control, estimates frames and publishes 
   recorder holds the player back instead of filling queues;
 - joint-state inputs are taken raw, decoded and checked in one place (`_joint_state`);
 - outputs go out as CDR bytes (exo_msgs_py.cdr_writer) and are counted for END (`send`);
+- the work (estimating what is ready, then `release`) runs right after a batch of inputs that
+  may have made a frame ready (`_kick`, a `drain_subscription(after_batch=)`) when no frame
+  waits, and from a 1 ms timer only while frames wait (`_start_work`): a 1 kHz timer ticking
+  throughout cost ~75 us a call (docs/notes/s7-lat.md), while a callback still does a bounded
+  number of estimates, so the executor keeps serving /exo/flow;
 - inputs that came before a usable `/recording/info` are held; still held at the end, each
   is a counted drop `no usable /recording/info`;
 - end of stream (`_check_end`): once every producer's END came and every message it said it
@@ -15,8 +20,9 @@ of a node that takes streams under flow control, estimates frames and publishes 
   are DONE. A stop request sends END marked interrupted.
 
 A subclass declares its parameters, calls `_setup_flow`, subscribes its inputs through
-`taking`, and provides `_has_ready`, `_flush_frames`, `_all_drops`, `_end_notes`,
-`_summary_status`, `_held_topic`.
+`taking` (with `after_batch=self._kick` where a batch may make a frame ready), calls
+`_start_work` with its work step (returns whether frames still wait), and provides
+`_has_ready`, `_flush_frames`, `_all_drops`, `_end_notes`, `_summary_status`, `_held_topic`.
 """
 
 from __future__ import annotations
@@ -32,6 +38,8 @@ from exo_msgs_py.validate import InvalidMessage, Validated, validate_joint_state
 
 from exo_nodes.flow import FlowReporter, FlowWindow
 from exo_nodes.graph import SuiteNode, data_qos
+
+BUSY_PERIOD_S = 0.001  # the work timer's period while frames wait (cancelled when none does)
 
 
 class EstimatorNode(SuiteNode):
@@ -81,6 +89,26 @@ class EstimatorNode(SuiteNode):
 
     def _publish_status(self, status: NodeStatus, stamp_ns: int) -> None:
         self._diag.publish(cdr_writer.diagnostics_to_cdr([status], stamp_ns))
+
+    # --- when the work runs ---------------------------------------------------------------------
+    def _start_work(self, step: Callable[[], bool]) -> None:
+        """`step()` does a bounded amount of work and returns whether frames still wait. It runs
+        from `_kick` (after an input batch) while the busy timer is off, and from the busy timer
+        (BUSY_PERIOD_S) only while frames wait: outputs depend on stamps, never on when it ran."""
+        self._step = step
+        self._busy = self.create_timer(BUSY_PERIOD_S, self._work_round)
+        self._busy.cancel()
+
+    def _kick(self) -> None:
+        """After a batch of inputs: work now if no frame was waiting (else the busy timer is
+        running and serves them, a bounded number a tick)."""
+        if self._busy.is_canceled():
+            self._work_round()
+
+    def _work_round(self) -> None:
+        waiting = self._step()
+        if waiting == self._busy.is_canceled():
+            self._busy.reset() if waiting else self._busy.cancel()
 
     # --- flow ---------------------------------------------------------------------------------
     def _release(self) -> None:

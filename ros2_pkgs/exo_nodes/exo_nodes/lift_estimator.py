@@ -22,8 +22,10 @@ joint moments), `/muscles/state` (MTG activations; effort = tau^MTG, N m, in the
 direction), `/exo/support`, `/exo/contact/<pelvis,torso,r_thigh,l_thigh>` (interface frame
 `exo_interface_<name>`: x normal into the human, y shear along the segment; moment about the
 interface origin), `/human/lumbar_load` (exo_msgs_py.topics.LUMBAR_LOAD: lumbar moment, CLBL,
-PLBL in effort) and `/diagnostics` per frame (Table 4 limits exceeded, solve time, closure
-residual) and once at the end. Without the exoskeleton the contact and support topics are not
+PLBL in effort) and `/diagnostics` (the frame's Table 4 limits exceeded, solve time, closure
+residual) for the first frame, then at most one frame a second of stamps (DIAGNOSTICS_PERIOD_NS)
+unless the set of Table 4 limits exceeded changed (every onset and end of an exceedance is
+reported), and once at the end (counts). Without the exoskeleton the contact and support topics are not
 published (there is no exo); the rest is.
 
 The node is the one publisher of /human/joint_states in the lift graph (the fitter's own go to
@@ -33,7 +35,7 @@ The node is the one publisher of /human/joint_states in the lift graph (the fitt
 from __future__ import annotations
 
 import sys
-from collections import Counter
+from collections import Counter, deque
 
 import numpy as np
 import yaml
@@ -55,8 +57,8 @@ from exo_msgs_py import cdr_writer as cdr
 from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
 from exo_msgs_py.marker_cdr import CdrError
-from exo_msgs_py.stamped_cdr import wrench_stamped_from_cdr
-from exo_msgs_py.validate import InvalidMessage, validate
+from exo_msgs_py.stamped_cdr import wrench_stamped_from_cdr, wrench_stamped_values
+from exo_msgs_py.validate import InvalidMessage, valid_wrench_cdr_stamp, validate
 from exo_nodes.estimator_node import EstimatorNode
 from exo_nodes.flow import DEFAULT_WINDOW, report_values
 from exo_nodes.graph import data_qos, drain_subscription, run_main
@@ -69,6 +71,9 @@ OUTPUTS: tuple[str, ...] = (topics.HUMAN_JOINTS, topics.MUSCLES, *CONTACT_OUTPUT
 INPUTS: tuple[str, ...] = (EXO_POSE_TOPIC, topics.BOX_HANDLE, topics.EXO_JOINTS)
 FRAMES_PER_TICK = 4
 MAX_BATCH = 64
+# A per-frame status at 100 Hz was ~a seventh of the node's publishing; ROS's diagnostic_updater
+# publishes at 1 Hz by default (its `diagnostic_period`, 1.0 s). By stamp, so runs are alike.
+DIAGNOSTICS_PERIOD_NS = 1_000_000_000
 
 
 def exo_worn_from(poses, parameter: str) -> bool:
@@ -94,7 +99,9 @@ class LiftEstimatorNode(EstimatorNode):
         self._limits: Counter = Counter()  # "<interface>:<normal|shear>" -> frames over Table 4
         self._statuses: Counter = Counter()  # estimator status -> frames (exo_core.lift.estimator.STATUSES)
         self._solve_time_s = 0.0
-        self._ready: list = []
+        self._ready: deque = deque()
+        self._status_stamp_ns: int | None = None  # stamp of the last per-frame /diagnostics
+        self._status_limits: tuple | None = None  # the Table 4 limits exceeded at the last frame
         self._setup_flow(list(INPUTS), producers, window, OUTPUTS)
         depth = max(window, topics.STREAM_DEPTH)
         self.create_subscription(String, topics.INFO, self._on_info, data_qos(1, latched=True))
@@ -103,9 +110,11 @@ class LiftEstimatorNode(EstimatorNode):
         for topic in INPUTS:
             # Every input raw, decoded by exo_msgs_py.stamped_cdr (no rclpy message objects).
             type_name = topics.JOINT_STATE if topic == EXO_POSE_TOPIC else topics.type_of(topic)
+            # Any input may release a fitted frame (poses, or the handle force / encoders it
+            # waits for): worked on right after the batch, unless frames already wait.
             drain_subscription(self, message_class(type_name), topic, self._taking(topic, handlers[topic]),
-                               data_qos(depth), raw=True, max_batch=MAX_BATCH)
-        self.create_timer(0.001, self._work)
+                               data_qos(depth), raw=True, max_batch=MAX_BATCH, after_batch=self._kick)
+        self._start_work(self._work)
         if self._exo_param != "false":
             # The beam table (exact N = 8 solves on a grid, 1-3.5 s) is built before READY, not
             # at the first worn frame: start-up, not a stall of the live stream.
@@ -127,6 +136,7 @@ class LiftEstimatorNode(EstimatorNode):
         held, self._held = self._held, []
         for kind, m in held:
             self._dispatch(kind, m)
+        self._kick()
 
     def _on_pose(self, data: bytes) -> None:
         taken = self._joint_state(EXO_POSE_TOPIC, data)
@@ -139,7 +149,13 @@ class LiftEstimatorNode(EstimatorNode):
             self._dispatch("encoders", taken[1])
 
     def _on_handle(self, data: bytes) -> None:
-        """Raw CDR, decoded by exo_msgs_py.stamped_cdr and checked as the player checks it."""
+        """Raw CDR, checked as the player checks it: a wrench that `validate` would accept
+        unchanged is read off its bytes (exo_msgs_py.validate.valid_wrench_cdr_stamp, ~1 us);
+        anything else is decoded and validated, which says why it is dropped."""
+        stamp = valid_wrench_cdr_stamp(topics.BOX_HANDLE, data)
+        if stamp is not None:
+            self._dispatch("handle", (stamp, wrench_stamped_values(data)[1]))
+            return
         try:
             checked = validate(topics.BOX_HANDLE, wrench_stamped_from_cdr(bytes(data)))
         except CdrError as exc:
@@ -148,15 +164,16 @@ class LiftEstimatorNode(EstimatorNode):
         except InvalidMessage as bad:
             self._drops[(topics.BOX_HANDLE, f"invalid {bad.field}")] += 1
             return
-        self._dispatch("handle", checked)
+        force, moment = checked.value
+        self._dispatch("handle", (checked.stamp_ns, (*force, *moment)))
 
     def _dispatch(self, kind: str, msg) -> None:
         if self._human is None:
             self._held.append((kind, msg))
             return
-        if kind == "handle":
-            force, moment = msg.value
-            self._stream.push_handle(msg.stamp_ns, np.asarray(force), np.asarray(moment))
+        if kind == "handle":  # (stamp, force xyz + moment xyz)
+            stamp, six = msg
+            self._stream.push_handle(stamp, np.array(six[:3], float), np.array(six[3:], float))
             return
         if kind == "encoders":
             if not self._use_encoders:
@@ -179,12 +196,15 @@ class LiftEstimatorNode(EstimatorNode):
         self._stream.push_pose(stamp, *qv)
 
     # --- the work -----------------------------------------------------------------------------
-    def _work(self) -> None:
+    def _work(self) -> bool:
+        """Up to FRAMES_PER_TICK estimates, then release; whether frames still wait
+        (EstimatorNode._start_work: then the busy timer serves them)."""
         if self._estimator is not None:
             self._ready.extend(self._stream.pop_ready())
             for _ in range(min(len(self._ready), FRAMES_PER_TICK)):
-                self._estimate(self._ready.pop(0))
+                self._estimate(self._ready.popleft())
         self._release()
+        return bool(self._ready)
 
     def _estimate(self, frame) -> None:
         e = self._estimator.estimate(frame)
@@ -214,7 +234,19 @@ class LiftEstimatorNode(EstimatorNode):
         clbl, plbl = self._meter.update(stamp, e.lumbar_moment)
         self._send(topics.LUMBAR_LOAD, cdr.joint_state_to_cdr(LUMBAR_NAMES, [0.0] * 3, None,
                                                               [e.lumbar_moment, clbl, plbl], stamp))
-        self._publish_status(self._status(e), stamp)
+        if self._status_due(e):
+            self._publish_status(self._status(e), stamp)
+
+    def _status_due(self, e: LiftEstimate) -> bool:
+        """A per-frame /diagnostics for the first frame, when the Table 4 limits exceeded
+        change, else once per DIAGNOSTICS_PERIOD_NS of stamps."""
+        limits = tuple(e.limits_exceeded)
+        due = (self._status_stamp_ns is None or limits != self._status_limits
+               or e.stamp_ns - self._status_stamp_ns >= DIAGNOSTICS_PERIOD_NS)
+        self._status_limits = limits
+        if due:
+            self._status_stamp_ns = e.stamp_ns
+        return due
 
     # --- the end (EstimatorNode._check_end) ------------------------------------------------------
     def _has_ready(self) -> bool:
