@@ -14,7 +14,7 @@ from exo_core.kinematics.filters import FilterError, FilterSettings, LiveDerivat
 from exo_core.kinematics.fit_session import FitSession, SessionSettings, fit_offline
 from exo_core.kinematics.fitting import FitSettings, KinematicFitter, SolverSettings, Weights, log3_batch, refine_common_offset
 from exo_core.kinematics.rigid_fit import PlateFitter, rigid_transform
-from test_fitting_synth import brace_markers, joint_errors_deg, make_trial
+from test_fitting_synth import _motion, brace_markers, joint_errors_deg, make_trial
 
 NS = 1_000_000_000
 # Converge every frame (the warm-start default stops after one accepted step): for the tests
@@ -198,6 +198,43 @@ def test_the_first_frames_after_an_outage_are_fitted_as_if_there_had_been_none(c
         return [max(joint_errors_deg(h, out[frames[k][0]].result.q[None], clean.q[k][None]).values()) for k in (260, 261)]
 
     assert errors(frames[:110] + frames[260:]) == pytest.approx(errors(frames), abs=0.2)
+
+
+def test_a_layout_refinement_on_a_still_subject_is_no_motion():
+    """The common-offset refinement changes how the pose is measured, not the body: on a
+    subject held still (clean markers; the clean trial's sitting posture frozen from 3 s) the
+    refined frame's fit steps by the layout's change (~0.1 here), and the live rates and
+    tracked pose must not take that for motion. Before the re-base (filters.*.rebase,
+    fit_session._refit) the frames after it had |v| 2.2 and |a| 89 (SI, rad or m), and the
+    tracked pose lagged the fit by 0.1. The refinement is held back to 5 s (min_samples),
+    2 s into the stillness, so the filters have settled from the motion before it."""
+    trial = make_trial(duration=6.0, noise_m=0.0, sta_m=0.0, sta_rad=0.0, occlusion=0.0)
+    h = trial.human
+    model, data = h.model, h.model.createData()
+    q_true = _motion(h, np.minimum(trial.time, 3.0))
+    true = brace_markers()
+    markers = np.empty_like(trial.markers)
+    for k, qk in enumerate(q_true):
+        pin.framesForwardKinematics(model, data, qk)
+        for i, label in enumerate(trial.labels):
+            markers[k, i] = data.oMf[model.getFrameId(label.rsplit("_", 1)[0])].act(true[label])
+    settings = SessionSettings.load()
+    settings = dataclasses.replace(settings, refine=dataclasses.replace(settings.refine, min_samples=100,
+                                                                        max_refinements=1))
+    session = FitSession(h.model, h.q_neutral(), (0.0, 0.9), None, settings)
+    outputs, refined_at = [], None
+    for stamp, labels, _ in _frames(trial):
+        outputs += session.push(stamp, labels, markers[len(outputs)])
+        if refined_at is None and session.refinements:
+            refined_at = len(outputs) - 1
+    assert refined_at is not None and trial.time[refined_at] > 4.0
+    after = outputs[refined_at:refined_at + 50]
+    assert max(np.abs(o.v).max() for o in after) < 1e-4
+    assert max(np.abs(o.a).max() for o in after) < 1e-2
+    assert max(np.abs(pin.difference(model, o.result.q, o.q)).max() for o in after) < 1e-5
+    # the refined frame is given out fitted with the new layout: the step is in the fits
+    fits = [o.result.q for o in outputs]
+    assert np.abs(pin.difference(model, fits[refined_at - 1], fits[refined_at])).max() > 0.05
 
 
 def _tracking_fitter(trial, k):

@@ -9,7 +9,9 @@ One design, the seed's: a second-order Butterworth low-pass.
 - live: the same filter run causally (`sosfilt` with kept state). Causal means lag: the group
   delay of a 2nd-order Butterworth at low frequency is sqrt(2)/(2 pi fc), 37 ms at the default
   6 Hz live cut-off. A gap in the stamps longer than `max_gap_s` (or a stamp going back)
-  restarts it at rest on the new sample, so a pause does not become a velocity spike.
+  restarts it at rest on the new sample, so a pause does not become a velocity spike. A change
+  of the measurement itself (the fitter's marker layout refined) is no motion: `rebase` moves
+  the held configuration by the change of the fit, so the filters see none of it.
 
 Configurations live on a Lie group (the free-flyer base), so velocities are taken as
 `pin.difference(q_prev, q) / dt` (exact body velocity between two samples) and it is that
@@ -207,6 +209,14 @@ class LiveDerivatives:
         self._last = (t_s, np.array(q, dtype=float), velocity)
         return Derivatives(velocity, acceleration)
 
+    def rebase(self, shift: np.ndarray) -> None:
+        """The measurement of the pose changed, not the body (a new marker layout): move the
+        held configuration by `shift` (a tangent step, pin.difference(q_old_fit, q_new_fit)), so
+        the next sample's difference from it is motion only."""
+        if self._last is not None:
+            t, q, velocity = self._last
+            self._last = (t, pin.integrate(self._model, q, np.asarray(shift, dtype=float)), velocity)
+
 
 class LivePositions:
     """Causal estimate of a configuration stream: an alpha-beta tracker on its tangent space.
@@ -244,3 +254,9 @@ class LivePositions:
         estimate[k] = np.clip(estimate[k], self._model.lowerPositionLimit[k], self._model.upperPositionLimit[k])
         self._state = (t_s, estimate, velocity)
         return estimate.copy()
+
+    def rebase(self, shift: np.ndarray) -> None:
+        """As LiveDerivatives.rebase: the held estimate moves with the measurement's change."""
+        if self._state is not None:
+            t, q, velocity = self._state
+            self._state = (t, pin.integrate(self._model, q, np.asarray(shift, dtype=float)), velocity)

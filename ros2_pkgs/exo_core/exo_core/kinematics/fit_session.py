@@ -11,6 +11,8 @@ The live order of work, shared by the kinematic_fitter node and the offline tool
    the static posture (`min_excursion_rad` on any joint), estimate the common marker offset the
    static trial cannot see (fitting.refine_common_offset) and go on with the refined layout;
    estimate it again each time the samples have doubled (deeper postures see it better).
+   The frame that brought a refinement is fitted again with the new layout, and the live
+   filters are re-based by the change of its fit (`_refit`): a new layout is no motion.
 4. Velocities and accelerations from the causal filter (filters.LiveDerivatives), from the
    frames' own fits; the positions given out are those fits tracked by filters.LivePositions
    (`filters.live_position_gain`; 1 gives the fits themselves).
@@ -211,7 +213,8 @@ class FitSession:
         result = self.fitter.fit(frame.labels, frame.positions, cold_start=start)
         self._last_fit_ns = frame.stamp_ns
         self._account(result)
-        self._maybe_refine(frame, result)
+        if self._maybe_refine(frame, result):
+            result = self._refit(frame, result)
         t_s = frame.stamp_ns / NS_PER_S
         d = self._derivatives.update(t_s, result.q)
         q = self._positions.update(t_s, result.q)
@@ -230,21 +233,34 @@ class FitSession:
             if self.plates is None or label_segment(label) not in self.plates.segments:
                 self.counts.unknown_labels[label] += 1
 
-    def _maybe_refine(self, frame: _Pending, result: FitResult) -> None:
+    def _refit(self, frame: _Pending, result: FitResult) -> FitResult:
+        """The frame fitted again with the layout just refined, from its fit with the old one;
+        the live filters are moved by the difference of the two fits. The layout is how the
+        pose is measured, not the body: its change is no motion, and without this the causal
+        filters took the step of the fit for one (a spike in the rates and their slope: the
+        pelvis load peak of a fast lift 14-23 % over truth, docs/lift.md)."""
+        assert self.fitter is not None
+        refit = self.fitter.fit(frame.labels, frame.positions, cold_start=result.q)
+        shift = pin.difference(self.model, result.q, refit.q)
+        self._derivatives.rebase(shift)
+        self._positions.rebase(shift)
+        return refit
+
+    def _maybe_refine(self, frame: _Pending, result: FitResult) -> bool:
         """Keep samples; refine once the body moved far enough, then again each time the
         samples have doubled (up to `max_refinements`), each time from the static layout over
         samples spread across everything seen so far: later, deeper postures see the offset
-        best."""
+        best. True when the layout changed at this frame."""
         s = self.settings.refine
         if not s.enabled or self.calibration is None or self.refinements >= s.max_refinements:
-            return
+            return False
         if self.counts.fitted % s.sample_every == 0:
             self._samples.append((frame.labels, frame.positions, result.q.copy()))
             moved = np.abs(result.q[self._joint_q] - self.calibration.q_static[self._joint_q]).max(initial=0.0)
             self._excursion = max(self._excursion, float(moved))
         due = len(self._samples) >= max(s.min_samples, self._next_refine)
         if self._excursion < s.min_excursion_rad or not due:
-            return
+            return False
         pick = np.unique(np.linspace(0, len(self._samples) - 1, s.max_samples).astype(int))
         chosen = [self._samples[k] for k in pick]
         static = KinematicFitter(self.model, self.calibration.layout, self.calibration.q_static, self.settings.fit)
@@ -255,6 +271,7 @@ class FitSession:
         self.fitter = KinematicFitter(self.model, self.refinement.layout, self.fitter.q, self.settings.fit)
         self.refinements += 1
         self._next_refine = 2 * len(self._samples)
+        return True
 
 
 @dataclass(frozen=True)
