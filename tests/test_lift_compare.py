@@ -167,11 +167,11 @@ def test_live_path_on_a_fast_lift_within_5_nm_rms(fast_lift):
     assert live < 5.0 and live < lagging - 0.5, (live, lagging)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13: the live fitter's marker-layout refinement (kinematics/fit_session.py, "
-                   "at 3.04 s here, just before the pelvis peak) steps the fitted pose and its causal filters take "
-                   "the step for motion: pelvis normal peak 14.3 % over truth (S5 squat x1.5: 23.1 %). Re-basing the "
-                   "filters at the refinement (docs/lift.md, S7; S7-LAT's code) gives 0.7 %")
 def test_live_pelvis_normal_peak_on_a_fast_lift_within_10_percent(fast_lift):
+    """Issue 13's peak bar on the live path of the fast lift. The live fitter refines its
+    marker layout at 3.04 s here, just before the pelvis peak; until its frame was refitted and
+    the causal filters re-based (fit_session._refit) they took the fit's step for motion, and
+    the pelvis normal peak was 14.3 % over truth."""
     bag, truth = fast_lift
     _, estimates = _live_path(bag)
     true_peak = np.max(np.abs(truth["contact_pelvis_force"][:, 0]))
