@@ -213,9 +213,7 @@ class LiveDerivatives:
         """The measurement of the pose changed, not the body (a new marker layout): move the
         held configuration by `shift` (a tangent step, pin.difference(q_old_fit, q_new_fit)), so
         the next sample's difference from it is motion only."""
-        if self._last is not None:
-            t, q, velocity = self._last
-            self._last = (t, pin.integrate(self._model, q, np.asarray(shift, dtype=float)), velocity)
+        self._last = _rebased(self._model, self._last, shift)
 
 
 class LivePositions:
@@ -257,6 +255,13 @@ class LivePositions:
 
     def rebase(self, shift: np.ndarray) -> None:
         """As LiveDerivatives.rebase: the held estimate moves with the measurement's change."""
-        if self._state is not None:
-            t, q, velocity = self._state
-            self._state = (t, pin.integrate(self._model, q, np.asarray(shift, dtype=float)), velocity)
+        self._state = _rebased(self._model, self._state, shift)
+
+
+def _rebased(model: pin.Model, state: tuple[float, np.ndarray, np.ndarray] | None,
+             shift: np.ndarray) -> tuple[float, np.ndarray, np.ndarray] | None:
+    """A live filter's held (t, q, v) with q moved by the tangent step `shift`."""
+    if state is None:
+        return None
+    t, q, velocity = state
+    return t, pin.integrate(model, q, np.asarray(shift, dtype=float)), velocity
