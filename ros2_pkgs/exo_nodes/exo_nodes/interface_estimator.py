@@ -493,10 +493,12 @@ class InterfaceEstimatorNode(EstimatorNode):
 
     def _publish(self, e: FrameEstimate, paired: PairedFrame) -> None:
         stamp = e.stamp_ns
+        encoded: dict[str, tuple[bytes, bytes]] = {}  # side -> (pressure, CoP): the mat twins are the same messages
         for side, pad in e.pads.items():
             mat = f"pressure_mat_{side}"
-            self._send(topics.cop_topic(side), cdr.point_to_cdr(pad.cop, stamp, mat))
-            self._send(topics.pressure_topic(side), cdr.image_to_cdr(pad.pressure, stamp, mat))
+            encoded[side] = (cdr.image_to_cdr(pad.pressure, stamp, mat), cdr.point_to_cdr(pad.cop, stamp, mat))
+            self._send(topics.cop_topic(side), encoded[side][1])
+            self._send(topics.pressure_topic(side), encoded[side][0])
             self._send(topics.wrench_topic(side), cdr.wrench_to_cdr(pad.wrench.force, pad.wrench.moment, stamp, WORLD))
         self._send(topics.EXO_SUPPORT, cdr.wrench_to_cdr(e.support.force, e.support.moment, stamp, WORLD))
         self._send(topics.MUSCLES, cdr.joint_state_to_cdr(e.muscle_names, e.activations, None, e.muscle_forces, stamp))
@@ -504,19 +506,20 @@ class InterfaceEstimatorNode(EstimatorNode):
         q = [paired.joints.q[human.idx_q[n]] for n in e.joint_names]
         v = [paired.joints.v[human.idx_v[n]] for n in e.joint_names]
         self._send(topics.HUMAN_JOINTS, cdr.joint_state_to_cdr(e.joint_names, q, v, e.joint_moments, stamp))
-        self._publish_twins(e)
+        self._publish_twins(e, encoded)
         self._publish_status(self._status(e), stamp)
 
-    def _publish_twins(self, e: FrameEstimate) -> None:
+    def _publish_twins(self, e: FrameEstimate, mats: dict[str, tuple[bytes, bytes]]) -> None:
+        """The plates' twins, and the mats' (the pads' pressure and CoP, encoded by _publish:
+        exo_core.estimation.twins.frame_twins takes them from the pads unchanged)."""
         twins = frame_twins(e)
         for name, wrench in twins.plates.items():
             topic = f"/twin/force_plate/{name}"
             if topic in self._pubs and np.all(np.isfinite(wrench.moment)):
                 self._send(topic, cdr.wrench_to_cdr(wrench.force, wrench.moment, e.stamp_ns, f"force_plate_{name}"))
-        for side, image in twins.mats.items():
-            mat = f"pressure_mat_{side}"
-            self._send(f"/twin/pressure_mat/{side}", cdr.image_to_cdr(image, e.stamp_ns, mat))
-            self._send(f"/twin/pressure_mat/{side}/cop", cdr.point_to_cdr(twins.mat_cops[side], e.stamp_ns, mat))
+        for side in twins.mats:
+            self._send(f"/twin/pressure_mat/{side}", mats[side][0])
+            self._send(f"/twin/pressure_mat/{side}/cop", mats[side][1])
 
     # --- the end (EstimatorNode._check_end) ------------------------------------------------------
     def _has_ready(self) -> bool:

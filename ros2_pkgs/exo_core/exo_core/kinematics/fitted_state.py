@@ -7,6 +7,7 @@ fitting machinery (fit_session pulls in scipy.signal, ~2 s of CPU at a node's st
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
@@ -58,24 +59,41 @@ def pack_pose_state(poses: Mapping[str, np.ndarray], base_velocity: np.ndarray,
 
 def unpack_pose_state(names: list[str], positions: np.ndarray, velocities: np.ndarray | None = None) -> PoseState:
     """Inverse of pack_pose_state."""
-    at = {name: i for i, name in enumerate(names)}
-    frames = [n[: -len("_x")] for n in names if n.endswith("_x") and f"{n[:-2]}_qw" in at]
-    pose_keys = {f"{frame}_{f}" for frame in frames for f in POSE_FIELDS}
-    poses = {}
-    for frame in frames:
-        xyzquat = np.array([positions[at[f"{frame}_{f}"]] for f in POSE_FIELDS])
-        poses[frame] = pin.XYZQUATToSE3(xyzquat).homogeneous
-    keys = [f"{BASE_FRAME}_{f}" for f in BASE_VELOCITY_FIELDS]
-    base_velocity = np.array([positions[at[k]] for k in keys]) if all(k in at for k in keys) else None
-    joint_names = [n for n in names if n not in pose_keys and n not in keys]
+    layout = _layout(tuple(names))
+    positions = np.asarray(positions)
+    poses = {frame: pin.XYZQUATToSE3(positions[index]).homogeneous for frame, index in layout.poses}
+    base_velocity = positions[layout.base_velocity] if layout.base_velocity is not None else None
     if velocities is None or len(velocities) == 0:
         rates = np.zeros(len(names))  # a message without rates: at rest
     elif len(velocities) == len(names):
         rates = velocities
     else:
         raise ValueError(f"unpack_pose_state: {len(velocities)} rates for {len(names)} names")
-    return PoseState(poses, base_velocity, {n: float(positions[at[n]]) for n in joint_names},
-                     {n: float(rates[at[n]]) for n in joint_names})
+    return PoseState(poses, base_velocity, dict(zip(layout.joints, positions[layout.joint_index].tolist())),
+                     dict(zip(layout.joints, np.asarray(rates, dtype=float)[layout.joint_index].tolist())))
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Where a message's names put each pose, the base velocity and the joints."""
+
+    poses: tuple[tuple[str, np.ndarray], ...]  # frame -> indices of its x .. qw
+    base_velocity: np.ndarray | None  # indices of pelvis_vx .. pelvis_wz
+    joints: tuple[str, ...]
+    joint_index: np.ndarray
+
+
+@lru_cache(maxsize=16)
+def _layout(names: tuple[str, ...]) -> _Layout:
+    """A fitter publishes one name list throughout: its parsing is made once per list."""
+    at = {name: i for i, name in enumerate(names)}
+    frames = [n[: -len("_x")] for n in names if n.endswith("_x") and f"{n[:-2]}_qw" in at]
+    pose_keys = {f"{frame}_{f}" for frame in frames for f in POSE_FIELDS}
+    poses = tuple((frame, np.array([at[f"{frame}_{f}"] for f in POSE_FIELDS])) for frame in frames)
+    keys = [f"{BASE_FRAME}_{f}" for f in BASE_VELOCITY_FIELDS]
+    base = np.array([at[k] for k in keys]) if all(k in at for k in keys) else None
+    joints = tuple(n for n in names if n not in pose_keys and n not in keys)
+    return _Layout(poses, base, joints, np.array([at[n] for n in joints], dtype=int))
 
 
 def state_vector(human: "HumanModel", state: PoseState) -> tuple[np.ndarray, np.ndarray] | None:

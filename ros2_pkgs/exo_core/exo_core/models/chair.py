@@ -27,12 +27,15 @@ Masses (1.0 kg per leg, split as config/devices.yaml states) give the legs' COM 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Literal, Mapping
 
 import numpy as np
 
 from exo_core.devices.seat_pad import PAD_LENGTH_M, PAD_WIDTH_M, pad_grid
+from exo_core.estimation.spatial import cross3
 from exo_core.models.device_params import chair_params
 
 Side = Literal["right", "left"]
@@ -154,10 +157,8 @@ class ChairLeg:
 
     def mass_and_com(self) -> tuple[float, np.ndarray]:
         """Leg mass (kg) and its COM in the world."""
-        parts = body_inertias(self.lengths)
-        frames = self.frames()
-        masses = np.array([parts[k][0] for k in ("seat", "upper", "lower")])
-        coms = np.array([apply(frames[f"{self.prefix}_{k}"], parts[k][1]) for k in ("seat", "upper", "lower")])
+        masses, local = _masses_and_coms(self.lengths)
+        coms = np.array([apply(pose, com) for pose, com in zip((self.pad_pose, self.upper_pose, self.lower_pose), local)])
         return float(masses.sum()), masses @ coms / masses.sum()
 
 
@@ -187,6 +188,18 @@ def body_inertias(lengths: LegLengths) -> dict[str, tuple[float, np.ndarray, np.
     return out
 
 
+@lru_cache(maxsize=8)
+def _masses_and_coms(lengths: LegLengths) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """Seat, upper and lower half masses (3,) and their COMs in their own frames (read-only: the
+    estimator asks once a frame a leg)."""
+    parts = body_inertias(lengths)
+    masses = np.array([parts[k][0] for k in ("seat", "upper", "lower")])
+    coms = tuple(parts[k][1] for k in ("seat", "upper", "lower"))
+    for a in (masses, *coms):
+        a.setflags(write=False)
+    return masses, coms
+
+
 def _knee_point(side: str, pad_pose: np.ndarray, foot: np.ndarray, lengths: LegLengths) -> np.ndarray:
     """Planar two-link inverse geometry: the knee, on the pad-forward side of the joint-foot line."""
     n = pad_pose[:3, 1]
@@ -194,12 +207,12 @@ def _knee_point(side: str, pad_pose: np.ndarray, foot: np.ndarray, lengths: LegL
     d_vec = foot - p
     if abs(n @ d_vec) > chair_params().leg_plane_tolerance:
         raise ChairGeometryError(side, f"floor point is {n @ d_vec:.2e} m off the leg plane")
-    d = float(np.linalg.norm(d_vec))
+    d = math.sqrt(float(d_vec @ d_vec))  # np.linalg.norm's sum, without its overhead
     lu, ll = lengths.upper, lengths.lower
     if not abs(lu - ll) <= d <= lu + ll:
         raise ChairGeometryError(side, f"pad joint to floor point {d:.4f} m outside the reach [{abs(lu - ll):.3f}, {lu + ll:.3f}] m")
     e1 = d_vec / d
-    e2 = np.cross(n, e1)
+    e2 = cross3(n, e1)
     a = (lu**2 - ll**2 + d**2) / (2.0 * d)
     h = np.sqrt(max(lu**2 - a**2, 0.0))
     forward = np.sign(e2 @ pad_pose[:3, 0]) or 1.0
@@ -207,8 +220,9 @@ def _knee_point(side: str, pad_pose: np.ndarray, foot: np.ndarray, lengths: LegL
 
 
 def _half_pose(knee: np.ndarray, far_end: np.ndarray, y: np.ndarray) -> np.ndarray:
-    x = (far_end - knee) / np.linalg.norm(far_end - knee)
-    return make_pose(np.column_stack([x, y, np.cross(x, y)]), knee)
+    x = far_end - knee
+    x = x / math.sqrt(float(x @ x))
+    return make_pose(np.column_stack([x, y, cross3(x, y)]), knee)
 
 
 def solve_leg(side: Side, pad_pose: np.ndarray, floor_point: np.ndarray, lengths: LegLengths = LegLengths()) -> ChairLeg:
