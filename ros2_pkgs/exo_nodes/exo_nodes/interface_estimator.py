@@ -67,7 +67,7 @@ from exo_core.estimation.estimator import EstimationError, EstimatorSettings, Fr
 from exo_core.estimation.measurements import PLATE_WINDOW_NS, PlateReading, mean_reading, plate_window
 from exo_core.estimation.summary import LoadedWindowSummary
 from exo_core.estimation.twins import frame_twins
-from exo_core.models.chair import LegLengths
+from exo_core.models.chair import LegLengths, relative_pose
 from exo_core.kinematics.fitted_state import BASE_FRAME, EXO_POSE_TOPIC, PoseState, state_vector, unpack_pose_state
 from exo_core.models.human import HumanModel, build_human
 from exo_core.subject import subject_from_info
@@ -207,6 +207,7 @@ class FittedStates:
         self._on_thigh: dict[str, tuple[int, np.ndarray]] = {}  # side -> (stamp, pad in thigh frame)
         self._on_pad: dict[str, tuple[int, np.ndarray]] = {}  # side -> (stamp, lower half in pad frame)
         self._data = human.model.createData()
+        self._thighs = tuple(human.frame_id(f"{side[0]}_thigh") for side in SIDES)
 
     def pads_near(self, stamp_ns: int) -> dict[str, np.ndarray] | None:
         """Pad poses of the fitted frame at `stamp_ns` (seen, or carried on the thighs)."""
@@ -230,12 +231,12 @@ class FittedStates:
         return JointSample(stamp_ns, q, v)
 
     def _pads(self, stamp_ns: int, q: np.ndarray, poses: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
-        thighs = _thigh_poses(self.human, self._data, q)
+        thighs = _thigh_poses(self.human, self._data, q, self._thighs)
         out = {}
         for side, thigh in zip(SIDES, thighs):
             seen = poses.get(f"exo_{side[0]}_seat")
             if seen is not None:
-                self._on_thigh[side] = (stamp_ns, np.linalg.solve(thigh, seen))
+                self._on_thigh[side] = (stamp_ns, relative_pose(thigh, seen))
                 out[side] = seen
             elif side in self._on_thigh and stamp_ns - self._on_thigh[side][0] <= PAD_HOLD_NS:
                 out[side] = thigh @ self._on_thigh[side][1]
@@ -246,16 +247,17 @@ class FittedStates:
         for side in SIDES:
             seen = poses.get(f"exo_{side[0]}_lower")
             if seen is not None:
-                self._on_pad[side] = (stamp_ns, np.linalg.solve(pads[side], seen))
+                self._on_pad[side] = (stamp_ns, relative_pose(pads[side], seen))
                 out[side] = seen
             elif side in self._on_pad and stamp_ns - self._on_pad[side][0] <= PAD_HOLD_NS:
                 out[side] = pads[side] @ self._on_pad[side][1]
         return out
 
 
-def _thigh_poses(human: HumanModel, data, q: np.ndarray) -> list[np.ndarray]:
-    pin.framesForwardKinematics(human.model, data, q)
-    return [data.oMf[human.frame_id(f"{side[0]}_thigh")].homogeneous for side in SIDES]
+def _thigh_poses(human: HumanModel, data, q: np.ndarray, frames: tuple[int, ...]) -> list[np.ndarray]:
+    """World poses of the thigh frames `frames` (the joints' placements, then those frames only)."""
+    pin.forwardKinematics(human.model, data, q)
+    return [pin.updateFramePlacement(human.model, data, f).homogeneous for f in frames]
 
 
 class InterfaceEstimatorNode(EstimatorNode):
@@ -277,6 +279,7 @@ class InterfaceEstimatorNode(EstimatorNode):
         self._repairs: Counter = Counter()  # (topic, rule) -> cells repaired (validate's rules)
         self._solves: Counter = Counter()  # solver status -> n
         self._solve_time_s = 0.0
+        self._joint_index: tuple | None = None  # (joint names, q indices, v indices): _joint_indices
         self._inputs = list(inputs_for(self.s.estimator.mode))
         self._setup_flow(self._inputs, list(self.s.producers), self.s.window, (*OUTPUTS, *TWINS))
         depth = max(self.s.window, topics.STREAM_DEPTH)
@@ -502,12 +505,19 @@ class InterfaceEstimatorNode(EstimatorNode):
             self._send(topics.wrench_topic(side), cdr.wrench_to_cdr(pad.wrench.force, pad.wrench.moment, stamp, WORLD))
         self._send(topics.EXO_SUPPORT, cdr.wrench_to_cdr(e.support.force, e.support.moment, stamp, WORLD))
         self._send(topics.MUSCLES, cdr.joint_state_to_cdr(e.muscle_names, e.activations, None, e.muscle_forces, stamp))
-        human = self._estimator.human
-        q = [paired.joints.q[human.idx_q[n]] for n in e.joint_names]
-        v = [paired.joints.v[human.idx_v[n]] for n in e.joint_names]
-        self._send(topics.HUMAN_JOINTS, cdr.joint_state_to_cdr(e.joint_names, q, v, e.joint_moments, stamp))
+        iq, iv = self._joint_indices(e.joint_names)
+        self._send(topics.HUMAN_JOINTS, cdr.joint_state_to_cdr(e.joint_names, paired.joints.q[iq], paired.joints.v[iv],
+                                                               e.joint_moments, stamp))
         self._publish_twins(e, encoded)
         self._publish_status(self._status(e), stamp)
+
+    def _joint_indices(self, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """The q and v indices of the estimate's joint names (one tuple throughout a run)."""
+        if self._joint_index is None or self._joint_index[0] is not names:
+            human = self._estimator.human
+            self._joint_index = (names, np.array([human.idx_q[n] for n in names], dtype=int),
+                                 np.array([human.idx_v[n] for n in names], dtype=int))
+        return self._joint_index[1], self._joint_index[2]
 
     def _publish_twins(self, e: FrameEstimate, mats: dict[str, tuple[bytes, bytes]]) -> None:
         """The plates' twins, and the mats' (the pads' pressure and CoP, encoded by _publish:

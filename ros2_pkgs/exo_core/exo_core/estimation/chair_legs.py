@@ -32,7 +32,7 @@ from exo_core import config
 from exo_core.estimation.contact import FeetConfig, floor_contacts, ContactPoints
 from exo_core.estimation.spatial import cross3
 from exo_core.estimation.recruitment import RESIDUAL_LABELS, ColumnBlock, ResidualSettings, dense_columns
-from exo_core.models.chair import ChairGeometryError, ChairLeg, LegLengths, PAD_JOINT, apply, solve_leg
+from exo_core.models.chair import ChairGeometryError, ChairLeg, LegLengths, PAD_JOINT, apply, relative_pose, solve_leg
 from exo_core.qp.factored import FactoredMatrix, MatrixBlock
 
 GRAVITY = 9.81
@@ -83,7 +83,7 @@ def fitted_leg(side: str, pad_pose: np.ndarray, lower_pose: np.ndarray, lengths:
 def leg_in_pad(leg: ChairLeg) -> np.ndarray:
     """The lower half's pose in the pad frame: constant while the knee is locked, so a frame
     whose leg markers were not seen can carry the leg on its pad."""
-    return np.linalg.solve(leg.pad_pose, leg.lower_pose)
+    return relative_pose(leg.pad_pose, leg.lower_pose)
 
 
 def leg_heading(leg: ChairLeg) -> float:

@@ -105,11 +105,29 @@ def state_vector(human: "HumanModel", state: PoseState) -> tuple[np.ndarray, np.
     q[:7] = pin.SE3ToXYZQUAT(pin.SE3(base[:3, :3], base[:3, 3]))
     if state.base_velocity is not None:
         v[:6] = state.base_velocity
-    for name, angle in state.joint_positions.items():
-        if name in human.idx_q:
-            q[human.idx_q[name]] = angle
-            v[human.idx_v[name]] = state.joint_velocities[name]
+    names = tuple(state.joint_positions)
+    if names:
+        at, iq, iv = _model_indices(human, names)
+        q[iq] = np.fromiter(state.joint_positions.values(), float, len(names))[at]
+        v[iv] = [state.joint_velocities[names[i]] for i in at.tolist()]
     return q, v
+
+
+_INDICES: dict[tuple[int, tuple[str, ...]], tuple] = {}
+
+
+def _model_indices(human: "HumanModel", names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(positions in `names` of the model's joints, their q indices, their v indices), made once
+    per model and name list (a fitter sends one list throughout)."""
+    hit = _INDICES.get((id(human), names))
+    if hit is None or hit[0] is not human:
+        at = [i for i, n in enumerate(names) if n in human.idx_q]
+        hit = (human, np.array(at, dtype=int), np.array([human.idx_q[names[i]] for i in at], dtype=int),
+               np.array([human.idx_v[names[i]] for i in at], dtype=int))
+        if len(_INDICES) > 16:
+            _INDICES.clear()
+        _INDICES[(id(human), names)] = hit
+    return hit[1], hit[2], hit[3]
 
 
 __all__ = ["EXO_POSE_TOPIC", "POSE_FIELDS", "BASE_VELOCITY_FIELDS", "BASE_FRAME", "PoseState", "pack_pose_state",

@@ -33,6 +33,7 @@ from functools import lru_cache
 from typing import Literal, Mapping
 
 import numpy as np
+import pinocchio as pin
 
 from exo_core.devices.seat_pad import PAD_LENGTH_M, PAD_WIDTH_M, pad_grid
 from exo_core.estimation.spatial import cross3
@@ -80,6 +81,12 @@ def make_pose(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
     T[:3, :3] = rotation
     T[:3, 3] = translation
     return T
+
+
+def relative_pose(frame: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """frame^-1 @ pose for rigid 4x4 poses (world-from-F, world-from-X -> F-from-X): the rigid
+    inverse (R^T, -R^T p), not a general solve (half its CPU; equal to round-off)."""
+    return pin.SE3(frame).actInv(pin.SE3(pose)).homogeneous
 
 
 def apply(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
