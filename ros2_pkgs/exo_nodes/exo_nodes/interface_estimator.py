@@ -122,7 +122,6 @@ _JOIN_LIMIT = 3000
 # moved with the thigh's fitted pose.
 PAD_HOLD_NS = 2_000_000_000
 FRAMES_PER_TICK = 3  # estimates per _work call (~10 ms of work at most between flow reads)
-BUSY_PERIOD_S = 0.001  # _work's timer while frames wait; cancelled when none does (see _work)
 MAX_BATCH = 64  # messages taken per subscription wake-up
 
 
@@ -298,9 +297,9 @@ class InterfaceEstimatorNode(EstimatorNode):
                                data_qos(depth), raw=True, max_batch=MAX_BATCH, after_batch=kick)
         self._ready: deque[PairedFrame] = deque()  # live frames, paired, in stamp order
         self._static_ready: deque[PairedFrame] = deque()  # the static trial's, paired
-        # Runs only while paired frames wait (FRAMES_PER_TICK reached, plates not yet there):
-        # a 1 kHz timer ticking throughout cost ~75 us a call here, 7 % of a core doing nothing.
-        self._busy = self.create_timer(BUSY_PERIOD_S, self._work)
+        # The busy timer runs only while paired frames wait (FRAMES_PER_TICK reached, plates not
+        # yet there): a 1 kHz timer ticking throughout cost ~75 us a call, 7 % of a core idle.
+        self._start_work(self._work)
         self._in.announce_ready()
 
     # --- inputs -------------------------------------------------------------------------------
@@ -327,7 +326,7 @@ class InterfaceEstimatorNode(EstimatorNode):
         held, self._held = self._held, []
         for kind, msg_held in held:
             self._dispatch(kind, msg_held)
-        self._work()
+        self._kick()
 
     def _on_mat(self, side: str):
         """Mats are checked here as well as in the player: the node is the one that uses the
@@ -410,13 +409,7 @@ class InterfaceEstimatorNode(EstimatorNode):
             self._pairer.push_joints(sample)
 
     # --- the work -----------------------------------------------------------------------------
-    def _kick(self) -> None:
-        """After a batch of mats or fitted states: work now if no frame was waiting (else the
-        busy timer is running and serves them, FRAMES_PER_TICK a tick, as before)."""
-        if self._busy.is_canceled():
-            self._work()
-
-    def _work(self) -> None:
+    def _work(self) -> bool:
         """A few frames per call: callbacks stay short, so the executor keeps serving
         /exo/flow (a long callback lets the flow topic's history overwrite an END marker).
         Called after a batch of mats or fitted states when no frame was waiting (`_kick`), and
@@ -449,9 +442,7 @@ class InterfaceEstimatorNode(EstimatorNode):
             if not live and self._static_ready and self._plates_cover(self._static_ready[0].stamp_ns):
                 self._estimate(self._static_ready.popleft())
         self._release()
-        waiting = bool(self._ready or self._static_ready)
-        if waiting == self._busy.is_canceled():
-            self._busy.reset() if waiting else self._busy.cancel()
+        return self._has_ready()
 
     def _is_static(self, stamp_ns: int) -> bool:
         """A frame of the static trial, estimated after the live ones (parameter live_first)."""
