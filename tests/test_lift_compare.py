@@ -113,29 +113,12 @@ def test_compare_command_prints_table5_and_writes_the_report(pair, tmp_path):
 def _live_path(bag, advance=None):
     """The live node's path without ROS (its FitSession, LiftStream and estimator, frame by
     frame): (s after the first marker frame, estimates)."""
-    from exo_core.kinematics.fit_session import SessionSettings
     from exo_core.lift.estimator import LiftEstimator
-    from exo_core.lift.stream import LiftStream
-    from exo_nodes.cli.compare_cmds import read_exo_hip, read_handle
-    from exo_nodes.kinematic_fitter import session_for
-    from exo_nodes.recordings import read_markers
+    from exo_nodes.cli.compare_cmds import live_lift_frames
 
-    markers = read_markers(bag)
-    human, session = session_for(markers.info, SessionSettings.load())
-    stream = LiftStream(advance=advance)
-    for stamp, labels, positions in markers.frames:
-        for out in session.push(stamp, labels, positions):
-            stream.push_pose(out.stamp_ns, out.q, out.v)
-    for out in session.flush():
-        stream.push_pose(out.stamp_ns, out.q, out.v)
-    handle, hip = read_handle(bag), read_exo_hip(bag)
-    for stamp, value in zip(handle.stamps_ns, handle.values):
-        stream.push_handle(int(stamp), value[:3], value[3:])
-    for stamp, value in zip(hip.stamps_ns, hip.values):
-        stream.push_exo_hip(int(stamp), float(value[0]))
-    frames = stream.flush()
+    human, t0_ns, frames = live_lift_frames(bag, advance)
     estimator = LiftEstimator(human)
-    t = (np.array([f.stamp_ns for f in frames]) - markers.frames[0][0]) * 1e-9
+    t = (np.array([f.stamp_ns for f in frames]) - t0_ns) * 1e-9
     return t, [estimator.estimate(f) for f in frames]
 
 

@@ -171,27 +171,10 @@ def test_po_and_dc_recordings_declare_their_design_and_replay_offline_within_5_p
 def _node_path(recording, design):
     """The lift estimator node's computation without ROS (its FitSession, LiftStream and
     estimator, frame by frame) on a recording: per interface (T, 3) exo-on-human x, y, moment z."""
-    from exo_core.kinematics.fit_session import SessionSettings
     from exo_core.lift.estimator import LiftEstimator
-    from exo_core.lift.stream import LiftStream
-    from exo_nodes.cli.compare_cmds import read_exo_hip, read_handle
-    from exo_nodes.kinematic_fitter import session_for
-    from exo_nodes.recordings import read_markers
+    from exo_nodes.cli.compare_cmds import live_lift_frames
 
-    markers = read_markers(recording)
-    human, session = session_for(markers.info, SessionSettings.load())
-    stream = LiftStream()
-    for stamp, labels, positions in markers.frames:
-        for out in session.push(stamp, labels, positions):
-            stream.push_pose(out.stamp_ns, out.q, out.v)
-    for out in session.flush():
-        stream.push_pose(out.stamp_ns, out.q, out.v)
-    handle, hip = read_handle(recording), read_exo_hip(recording)
-    for stamp, value in zip(handle.stamps_ns, handle.values):
-        stream.push_handle(int(stamp), value[:3], value[3:])
-    for stamp, value in zip(hip.stamps_ns, hip.values):
-        stream.push_exo_hip(int(stamp), float(value[0]))
-    frames = stream.flush()
+    human, _t0_ns, frames = live_lift_frames(recording)
     estimator = LiftEstimator(human, design=design)
     estimates = [estimator.estimate(f) for f in frames]
     stamps = np.array([f.stamp_ns for f in frames])

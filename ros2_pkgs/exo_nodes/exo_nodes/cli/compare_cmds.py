@@ -97,6 +97,30 @@ def lift_frames(path: Path, encoders: bool = True) -> tuple[object, list[LiftFra
     return human, frames, worn
 
 
+def live_lift_frames(path: Path, advance: int | None = None) -> tuple[object, int, list[LiftFrameInput]]:
+    """The lift graph's inputs to its estimator without ROS: the live fitter (FitSession, frame
+    by frame) into the node's LiftStream with the recording's handle force and hip encoders
+    -> (human, first marker stamp ns, estimator inputs). `advance` as LiftStream's."""
+    from exo_core.kinematics.fit_session import SessionSettings
+    from exo_core.lift.stream import LiftStream
+    from exo_nodes.kinematic_fitter import session_for
+
+    markers = read_markers(path)
+    human, session = session_for(markers.info, SessionSettings.load())
+    stream = LiftStream(advance=advance)
+    for stamp, labels, positions in markers.frames:
+        for out in session.push(stamp, labels, positions):
+            stream.push_pose(out.stamp_ns, out.q, out.v)
+    for out in session.flush():
+        stream.push_pose(out.stamp_ns, out.q, out.v)
+    handle, hip = read_handle(path), read_exo_hip(path)
+    for stamp, value in zip(handle.stamps_ns, handle.values):
+        stream.push_handle(int(stamp), value[:3], value[3:])
+    for stamp, value in zip(hip.stamps_ns, hip.values):
+        stream.push_exo_hip(int(stamp), float(value[0]))
+    return human, int(markers.frames[0][0]), stream.flush()
+
+
 def recorded_design(path: Path) -> RecordedDesign | None:
     """The device `path`'s /recording/info declares (None: the prototype)."""
     return RecordedDesign.from_info(BagReader(path).info)
