@@ -103,6 +103,12 @@ class DesignSettings:
     alpha_max: float
     eta: float
     beam_deflection: str  # "kinematic" (rigid coupling) or "regression" (eq. 22)
+    # "seed001": the problem above. "torque_peer": the H problem a second toolchain (OpenSim
+    # Moco, peers/moco_design.py) expresses exactly: an ideal torque actuator at every joint
+    # (tau = residual_torque_ref * u, costed as the residuals; no MTGs, so no activation or
+    # passive terms), tracking as the time integral (trapezoid / T), rest at both ends (qd = 0)
+    # with the end accelerations free, and no jerk term (Moco has none of these three).
+    variant: str = "seed001"
 
     @classmethod
     def load(cls) -> "DesignSettings":
@@ -242,11 +248,17 @@ def exo_angles(kin, q, beam_deflection: str):
     return th_hip, (th_kin if beam_deflection == "kinematic" else th_reg), ca.norm_2(rel)
 
 
+def _residual_joints(settings: DesignSettings, n: int) -> tuple[int, ...]:
+    return tuple(range(n)) if settings.variant == "torque_peer" else RESIDUAL_JOINTS
+
+
 def _muscles(q, qd, act, mtgs: dict[str, MTGParameters], settings: DesignSettings):
     """MTG joint torques (eq. 2) into a generalised-force vector, the joint moments, and the
     weighted normalised active and passive squares of eq. (33)."""
     tau = ca.SX.zeros(q.shape[0])
     active, passive, moments = 0, 0, {}
+    if settings.variant == "torque_peer":
+        return tau, {joint: 0 * q[0] for joint, _, _ in MTG_JOINTS}, active, passive
     for k, (joint, iq, sides) in enumerate(MTG_JOINTS):
         fl, ex = mtgs[f"{joint}_flexion_mtg"], mtgs[f"{joint}_extension_mtg"]
         o_fl = mtg_output(fl, act[2 * k], q[iq], qd[iq])
@@ -303,7 +315,8 @@ def node_model(chain: PlanarChain, scenario: str, settings: DesignSettings, mtgs
     n = chain.nq
     q, qd, qdd = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
     act, adot = ca.SX.sym("a", 2 * len(MTG_JOINTS)), ca.SX.sym("adot", 2 * len(MTG_JOINTS))
-    res = ca.SX.sym("res", len(RESIDUAL_JOINTS))
+    joints = _residual_joints(settings, n)
+    res = ca.SX.sym("res", len(joints))
     motor, motor_rate = ca.SX.sym("tm"), ca.SX.sym("tmdot")
     share = ca.SX.sym("share")
     p = ca.SX.sym("p", len(DESIGN))
@@ -313,7 +326,9 @@ def node_model(chain: PlanarChain, scenario: str, settings: DesignSettings, mtgs
     a_grip = jg @ qdd + ca.jacobian(jg @ qd, q) @ qd
     f_box = -share * box_mass * (a_grip + ca.vertcat(0.0, GRAVITY))
     tau, moments, active, passive = _muscles(q, qd, act, mtgs, settings)
-    tau[list(RESIDUAL_JOINTS)] += settings.residual_torque_ref * res
+    tau[list(joints)] += settings.residual_torque_ref * res
+    if settings.variant == "torque_peer":
+        moments = {joint: settings.residual_torque_ref * res[joints.index(iq)] for joint, iq, _ in MTG_JOINTS}
     outputs = {"lumbar_moment": moments["lumbar"], "hip_moment": moments["hip"], "knee_moment": moments["knee"]}
     zero = 0 * q[0]
     pelvis_moment = zero
@@ -389,6 +404,8 @@ class DesignProblem:
         self.transcription = transcription
         self.subject, self.scenario, self.ref = subject, scenario, reference
         self.settings = settings or DesignSettings.load()
+        if self.settings.variant not in ("seed001", "torque_peer") or (self.settings.variant == "torque_peer" and scenario != "H"):
+            raise DesignSetupError("variant", f"{self.settings.variant!r} with scenario {scenario}: the torque peer is H only")
         self.warm = warm
         chain = build_chain(subject, exo=scenario != "H")
         if scenario == "DC":
@@ -430,7 +447,7 @@ class DesignProblem:
         opti = ca.Opti()
         Q, QD, QDD = opti.variable(n, P), opti.variable(n, P), opti.variable(n, P)
         A, AD = opti.variable(nm, P), opti.variable(nm, P)
-        R = opti.variable(len(RESIDUAL_JOINTS), P)
+        R = opti.variable(len(_residual_joints(s, n)), P)
         dc = self.scenario == "DC"
         TM = opti.variable(1, P) if dc else ca.DM.zeros(1, P)
         TMD = opti.variable(1, P) if dc else ca.DM.zeros(1, P)
@@ -447,9 +464,11 @@ class DesignProblem:
         # the lift starts and ends standing at rest (seed 001 section 4: upright at both ends),
         # joined to quiet standing without a jump in acceleration (a step in qdd is no motion a
         # body makes; replayed through the live estimator it rings in the slope accelerations)
+        peer = s.variant == "torque_peer"
         for end in (0, -1):
             opti.subject_to(QD[:, end] == 0)
-            opti.subject_to(QDD[:, end] == 0)
+            if not peer:
+                opti.subject_to(QDD[:, end] == 0)
         if dc:
             opti.subject_to(opti.bounded(-s.motor_torque_max / 10, ca.vec(TM) / 10, s.motor_torque_max / 10))
         opti.subject_to(opti.bounded(0.0, ca.vec(A), 1.0))
@@ -462,10 +481,13 @@ class DesignProblem:
         # objective (24) with (33): tracking at the nodes + the Lagrange term by quadrature
         w_track = s.weights["tracking_rotational"] / nodes.size
         tracking = w_track * ca.sumsqr(Q[:, nodes] - ca.DM(ref.q[nodes].T))
+        if peer:
+            tracking = s.weights["tracking_rotational"] * ca.dot(ca.sum1((Q - ca.DM(ref.q.T)) ** 2).T,
+                                                                 ca.DM(_quadrature(ref.t, hs))) / ref.duration
         lagrange = ca.dot(ca.vec(out["cost"]), ca.DM(_quadrature(ref.t, hs))) / ref.duration
         # jerk regularisation (ours): node accelerations enter the trapezoidal defects only through
         # neighbour averages, so an alternating qdd pattern would cost nothing without it
-        jerk = s.weights["c_jerk"] * ca.sumsqr(ca.diff(QDD, 1, 1)) / float(ref.t[1] - ref.t[0]) / ref.duration
+        jerk = (0.0 if peer else s.weights["c_jerk"]) * ca.sumsqr(ca.diff(QDD, 1, 1)) / float(ref.t[1] - ref.t[0]) / ref.duration
         opti.minimize(tracking + lagrange + jerk)
         self._initial(opti, Q, QD, QDD, A)
         opti.solver("ipopt", {"print_time": False, "expand": True}, {"max_iter": max_iter, "print_level": print_level,
