@@ -77,7 +77,10 @@ def suite_side(subject_id: str, nodes: int, samples: int = 4, seed: int = 7) -> 
                               "tau": np.asarray(inv(q, qd, qdd)).ravel().tolist()} for q, qd, qdd in states],
         "solution": {"success": result.stats.success, "objective": result.stats.objective,
                      "terms": result.objective_terms, "iterations": result.stats.iterations,
-                     "cpu_s": time.process_time() - start, "q": result.q.tolist(),
+                     "cpu_s": time.process_time() - start, "q": result.q.tolist(), "qd": result.qd.tolist(), "qdd": result.qdd.tolist(),
+                     "u": (np.column_stack([np.asarray(inv(q, qd, qdd)).ravel() for q, qd, qdd in
+                                            zip(result.q, result.qd, result.qdd)]).T
+                           / settings.residual_torque_ref).tolist(),
                      "lumbar_moment": np.asarray(result.series["lumbar_moment"]).tolist()},
     }
 
@@ -173,7 +176,9 @@ class MocoChain:
         tau = osim.InverseDynamicsSolver(model).solve(state, udot)
         return np.array([tau.get(i) for i in index])
 
-    def solve(self, max_iterations: int = 1000, tolerance: float = 1e-8) -> MocoResult:
+    def solve(self, guess: dict | None = None, max_iterations: int = 1000, tolerance: float = 1e-6) -> MocoResult:
+        """Moco's solution from the reference (q_ref, its finite-difference speeds, zero controls)
+        or from `guess` {"q", "qd", "qdd", "u"} ((N, nq) arrays on the grid)."""
         osim, spec = self.osim, self.spec
         t = np.asarray(spec["t"])
         q_ref = np.asarray(spec["q_ref"])
@@ -207,16 +212,20 @@ class MocoChain:
         solver.set_optim_constraint_tolerance(tolerance)
         solver.set_optim_max_iterations(max_iterations)
         solver.set_parallel(0)
-        solver.set_optim_hessian_approximation(os.environ.get("MOCO_HESSIAN", "limited-memory"))
         solver.set_verbosity(0)
-        solver.set_optim_ipopt_print_level(int(os.environ.get("MOCO_PRINT", "0")))
-        guess = solver.createGuess()
-        guess.resampleWithNumTimes(t.size)
-        qd_ref = np.gradient(q_ref, t, axis=0)
+        solver.set_optim_ipopt_print_level(0)
+        start_q, start_qd = (q_ref, np.gradient(q_ref, t, axis=0)) if guess is None else \
+            (np.asarray(guess["q"]), np.asarray(guess["qd"]))
+        initial = solver.createGuess()
+        initial.resampleWithNumTimes(t.size)
+        column = lambda a, k: osim.Vector([float(v) for v in a[:, k]])  # noqa: E731
         for k, name in enumerate(self.joints):
-            guess.setState(f"/jointset/{name}/{name}/value", osim.Vector([float(v) for v in q_ref[:, k]]))
-            guess.setState(f"/jointset/{name}/{name}/speed", osim.Vector([float(v) for v in qd_ref[:, k]]))
-        solver.setGuess(guess)
+            initial.setState(f"/jointset/{name}/{name}/value", column(start_q, k))
+            initial.setState(f"/jointset/{name}/{name}/speed", column(start_qd, k))
+            if guess is not None:
+                initial.setControl(f"/forceset/tau_{name}", column(np.asarray(guess["u"]), k))
+                initial.setDerivative(f"/jointset/{name}/{name}/accel", column(np.asarray(guess["qdd"]), k))
+        solver.setGuess(initial)
         start = time.process_time()
         solution = study.solve()
         cpu = time.process_time() - start
