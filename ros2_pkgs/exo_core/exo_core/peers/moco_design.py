@@ -177,7 +177,8 @@ class MocoChain:
         return np.array([tau.get(i) for i in index])
 
     def solve(self, guess: dict | None = None, max_iterations: int = 1000, tolerance: float = 1e-6) -> MocoResult:
-        """Moco's solution from the reference (q_ref, its finite-difference speeds, zero controls)
+        """Moco's solution from the reference (q_ref, its finite-difference speeds and accelerations,
+        zero controls)
         or from `guess` {"q", "qd", "qdd", "u"} ((N, nq) arrays on the grid)."""
         osim, spec = self.osim, self.spec
         t = np.asarray(spec["t"])
@@ -214,17 +215,20 @@ class MocoChain:
         solver.set_parallel(0)
         solver.set_verbosity(0)
         solver.set_optim_ipopt_print_level(0)
-        start_q, start_qd = (q_ref, np.gradient(q_ref, t, axis=0)) if guess is None else \
-            (np.asarray(guess["q"]), np.asarray(guess["qd"]))
+        if guess is None:
+            qd_ref = np.gradient(q_ref, t, axis=0)
+            guess = {"q": q_ref, "qd": qd_ref, "qdd": np.gradient(qd_ref, t, axis=0), "u": np.zeros_like(q_ref)}
         initial = solver.createGuess()
         initial.resampleWithNumTimes(t.size)
         column = lambda a, k: osim.Vector([float(v) for v in a[:, k]])  # noqa: E731
         for k, name in enumerate(self.joints):
-            initial.setState(f"/jointset/{name}/{name}/value", column(start_q, k))
-            initial.setState(f"/jointset/{name}/{name}/speed", column(start_qd, k))
-            if guess is not None:
-                initial.setControl(f"/forceset/tau_{name}", column(np.asarray(guess["u"]), k))
-                initial.setDerivative(f"/jointset/{name}/{name}/accel", column(np.asarray(guess["qdd"]), k))
+            for kind, key in (("value", "q"), ("speed", "qd"), ("accel", "qdd")):
+                values = column(np.asarray(guess[key]), k)
+                if kind == "accel":
+                    initial.setDerivative(f"/jointset/{name}/{name}/accel", values)
+                else:
+                    initial.setState(f"/jointset/{name}/{name}/{kind}", values)
+            initial.setControl(f"/forceset/tau_{name}", column(np.asarray(guess["u"]), k))
         solver.setGuess(initial)
         start = time.process_time()
         solution = study.solve()
