@@ -404,8 +404,9 @@ class DesignProblem:
         self.transcription = transcription
         self.subject, self.scenario, self.ref = subject, scenario, reference
         self.settings = settings or DesignSettings.load()
-        if self.settings.variant not in ("seed001", "torque_peer") or (self.settings.variant == "torque_peer" and scenario != "H"):
-            raise DesignSetupError("variant", f"{self.settings.variant!r} with scenario {scenario}: the torque peer is H only")
+        variant = self.settings.variant
+        if variant not in ("seed001", "torque_peer") or (variant == "torque_peer" and scenario != "H"):
+            raise DesignSetupError("variant", f"{variant!r} with scenario {scenario}: the torque peer is H only")
         self.warm = warm
         chain = build_chain(subject, exo=scenario != "H")
         if scenario == "DC":
@@ -487,7 +488,8 @@ class DesignProblem:
         lagrange = ca.dot(ca.vec(out["cost"]), ca.DM(_quadrature(ref.t, hs))) / ref.duration
         # jerk regularisation (ours): node accelerations enter the trapezoidal defects only through
         # neighbour averages, so an alternating qdd pattern would cost nothing without it
-        jerk = (0.0 if peer else s.weights["c_jerk"]) * ca.sumsqr(ca.diff(QDD, 1, 1)) / float(ref.t[1] - ref.t[0]) / ref.duration
+        c_jerk = 0.0 if peer else s.weights["c_jerk"]
+        jerk = c_jerk * ca.sumsqr(ca.diff(QDD, 1, 1)) / float(ref.t[1] - ref.t[0]) / ref.duration
         opti.minimize(tracking + lagrange + jerk)
         self._initial(opti, Q, QD, QDD, A)
         opti.solver("ipopt", {"print_time": False, "expand": True}, {"max_iter": max_iter, "print_level": print_level,
