@@ -271,3 +271,19 @@ def test_flow_messages_of_another_run_are_ignored_and_the_newer_graph_stops() ->
     assert older.finished_with is None and len(older.lines) == 1 and "ignored" in older.lines[0]  # one line
     assert not newer_filter.accepts(from_older)
     assert newer.finished_with == RunFilter.FOREIGN_EXIT and "this graph stops" in newer.lines[0]
+
+
+def test_a_users_domain_is_never_picked_as_free_while_a_graph_runs_on_it(tmp_path):
+    from exo_nodes.domains import lease_domain
+
+    with lease_domain(requested=42, env={}, lock_dir=tmp_path) as mine, \
+            lease_domain(requested=42, env={}, lock_dir=tmp_path) as also_mine:  # a user's domain is shared
+        assert mine.domain == also_mine.domain == 42
+        from exo_nodes.graph import DOMAIN_RANGES, GraphError
+
+        leases = [lease_domain(env={}, lock_dir=tmp_path) for _ in range(sum(len(r) for r in DOMAIN_RANGES) - 1)]
+        assert 42 not in {lease.domain for lease in leases}  # every other domain, never the user's
+        with pytest.raises(GraphError):
+            lease_domain(env={}, lock_dir=tmp_path)
+        for lease in leases:
+            lease.release()

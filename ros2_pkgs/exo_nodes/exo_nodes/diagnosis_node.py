@@ -171,7 +171,7 @@ class DiagnosisNode(SuiteNode):
         if pending is not None:
             self._publish(pending)
         if self._ended:
-            if self._out.all_done() or not self._out.consumers:
+            if self._out.settled():
                 self.finish()
             return
         if not self._producers or not self._in.drained:
@@ -187,7 +187,7 @@ class DiagnosisNode(SuiteNode):
             self._in.ack()
             self._out.send_end(dict(self._drops), {"verdicts": str(len(self.verdicts))})
             self._in.announce_done()
-        if self._ended and (self._out.all_done() or not self._out.consumers):
+        if self._ended and (self._out.settled()):
             self.finish()
 
     def _publish(self, data: dict) -> None:

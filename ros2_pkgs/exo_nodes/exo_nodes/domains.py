@@ -57,14 +57,18 @@ class DomainLease:
         self.release()
 
 
-def _try_lock(domain: int, lock_dir: Path) -> IO | None:
+def _try_lock(domain: int, lock_dir: Path, shared: bool = False) -> IO | None:
+    """An exclusive lock for a domain of the graph's own; a shared one for a user's domain, so
+    that no graph picks it as free while the user's runs on it (several may share it)."""
     lock_dir.mkdir(parents=True, exist_ok=True)
     handle = open(lock_dir / f"{domain}.lock", "a+")
     try:
-        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        fcntl.flock(handle, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
     except BlockingIOError:
         handle.close()
         return None
+    if shared:
+        return handle
     handle.seek(0)
     handle.truncate()
     handle.write(f"{os.getpid()}\n")
@@ -86,7 +90,7 @@ def lease_domain(requested: int | None = None, env: Mapping[str, str] | None = N
     if requested is not None:
         if not any(requested in r for r in (range(0, 102), range(215, 233))):
             raise GraphError("launcher", f"ROS domain {requested} is outside the valid ranges 0-101, 215-232")
-        return DomainLease(requested, chosen_by_user=True)
+        return DomainLease(requested, chosen_by_user=True, _lock=_try_lock(requested, lock_dir, shared=True))
     candidates = [d for r in DOMAIN_RANGES for d in r]
     random.Random(os.getpid()).shuffle(candidates)
     for domain in candidates:

@@ -123,6 +123,8 @@ class EstimatorNode(SuiteNode):
         self._pending.clear()
 
     def _check_end(self) -> None:
+        if self._has_ready():  # the busy timer serves waiting frames; this never lets one be stranded
+            self._work_round()
         self._release()
         if not self._ended and self._producers and self._in.drained and not self._has_ready():
             self._flush_frames()
@@ -135,7 +137,7 @@ class EstimatorNode(SuiteNode):
             self._in.announce_done()
             self.get_logger().info(f"end of stream: {self._estimated} frames estimated, "
                                    f"{sum(self._all_drops().values())} dropped")
-        if self._ended and (self._out.all_done() or not self._out.consumers):
+        if self._ended and (self._out.settled()):
             self.finish()
 
     def _drop_held(self) -> None:

@@ -383,6 +383,14 @@ class FlowWindow:
     def all_done(self) -> bool:
         return all(c.done for c in self.consumers.values())
 
+    def settled(self) -> bool:
+        """A producer that has sent its END may exit: every consumer said DONE, or its process
+        has been gone GONE_GRACE_S (a DONE published just before its node exited can be lost
+        with its publisher; waiting for it held a finished node forever, seen once in a
+        fresh-clone suite beside a CPU hog)."""
+        dead = set(self.dead_consumers())
+        return all(c.done or name in dead for name, c in self.consumers.items())
+
     def dead_consumers(self) -> list[str]:
         """Consumers not done whose process is gone (READY gave their pid) since more than
         GONE_GRACE_S: a consumer that published DONE and exited may be gone before its DONE is

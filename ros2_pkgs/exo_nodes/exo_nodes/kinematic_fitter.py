@@ -254,7 +254,7 @@ class KinematicFitter(SuiteNode):
             self._out.send_end(self._all_drops(), {})
             self._flow.ack()
             self._flow.announce_done()
-        if self._ended and (self._out.all_done() or not self._out.consumers):
+        if self._ended and (self._out.settled()):
             self.finish()
 
     def _all_drops(self) -> dict[tuple[str, str], int]:
