@@ -287,3 +287,21 @@ def test_a_users_domain_is_never_picked_as_free_while_a_graph_runs_on_it(tmp_pat
             lease_domain(env={}, lock_dir=tmp_path)
         for lease in leases:
             lease.release()
+
+
+def test_a_test_graphs_domain_passes_over_one_a_graph_holds(tmp_path, monkeypatch):
+    from exo_nodes import domains
+    from exo_nodes.graph import allocate_domain_id
+
+    import itertools
+
+    from exo_nodes import graph
+
+    monkeypatch.setattr(domains, "LOCK_DIR", tmp_path)
+    monkeypatch.setattr(graph, "_domain_counter", itertools.count())
+    first = allocate_domain_id(seed=5)
+    with domains.lease_domain(requested=first, env={}, lock_dir=tmp_path):  # a user's graph on it
+        assert not domains.domain_is_free(first, tmp_path)
+        monkeypatch.setattr(graph, "_domain_counter", itertools.count())
+        assert allocate_domain_id(seed=5) != first
+    assert domains.domain_is_free(first, tmp_path)

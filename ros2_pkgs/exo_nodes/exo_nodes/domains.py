@@ -76,6 +76,18 @@ def _try_lock(domain: int, lock_dir: Path, shared: bool = False) -> IO | None:
     return handle
 
 
+def domain_is_free(domain: int, lock_dir: Path | None = None) -> bool:
+    """No graph holds `domain` now, its own or a user's (a snapshot: the lease is what holds it)."""
+    lock_dir = LOCK_DIR if lock_dir is None else lock_dir
+    lock_dir.mkdir(parents=True, exist_ok=True)
+    with open(lock_dir / f"{domain}.lock", "a+") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return False
+    return True
+
+
 def lease_domain(requested: int | None = None, env: Mapping[str, str] | None = None,
                  lock_dir: Path | None = None) -> DomainLease:
     """The domain a graph runs on: `requested`, else the environment's ROS_DOMAIN_ID, else a

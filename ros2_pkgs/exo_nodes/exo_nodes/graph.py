@@ -70,9 +70,14 @@ def allocate_domain_id(seed: int | None = None) -> int:
 
     Derived from the pid and a per-process counter, folded into the valid domain ranges.
     """
+    from exo_nodes.domains import domain_is_free  # domains imports this module
+
     valid = [d for r in DOMAIN_RANGES for d in r]
     base = os.getpid() if seed is None else seed
-    return valid[(base * 7 + next(_domain_counter)) % len(valid)]
+    start = (base * 7 + next(_domain_counter)) % len(valid)
+    # A domain another graph holds (exo run's own, or a test graph's) is passed over.
+    order = valid[start:] + valid[:start]
+    return next((d for d in order if domain_is_free(d)), order[0])
 
 
 def isolated_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
