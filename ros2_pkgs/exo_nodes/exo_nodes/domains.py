@@ -57,9 +57,8 @@ class DomainLease:
         self.release()
 
 
-def _try_lock(domain: int, lock_dir: Path, shared: bool = False) -> IO | None:
-    """An exclusive lock for a domain of the graph's own; a shared one for a user's domain, so
-    that no graph picks it as free while the user's runs on it (several may share it)."""
+def _open_locked(domain: int, lock_dir: Path, shared: bool) -> IO | None:
+    """The domain's lock file, flocked (shared or exclusive, never waiting), or None if held."""
     lock_dir.mkdir(parents=True, exist_ok=True)
     handle = open(lock_dir / f"{domain}.lock", "a+")
     try:
@@ -67,7 +66,15 @@ def _try_lock(domain: int, lock_dir: Path, shared: bool = False) -> IO | None:
     except BlockingIOError:
         handle.close()
         return None
-    if shared:
+    return handle
+
+
+def _try_lock(domain: int, lock_dir: Path, shared: bool = False) -> IO | None:
+    """An exclusive lock for a domain of the graph's own (its file names the holder's pid); a
+    shared one for a user's domain, so that no graph picks it as free while the user's runs on
+    it (several may share it)."""
+    handle = _open_locked(domain, lock_dir, shared)
+    if handle is None or shared:
         return handle
     handle.seek(0)
     handle.truncate()
@@ -78,13 +85,10 @@ def _try_lock(domain: int, lock_dir: Path, shared: bool = False) -> IO | None:
 
 def domain_is_free(domain: int, lock_dir: Path | None = None) -> bool:
     """No graph holds `domain` now, its own or a user's (a snapshot: the lease is what holds it)."""
-    lock_dir = LOCK_DIR if lock_dir is None else lock_dir
-    lock_dir.mkdir(parents=True, exist_ok=True)
-    with open(lock_dir / f"{domain}.lock", "a+") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            return False
+    handle = _open_locked(domain, LOCK_DIR if lock_dir is None else lock_dir, shared=False)
+    if handle is None:
+        return False
+    handle.close()
     return True
 
 
