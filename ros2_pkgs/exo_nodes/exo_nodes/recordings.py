@@ -19,7 +19,7 @@ from exo_core.kinematics.scaling import scaler_for
 from exo_core.models.chair import LegLengths
 from exo_core.models.human import HumanModel
 from exo_core.studies.sweep import RecordingStreams
-from exo_core.subject import Subject
+from exo_core.subject import subject_from_info
 from exo_msgs_py import topics
 from exo_msgs_py.marker_cdr import markers_from_cdr
 from exo_msgs_py.mcap_io import BagReader, InvalidRecording
@@ -35,8 +35,11 @@ def read_chair_recording(path: Path) -> tuple["RecordingStreams", "RecordedChann
     markers, mats, both plates' wrenches, the exo encoders and the info's leg lengths."""
     reader = BagReader(path)
     info = reader.info or {}
-    s = info.get("subject") or {}
-    subject = Subject(str(s.get("id", "?")), float(s["mass"]), float(s["height"]), str(s.get("sex", "male")))
+    # The nodes' rule (subject_from_info): a built-in subject keeps its segment proportions
+    # (S4's longer trunk, trunk_length_factor 1.08); a plain Subject here had fitted S4's
+    # recordings offline with another body than the live graph (the fits differed by up to
+    # 0.2 rad, the quiet hip moment's sd by 0.4 N m, which looked like live-only noise).
+    subject = subject_from_info({"subject": {"id": "?", **(info.get("subject") or {})}})
     calibration = info.get("calibration") or {"start": 0.0, "end": 2.0}
     origins = {n: np.asarray(p["origin"], float) for n, p in (info.get("force_plates") or {}).items()}
     markers, mats = [], {"right": [], "left": []}
