@@ -113,7 +113,11 @@ def accuracy(quiet: QuietFrames, mode: str, criterion: str = "quadratic") -> Acc
 
 @dataclass(frozen=True)
 class LiveSpread:
-    """The live graph's quiet-sitting support and hip moment, from its output (issue 10 item 4)."""
+    """The live graph's quiet-sitting support and hip moment, from its output (issue 10 item 4).
+
+    The bars are on the estimate's own frame-to-frame sd; the truth moves too (a recording's
+    sway; a stick-slip chair knee makes the support wander by ~0.8 % BW), so its own sd and the
+    sd of estimate - truth are given beside it (nan without the truth's joint moments)."""
 
     frames: int
     support_pct_median: float
@@ -122,11 +126,17 @@ class LiveSpread:
     hip_nm_median: float
     hip_sd_nm: float
     modes: dict
+    truth_support_sd_pct: float = float("nan")
+    support_error_sd_pct: float = float("nan")  # sd of estimate - truth
+    truth_hip_sd_nm: float = float("nan")
+    hip_error_sd_nm: float = float("nan")
 
     def line(self) -> str:
         return (f"live       n={self.frames:4d} support {self.support_pct_median:.2f} % (truth "
-                f"{self.truth_support_pct_median:.2f}) sd {self.support_sd_pct:.2f} %BW  hip {self.hip_nm_median:+.2f} "
-                f"N m sd {self.hip_sd_nm:.2f}  {self.modes}")
+                f"{self.truth_support_pct_median:.2f}) sd {self.support_sd_pct:.2f} %BW (truth's "
+                f"{self.truth_support_sd_pct:.2f}, of the error {self.support_error_sd_pct:.2f})  hip "
+                f"{self.hip_nm_median:+.2f} N m sd {self.hip_sd_nm:.2f} (truth's {self.truth_hip_sd_nm:.2f}, "
+                f"of the error {self.hip_error_sd_nm:.2f})  {self.modes}")
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -147,10 +157,24 @@ def live_spread(support: dict[int, float], modes: dict[int, str], hip: dict[int,
     counted: dict[str, int] = {}
     for t in stamps:
         counted[modes.get(t, "?")] = counted.get(modes.get(t, "?"), 0) + 1
-    nan = float("nan")
-    return LiveSpread(len(stamps), float(np.median(s)) if len(s) else nan,
-                      float(np.median(truth_support)) if len(s) else nan, float(np.std(s)) if len(s) else nan,
-                      float(np.median(h)) if len(h) else nan, float(np.std(h)) if len(h) else nan, counted)
+    if not stamps:
+        nan = float("nan")
+        return LiveSpread(0, nan, nan, nan, nan, nan, counted)
+    truth_hip = _truth_hip(truth, times)
+    return LiveSpread(len(stamps), float(np.median(s)), float(np.median(truth_support)), float(np.std(s)),
+                      float(np.median(h)), float(np.std(h)), counted,
+                      truth_support_sd_pct=float(np.std(truth_support)),
+                      support_error_sd_pct=float(np.std(s - truth_support)),
+                      truth_hip_sd_nm=float(np.std(truth_hip)), hip_error_sd_nm=float(np.std(h - truth_hip)))
+
+
+def _truth_hip(truth: dict[str, np.ndarray], times: np.ndarray) -> np.ndarray:
+    """The truth's mean hip flexion moment of both sides at `times` (nan without it)."""
+    if "tau" not in truth or "joint_names" not in truth:
+        return np.full(len(times), np.nan)
+    names = list(truth["joint_names"])
+    return np.mean([np.interp(times, truth["time"], truth["tau"][:, names.index(f"hip_flexion_{side}")])
+                    for side in "rl"], axis=0)
 
 
 __all__ = ["Accuracy", "LiveSpread", "QuietFrames", "accuracy", "live_spread", "quiet_frames", "truth_beside"]
