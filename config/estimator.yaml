@@ -60,7 +60,14 @@ pairing:
   mat_tolerance_ms: 2.0   # right/left frames of one acquisition
   left_mat: auto          # auto | required | mirror (CONTRACT.md: right only = mirrored left)
   # Accelerations: slope of the least-squares line through the velocities of the paired joint
-  # state and the 2 h before it (estimation/pairing.py). h = 5 cuts the derivative's noise sd
-  # ~7x against a central difference; the acceleration is then that of 5 joint states (50 ms at
-  # 100 Hz) before the frame, but no frame waits for later joint states (no added latency).
-  acceleration_half_window: 5
+  # state and the 2 h before it (estimation/pairing.py). Causal: no frame waits for later joint
+  # states (no publication delay); the acceleration lags instead: the fitter's rates are 42 ms
+  # late (half a frame + the 6 Hz Butterworth's 37.5 ms) and the line's slope is that of its
+  # centre, h joint states back: 42 + 10 h ms at 100 Hz, 162 ms at h = 12 (-3 dB of the
+  # acceleration's response 2.3 Hz; 4.3 Hz at h = 5). Fit noise differentiated twice: the sd
+  # falls about as the window^-2.5. Measured on held-out recordings (docs/notes/s8-hipsd.md,
+  # quiet-sitting hip-moment sd, live path, N m, h = 5 -> 12): S4 comfort 21 2.43 -> 1.42 live
+  # (the truth's own sway 1.22), S2 low 22 1.43 -> 0.72, S5 high 23 1.60 -> 0.79, S4 low 42
+  # 2.01 -> 1.39; the sit-downs' hip error vs truth unchanged (S3 high 41: 4.04 -> 3.92 RMS).
+  # The bar (issue 10 item 4): <= 1.5 N m. A Pairer made without h takes this one.
+  acceleration_half_window: 12

@@ -224,3 +224,53 @@ def test_early_release_pairs_exactly_as_waiting_for_the_stream_does():
     released = batch.pop_ready() + batch.flush()
     assert [(f.stamp_ns, f.joints.stamp_ns) for f in live] == [(f.stamp_ns, f.joints.stamp_ns) for f in released]
     assert len(live) > 50
+
+
+def test_a_pairer_made_without_a_window_takes_the_configs(tmp_path, monkeypatch: pytest.MonkeyPatch):
+    """The node reads config/estimator.yaml's window; a Pairer made without one (the offline
+    replay) must pair with the same, or the offline path and the graph differ on the same fits."""
+    from exo_core import config
+
+    shipped = config.load("estimator")["pairing"]["acceleration_half_window"]
+    assert Pairer().half_window == shipped
+    (tmp_path / "estimator.yaml").write_text("pairing: {acceleration_half_window: 7}\n")
+    monkeypatch.setenv("EXO_CONFIG_DIR", str(tmp_path))
+    assert Pairer().half_window == 7
+    assert Pairer(half_window=2).half_window == 2
+
+
+@pytest.mark.parametrize("h", [5, 12])
+def test_the_acceleration_is_that_of_h_joint_states_before_the_frame(h):
+    """v = t^2 / 2 (acceleration t): the trailing line's slope is exactly the acceleration at its
+    centre, h joint states (10 h ms) before the paired state: the lag config/estimator.yaml states."""
+    pairer = Pairer(half_window=h)
+    events = [(k * 10 * MS, "j") for k in range(100)] + [(round(k * 1e9 / 60), "m") for k in range(60)]
+    frames = []
+    for stamp, kind in sorted(events):
+        if kind == "j":
+            t = stamp * 1e-9
+            pairer.push_joints(JointSample(stamp, np.array([t]), np.array([0.5 * t * t])))
+        else:
+            pairer.push_mat("right", stamp, _mat(stamp))
+            pairer.push_mat("left", stamp, _mat(stamp))
+        frames += pairer.pop_ready()
+    full = [f for f in frames if f.joints.stamp_ns >= 2 * h * 10 * MS]
+    assert len(full) > 20
+    for f in full:
+        assert f.qdd[0] == pytest.approx(f.joints.stamp_ns * 1e-9 - h * 0.010, abs=1e-9)
+
+
+def test_the_accelerations_noise_falls_as_the_window_to_the_power_minus_one_and_a_half():
+    """White velocity noise of sd s through a least-squares line over 2h + 1 samples dt apart:
+    the slope's sd is s / (dt sqrt(h (h + 1) (2h + 1) / 3)). h = 5 -> 12 divides it by 3.4."""
+    sd = {}
+    for h in (5, 12):
+        errors = []
+        for seed in range(4):
+            frames = [f for f in _noisy_frames(h, rng_seed=seed) if 0.3 < f.joints.stamp_ns * 1e-9 < 0.95]
+            errors += [f.qdd[0] - 2 * (f.joints.stamp_ns * 1e-9 - h * 0.010) for f in frames]
+        sd[h] = np.std(errors)
+    theory = lambda h: 0.01 / (0.010 * np.sqrt(h * (h + 1) * (2 * h + 1) / 3))  # noqa: E731
+    for h in sd:
+        assert sd[h] == pytest.approx(theory(h), rel=0.2), (h, sd[h], theory(h))
+    assert sd[5] / sd[12] == pytest.approx(theory(5) / theory(12), rel=0.25)

@@ -18,13 +18,20 @@ the same in a batch run, where every state is there first: only when a frame is 
 differs. The stream's spacing is the median of its last intervals, not an assumed rate.
 
 Accelerations (issue 10): the slope of the least-squares line through the velocities of the
-paired joint state and the 2 h before it (h = `half_window`, at their actual stamps). A central
-difference of two causal-filter velocities 20 ms apart made the live support jitter by 2.6 % BW
-(sd) in quiet sitting; the 11-sample line (h = 5) divides the derivative's noise sd by ~7. The
+paired joint state and the 2 h before it (h = `half_window`, at their actual stamps). The
 window trails the paired state, so no frame waits for later joint states (the output latency
-stays the pairing's); the price is that the acceleration is that of the window's centre, h x 10
-ms = 50 ms before the frame at 100 Hz, which in quiet sitting and slow sit-downs is the same
-to within the noise. h = 1 is a three-sample line.
+stays the pairing's); the price is a lag of the acceleration, not of the frame: the line's
+slope is that of its centre, h joint states before the frame, and the fitter's rates are
+themselves late (filters.LiveDerivatives: half a frame and the 6 Hz Butterworth's 37.5 ms,
+lift.stream.velocity_delay_s), so at 100 Hz the acceleration is that of 42 + 10 h ms before
+the frame. The noise is the fit's marker noise differentiated twice: its sd falls about as the
+window's span to the power -2.5 (white noise; -3 dB of the chain at 4.3 Hz for h = 5, 2.3 Hz
+for h = 12). config/estimator.yaml sets h for the live graph from measurements on held-out
+recordings (docs/notes/s8-hipsd.md): a central difference (h = 1) made the live support jitter
+by 2.6 % BW (sd) in quiet sitting; h = 5 left S4's hip moment at 2.4 N m (sd); h = 12 (162 ms)
+brings it under 1.5 N m, the sit-downs' hip error unchanged. A Pairer made without h takes
+the config's, so the offline replay pairs as the node does (on zero-lag rates the lag is then
+10 h ms). h = 1 is a three-sample line.
 
 Left mat: CONTRACT.md says a recording with only the right mat means the left one is its mirror
 image. Mirroring about the sagittal plane keeps row and column indices (column 0 is lateral on
@@ -43,11 +50,13 @@ from typing import Literal
 
 import numpy as np
 
+from exo_core import config
+
 LeftMatMode = Literal["auto", "required", "mirror"]
 
 DEFAULT_TOLERANCE_NS: int = 6_000_000
 DEFAULT_MAT_TOLERANCE_NS: int = 2_000_000
-DEFAULT_HALF_WINDOW: int = 5  # config/estimator.yaml pairing.acceleration_half_window
+DEFAULT_HALF_WINDOW: int = 5  # without config/estimator.yaml pairing.acceleration_half_window
 # Joint states older than this behind the newest mat frame are no longer needed.
 _KEEP_JOINTS_NS: int = 1_000_000_000
 # The next joint state is expected no sooner than this fraction of the stream's median spacing.
@@ -99,8 +108,9 @@ class Pairer:
         tolerance_ns: int = DEFAULT_TOLERANCE_NS,
         mat_tolerance_ns: int = DEFAULT_MAT_TOLERANCE_NS,
         left_mat: LeftMatMode = "auto",
-        half_window: int = DEFAULT_HALF_WINDOW,
+        half_window: int | None = None,
     ) -> None:
+        half_window = configured_half_window() if half_window is None else half_window
         if half_window < 1:
             raise ValueError(f"acceleration half window must be >= 1 joint state, got {half_window}")
         self.half_window = int(half_window)
@@ -263,6 +273,11 @@ class Pairer:
         for s in [s for s in self._mats["left"] if s < self._last_released_ns - self.mat_tolerance_ns]:
             del self._mats["left"][s]
             self.stats.dropped["left mat frame without a right frame"] += 1
+
+
+def configured_half_window() -> int:
+    """config/estimator.yaml pairing.acceleration_half_window (DEFAULT_HALF_WINDOW without it)."""
+    return int(config.load("estimator").get("pairing", {}).get("acceleration_half_window", DEFAULT_HALF_WINDOW))
 
 
 def least_squares_slope(stamps_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
