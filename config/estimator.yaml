@@ -66,8 +66,9 @@ pairing:
   # centre, h joint states back: 42 + 10 h ms at 100 Hz, 162 ms at h = 12 (-3 dB of the
   # acceleration's response 2.3 Hz; 4.3 Hz at h = 5). Fit noise differentiated twice: the sd
   # falls about as the window^-2.5. Measured on held-out recordings (docs/notes/s8-hipsd.md,
-  # quiet-sitting hip-moment sd, live path, N m, h = 5 -> 12): S4 comfort 21 2.43 -> 1.42 live
-  # (the truth's own sway 1.22), S2 low 22 1.43 -> 0.72, S5 high 23 1.60 -> 0.79, S4 low 42
-  # 2.01 -> 1.39; the sit-downs' hip error vs truth unchanged (S3 high 41: 4.04 -> 3.92 RMS).
+  # quiet-sitting hip-moment sd, live graph, N m, h = 5 -> 12): S4 comfort 21 2.43 -> 1.42 (the
+  # truth's own sway 1.22), S2 low 22 1.43 -> 0.71, S5 high 23 1.55 -> 0.79, S3 high 41 2.07 ->
+  # 1.32, S4 low 42 1.97 -> 1.33; the sit-downs' hip error vs truth no worse (S3 high 41: 4.04 ->
+  # 3.92 N m RMS).
   # The bar (issue 10 item 4): <= 1.5 N m. A Pairer made without h takes this one.
   acceleration_half_window: 12

@@ -29,7 +29,7 @@ window's span to the power -2.5 (white noise; -3 dB of the chain at 4.3 Hz for h
 for h = 12). config/estimator.yaml sets h for the live graph from measurements on held-out
 recordings (docs/notes/s8-hipsd.md): a central difference (h = 1) made the live support jitter
 by 2.6 % BW (sd) in quiet sitting; h = 5 left S4's hip moment at 2.4 N m (sd); h = 12 (162 ms)
-brings it under 1.5 N m, the sit-downs' hip error unchanged. A Pairer made without h takes
+brings it under 1.5 N m, the sit-downs' hip error no worse. A Pairer made without h takes
 the config's, so the offline replay pairs as the node does (on zero-lag rates the lag is then
 10 h ms). h = 1 is a three-sample line.
 
