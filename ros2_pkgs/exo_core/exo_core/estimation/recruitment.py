@@ -297,7 +297,7 @@ def _result(problem, crit, sol, outer, inner, elapsed, criterion, backend) -> Re
         iterations=outer,
         solve_time_s=elapsed,
         residual_use=use,
-        objective=crit.value(sol.x),
+        objective=crit.value_at(activations),
         multipliers=sol.multipliers,
         equality_residual=sol.equality_residual,
         criterion=criterion,
@@ -320,10 +320,12 @@ class BoundPattern:
 
     @staticmethod
     def of(problem: RecruitmentProblem, x: np.ndarray) -> "BoundPattern":
-        values = np.zeros(x.shape, dtype=np.int8)
-        values[x <= problem.lower] = -1
-        values[x >= problem.upper] = 1
-        return BoundPattern(values, problem.spans, problem.ids)
+        """+1 where x >= upper (a fixed coordinate, lower == upper, included), else -1 where
+        x <= lower, else 0; from the comparisons' int8 views (masked assignment into an int8
+        array cost several times as much, once per frame)."""
+        upper = x >= problem.upper
+        lower = (x <= problem.lower) & ~upper
+        return BoundPattern(upper.view(np.int8) - lower.view(np.int8), problem.spans, problem.ids)
 
     def on(self, problem: RecruitmentProblem) -> np.ndarray | None:
         """The pattern as a start for `problem`: only if its columns are the same actuators (kinds

@@ -43,9 +43,12 @@ class DiagonalQP:
                 raise QPDataError(name, f"shape {getattr(self, name).shape}, expected ({n},)")
         if self.d.shape != (m,):
             raise QPDataError("d", f"shape {self.d.shape}, expected ({m},)")
-        if not np.all(self.h > 0):
+        # Reductions rather than element-wise tests (a NaN propagates through min and max, so
+        # it fails them too): the recruitment builds one QP a frame, and the boolean arrays
+        # of np.all(h > 0) and np.isfinite cost more than the rest of its set-up.
+        if not self.h.min(initial=np.inf) > 0:
             raise QPDataError("h", "curvature must be strictly positive")
-        if not (np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper))):
+        if not all(np.isfinite(b.min(initial=0.0)) and np.isfinite(b.max(initial=0.0)) for b in (self.lower, self.upper)):
             raise QPDataError("lower/upper", "bounds must be finite")
         if np.any(self.lower > self.upper):
             raise QPDataError("lower/upper", "a lower bound exceeds its upper bound")

@@ -22,6 +22,7 @@ recording's chair frames (measured mode, legs on their feet) this takes 3 Newton
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.linalg.lapack import dposv
@@ -75,9 +76,13 @@ class _Curvature:
     def __init__(self, qp: DiagonalQP, inv_h: np.ndarray, options: DualNewtonOptions,
                  seed: GramSeed | None = None) -> None:
         self.qp, self.inv_h, self.options, self.seed = qp, inv_h, options, seed
-        self.sqrt_inv_h = np.sqrt(inv_h)
         self.free: np.ndarray | None = None
         self.grams: list[np.ndarray] = []
+
+    @cached_property
+    def sqrt_inv_h(self) -> np.ndarray:
+        """sqrt(1/h), for grams built from scratch (a seeded frame mostly never needs it)."""
+        return np.sqrt(self.inv_h)
 
     def build(self, free: np.ndarray) -> None:
         """The grams of free set `free`, from the seed (a previous solve's) where it applies."""

@@ -42,7 +42,13 @@ class PolynomialCriterion:
     power: float  # p >= 2
 
     def value(self, x: np.ndarray) -> float:
-        a = x / self.strength
+        return self.value_at(x / self.strength)
+
+    def value_at(self, activations: np.ndarray) -> float:
+        """sum |a_i|^p of the activations a = x / N (p = 2: one dot product, no temporaries)."""
+        a = activations
+        if self.power == 2:
+            return float(a @ a)
         return float(np.sum(_abs_pow(a, self.power - 1) * np.abs(a)))
 
     def gradient(self, x: np.ndarray) -> np.ndarray:
