@@ -115,19 +115,16 @@ class FactoredMatrix:
             out += inner if block.left is None else block.left @ inner @ block.left.T
         return out
 
-    def _inner_dim(self) -> int:
-        return self._left_stack.shape[1]
-
-    def block_grams(self, sqrt_w: np.ndarray) -> "BlockGrams":
+    def block_grams(self, sqrt_w: np.ndarray) -> list[np.ndarray]:
         """R_b diag(w_b) R_b^T per block (the inner part of `weighted_gram`), from sqrt(w) >= 0:
         A A^T with A = R_b diag(sqrt w_b) runs as one symmetric rank-k update."""
-        grams = BlockGrams(self._inner_dim())
-        for block, lo, hi, ls in self._spans:
+        grams = []
+        for block, lo, hi, _ in self._spans:
             A = block.right * sqrt_w[lo:hi]
-            grams.add(A @ A.T, ls)
+            grams.append(A @ A.T)
         return grams
 
-    def reseed_block_grams(self, w: np.ndarray, seed: "GramSeed", rebuild_fraction: float) -> "BlockGrams":
+    def reseed_block_grams(self, w: np.ndarray, seed: "GramSeed", rebuild_fraction: float) -> list[np.ndarray]:
         """block_grams(sqrt(w)) from another matrix's block grams: a block whose right factor is
         the same array as the seed's block at that position is updated with the columns whose
         weight changed (if fewer than `rebuild_fraction` of them did), the others are built.
@@ -135,18 +132,18 @@ class FactoredMatrix:
         Why: a contact block's right factor is its device's constant wrenches (only the left
         factor moves with the body), so from one frame to the next its gram changes only where
         an actuator's free status did."""
-        grams = BlockGrams(self._inner_dim())
-        for b, (block, lo, hi, ls) in enumerate(self._spans):
+        grams = []
+        for b, (block, lo, hi, _) in enumerate(self._spans):
             prior = seed.blocks[b] if b < len(seed.blocks) else None
             if prior is not None and prior[0] is block.right:
                 dw = w[lo:hi] - prior[1]
                 idx = np.flatnonzero(dw)
                 if idx.size <= rebuild_fraction * (hi - lo):
                     cols = block.right[:, idx]
-                    grams.add(prior[2] + (cols * dw[idx]) @ cols.T if idx.size else prior[2].copy(), ls)
+                    grams.append(prior[2] + (cols * dw[idx]) @ cols.T)
                     continue
             A = block.right * np.sqrt(w[lo:hi])
-            grams.add(A @ A.T, ls)
+            grams.append(A @ A.T)
         return grams
 
     def gram_seed(self, w: np.ndarray, grams: list[np.ndarray]) -> "GramSeed":
@@ -165,50 +162,22 @@ class FactoredMatrix:
     def assemble_gram(self, grams: list[np.ndarray]) -> np.ndarray:
         """sum_b L_b G_b L_b^T: C diag(w) C^T from the block grams. The factored blocks' grams
         go on the diagonal of one matrix G, so that part is the single product L G L^T with
-        L = [L_1, L_2, ...] (per-block products cost more in call overhead than arithmetic);
-        `BlockGrams` (what `block_grams` and `reseed_block_grams` return) hold that G already."""
-        if isinstance(grams, BlockGrams) and grams.inner.shape[0] == self._inner_dim():
-            G, dense = grams.inner, [g for (_, _, _, ls), g in zip(self._spans, grams) if ls is None]
-        else:
-            G, dense = np.zeros((self._inner_dim(),) * 2), []
-            for (_, _, _, ls), inner in zip(self._spans, grams):
-                if ls is None:
-                    dense.append(inner)
-                else:
-                    G[ls : ls + inner.shape[0], ls : ls + inner.shape[0]] = inner
-        out = (self._left_stack @ G) @ self._left_stack.T if G.size else np.zeros((self.n_rows, self.n_rows))
-        for inner in dense:
-            out += inner
+        L = [L_1, L_2, ...] (per-block products cost more in call overhead than arithmetic)."""
+        out = np.zeros((self.n_rows, self.n_rows))
+        G = np.zeros((self._left_stack.shape[1],) * 2)
+        for (block, _, _, ls), inner in zip(self._spans, grams):
+            if ls is None:
+                out += inner
+            else:
+                G[ls : ls + inner.shape[0], ls : ls + inner.shape[0]] = inner
+        if G.size:
+            out += (self._left_stack @ G) @ self._left_stack.T
         return out
 
     def dense(self) -> np.ndarray:
         if not self.blocks:
             return np.zeros((self.n_rows, 0))
         return np.hstack([b.dense() for b in self.blocks])
-
-
-class BlockGrams(list):
-    """Block grams (a list, one per block) whose factored blocks' grams are views into one
-    block-diagonal inner matrix `inner`: `assemble_gram` multiplies it as it stands, and the
-    in-place updates of `update_block_grams` keep it current.
-
-    Why: assembling copied each gram into a fresh G first, and the solver assembles at every
-    Newton step."""
-
-    def __init__(self, inner_dim: int) -> None:
-        super().__init__()
-        self.inner = np.zeros((inner_dim, inner_dim))
-
-    def add(self, gram: np.ndarray, left_start: int | None) -> None:
-        """The next block's gram; a factored block's (left_start: its first row in `inner`) is
-        copied into `inner` and kept as that view."""
-        if left_start is None:
-            self.append(gram)
-            return
-        r = gram.shape[0]
-        view = self.inner[left_start : left_start + r, left_start : left_start + r]
-        view[...] = gram
-        self.append(view)
 
 
 @dataclass(frozen=True)
