@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from exo_core.estimation.estimator import EstimatorSettings, FrameInput, InterfaceEstimator
-from exo_core.estimation.recruitment import solve
+from exo_core.estimation.recruitment import PATTERN_FREE_KINDS, BoundPattern, solve
 from exo_core.models.human import build_human
 from exo_core.subject import BUILTIN_SUBJECTS
 
@@ -87,7 +87,34 @@ def test_the_pattern_marks_the_bounds_the_solution_sits_on(problems):
     assert np.array_equal(values == -1, result.forces <= p.lower)
     assert np.array_equal(values == 1, result.forces >= p.upper)
     assert np.any(values == 0) and np.any(values == -1)  # free and unloaded actuators both
-    assert np.array_equal(result.pattern.on(p), values)  # read back on its own problem
+    start = result.pattern.on(p)  # read back on its own problem: the chair feet's columns free
+    chair = np.zeros(values.shape, dtype=bool)
+    for kind in PATTERN_FREE_KINDS:
+        chair[p.spans[kind]] = True
+    assert np.array_equal(start[~chair], values[~chair]) and not start[chair].any()
+
+
+def test_the_chair_feet_left_free_cost_no_steps(problems):
+    """The warm start leaves the chair feet's columns free (recruitment.PATTERN_FREE_KINDS: their
+    bounds flip between frames, and a wrong bound on so strong an actuator throws the pattern
+    step off); on consecutive frames that takes no more Newton steps than starting from their
+    previous bounds, and lands on the same optimum."""
+    steps = {"free": 0, "kept": 0}
+    previous = solve(problems[0])
+    for problem in problems[1:]:
+        kept = dataclasses.replace(previous.pattern, spans={**previous.pattern.spans})  # same columns
+        free = solve(problem, warm_start=previous)
+        on = BoundPattern.on
+        try:  # the previous bounds of the chair columns too, as the warm start was before
+            BoundPattern.on = lambda self, pr: self.values if np.array_equal(self.ids, pr.ids) else None
+            with_bounds = solve(problem, warm_start=dataclasses.replace(previous, pattern=kept))
+        finally:
+            BoundPattern.on = on
+        _same_optimum(free, with_bounds, problem)
+        steps["free"] += free.iterations
+        steps["kept"] += with_bounds.iterations
+        previous = free
+    assert steps["free"] <= steps["kept"], steps
 
 
 def test_a_frame_with_other_loaded_cells_gets_no_pattern(lab):

@@ -308,6 +308,16 @@ def _result(problem, crit, sol, outer, inner, elapsed, criterion, backend) -> Re
     )
 
 
+# Kinds whose columns a warm start leaves free whatever bound they ended on: the chair feet.
+# Their bounds flip from frame to frame (the foot's load moves between its nodes and pyramid
+# edges: 5-10 of a foot's 20 columns a frame on the demo recording), and a wrong bound on an
+# actuator that strong (about body weight per node) throws the pattern step so far that its
+# residual exceeds a cold start's and the step is discarded. Measured on the demo recording's
+# 640 full-grid frames (in-process, alternating): pattern steps discarded 223 -> 27, Newton steps
+# 4.70 -> 4.56 a frame, solve CPU -2 to -4 %.
+PATTERN_FREE_KINDS = ("chair_r", "chair_l")
+
+
 @dataclass(frozen=True)
 class BoundPattern:
     """Where a solution sits: -1 at the lower bound, +1 at the upper, 0 free, per column, with
@@ -328,10 +338,18 @@ class BoundPattern:
         return BoundPattern(upper.view(np.int8) - lower.view(np.int8), problem.spans, problem.ids)
 
     def on(self, problem: RecruitmentProblem) -> np.ndarray | None:
-        """The pattern as a start for `problem`: only if its columns are the same actuators (kinds
-        and identities). Why not mapped onto changed columns: when the loaded cells change
+        """The pattern as a start for `problem` (PATTERN_FREE_KINDS' columns free): only if its
+        columns are the same actuators (kinds and identities). Why not mapped onto changed columns: when the loaded cells change
         (sitting down, standing up) the old pattern proved a worse start than the multipliers
         (measured on the demo recording's 192 such frames: 4.5 Newton steps a frame against 3.0)."""
         if self.ids is None or problem.ids is None or self.spans != problem.spans:
             return None
-        return self.values if np.array_equal(self.ids, problem.ids) else None
+        if not np.array_equal(self.ids, problem.ids):
+            return None
+        free = [problem.spans[k] for k in PATTERN_FREE_KINDS if k in problem.spans]
+        if not free:
+            return self.values
+        values = self.values.copy()
+        for span in free:
+            values[span] = 0
+        return values
