@@ -124,9 +124,10 @@ def _newton_direction(M: np.ndarray, r: np.ndarray, ridge_rel: float) -> np.ndar
     """Solve (M + ridge) delta = r. M is a positive semidefinite gram, positive definite once
     ridged: LAPACK's Cholesky solve (dposv) directly, a quarter of np.linalg.solve's overhead on
     an m ~ 30 system; LU if rounding left it indefinite."""
-    diag = M.diagonal().copy()
+    diag = M.reshape(-1)[:: M.shape[0] + 1]  # a view: the ridge goes on in place
     level = max(float(diag.sum()) / diag.size, 1e-300)
-    M.flat[:: M.shape[0] + 1] += ridge_rel * diag + 1e-14 * level
+    diag *= 1.0 + ridge_rel
+    diag += 1e-14 * level
     _, delta, info = dposv(M, r)
     if info == 0:
         return delta
@@ -223,7 +224,10 @@ def _pattern_step(qp: DiagonalQP, primal: _Primal, curvature: _Curvature, patter
     free = pattern == 0
     guess = np.where(free, z, np.where(pattern > 0, qp.upper, qp.lower))
     curvature.build(free)
-    delta = _newton_direction(qp.C.assemble_gram(curvature.grams), qp.d - qp.C.matvec(guess), options.ridge_rel)
+    # The guess is mostly zero (free columns at z(0) = -g/h = 0, bound ones at a zero lower bound):
+    # on the demo recording always, and C 0 = 0 needs no product.
+    rhs = qp.d - qp.C.matvec(guess) if guess.any() else qp.d
+    delta = _newton_direction(qp.C.assemble_gram(curvature.grams), rhs, options.ridge_rel)
     if not np.all(np.isfinite(delta)):
         return lam, s, x, z, np.full_like(r, np.inf)
     s_new = s + qp.C.rmatvec(delta)
