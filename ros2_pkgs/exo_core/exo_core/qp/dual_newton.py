@@ -173,7 +173,7 @@ def solve_dual_newton(
         if slope_full >= 0.0:  # the full step does not overshoot: take it
             lam, s, x, z = lam + delta, s_full, x_full, z_full
             continue
-        alpha, x, z = _line_search(primal, s, t, d_delta, float(r @ delta), slope_full, options)
+        alpha, x, z = _line_search(primal, s, t, d_delta, float(r @ delta), slope_full, (x, z, x_full, z_full), options)
         lam = lam + alpha * delta
         s = s + alpha * t
     if proves_infeasible(qp, lam):
@@ -235,25 +235,44 @@ def _pattern_step(qp: DiagonalQP, primal: _Primal, curvature: _Curvature, patter
     return lam + delta, s_new, x_new, z_new, qp.d - qp.C.matvec(x_new)
 
 
-def _line_search(primal: _Primal, s, t, d_delta: float, slope0: float, slope1: float, options: DualNewtonOptions):
+def _line_search(primal: _Primal, s, t, d_delta: float, slope0: float, slope1: float, ends, options: DualNewtonOptions):
     """Exact maximisation of theta along lam + alpha delta, alpha in (0, 1), once the full step
-    overshoots (slope1 < 0 at alpha = 1).
+    overshoots (slope1 < 0 at alpha = 1); ends = (x, z, x_full, z_full) at alpha = 0 and 1.
 
     theta's slope along the ray, g(alpha) = delta . d - t . x(alpha), is non-increasing and
     piecewise linear, so the maximiser is found from slopes alone (Illinois regula falsi), free
     of the rounding that makes comparisons of theta values unreliable when the curvatures h span
     ten decades (the cubic criterion's SQP steps).
-    """
 
-    def at(alpha: float):
-        x, z = primal(s + alpha * t)
-        return x, z, d_delta - float(t @ x)
+    Each x_i(alpha) is the clipped value of a linear z_i(alpha), so a column whose side (free, at
+    its lower or at its upper bound) is the same at both ends keeps it all along the ray and its
+    t_i x_i is linear in alpha. Only the columns that change side are evaluated at the trial
+    points (on a full-grid chair frame a few hundred of ~8,000), the others enter through
+    t . x at the two ends; x(alpha) in full once, at the end.
+    """
+    x0, z0, x1, z1 = ends
+    side0 = (z0 > x0).view(np.int8) - (z0 < x0).view(np.int8)
+    side1 = (z1 > x1).view(np.int8) - (z1 < x1).view(np.int8)
+    k = np.flatnonzero(side0 != side1)
+    s_k, t_k, inv_h_k = s[k], t[k], primal.inv_h[k]
+    lower_k, upper_k = primal.qp.lower[k], primal.qp.upper[k]
+    shift_k = None if primal.shift is None else primal.shift[k]
+    # t . x(alpha) off k: linear between its values at the ends.
+    rest0 = float(t @ x0) - float(t_k @ x0[k])
+    rest1 = (d_delta - slope1) - float(t_k @ x1[k])
+
+    def slope(alpha: float) -> float:
+        z_k = (s_k + alpha * t_k) * inv_h_k
+        if shift_k is not None:
+            z_k -= shift_k
+        x_k = np.minimum(np.maximum(z_k, lower_k), upper_k)
+        return d_delta - (rest0 + alpha * (rest1 - rest0)) - float(t_k @ x_k)
 
     lo, g_lo, hi, g_hi = 0.0, slope0, 1.0, slope1
-    alpha, kept, x, z = 1.0, 0, None, None
+    alpha, kept = 1.0, 0
     for _ in range(options.max_backtracks):
         alpha = hi - g_hi * (hi - lo) / (g_hi - g_lo)
-        x, z, g = at(alpha)
+        g = slope(alpha)
         if abs(g) <= 1e-12 * slope0 or hi - lo <= 1e-15:
             break
         if g > 0.0:
@@ -266,8 +285,7 @@ def _line_search(primal: _Primal, s, t, d_delta: float, slope0: float, slope1: f
             kept = kept - 1 if kept <= 0 else -1
             if kept <= -2:
                 g_lo *= 0.5
-    if x is None:  # max_backtracks = 0: no step was evaluated but the full one
-        x, z = primal(s + alpha * t)
+    x, z = primal(s + alpha * t)
     return alpha, x, z
 
 
