@@ -199,8 +199,11 @@ def _start(qp: DiagonalQP, primal: _Primal, curvature: _Curvature, lam0: np.ndar
     with_pattern = pattern0 is not None and pattern0.shape == (qp.n,)
     lam = np.zeros(qp.m) if lam0 is None or with_pattern else np.array(lam0, dtype=float)
     s = qp.C.rmatvec(lam) if lam.any() else np.zeros(qp.n)  # C^T 0 = 0 and C 0 = 0: no products
-    x, z = primal(s)
-    start = (lam, s, x, z, qp.d - qp.C.matvec(x) if x.any() else qp.d.copy())
+    if lam.any() or primal.shift is not None or not qp.lower.max(initial=0.0) <= 0.0 <= qp.upper.min(initial=0.0):
+        x, z = primal(s)
+        start = (lam, s, x, z, qp.d - qp.C.matvec(x) if x.any() else qp.d.copy())
+    else:  # x(0) = clip(0, lower, upper) = 0 = z(0): no primal map, no product
+        start = (lam, s, np.zeros(qp.n), np.zeros(qp.n), qp.d.copy())
     if not with_pattern:
         return start
     stepped = _pattern_step(qp, primal, curvature, pattern0, start, options)
