@@ -297,7 +297,7 @@ def _result(problem, crit, sol, outer, inner, elapsed, criterion, backend) -> Re
         iterations=outer,
         solve_time_s=elapsed,
         residual_use=use,
-        objective=crit.value(sol.x),
+        objective=crit.value_at(activations),
         multipliers=sol.multipliers,
         equality_residual=sol.equality_residual,
         criterion=criterion,
@@ -306,6 +306,16 @@ def _result(problem, crit, sol, outer, inner, elapsed, criterion, backend) -> Re
         pattern=BoundPattern.of(problem, sol.x),
         gram_seed=getattr(sol, "seed", None),
     )
+
+
+# Kinds whose columns a warm start leaves free whatever bound they ended on: the chair feet.
+# Their bounds flip from frame to frame (the foot's load moves between its nodes and pyramid
+# edges: 5-10 of a foot's 20 columns a frame on the demo recording), and a wrong bound on an
+# actuator that strong (about body weight per node) throws the pattern step so far that its
+# residual exceeds a cold start's and the step is discarded. Measured on the demo recording's
+# 640 full-grid frames (in-process, alternating): pattern steps discarded 223 -> 27, Newton steps
+# 4.70 -> 4.56 a frame, solve CPU -2 to -4 %.
+PATTERN_FREE_KINDS = ("chair_r", "chair_l")
 
 
 @dataclass(frozen=True)
@@ -320,16 +330,26 @@ class BoundPattern:
 
     @staticmethod
     def of(problem: RecruitmentProblem, x: np.ndarray) -> "BoundPattern":
-        values = np.zeros(x.shape, dtype=np.int8)
-        values[x <= problem.lower] = -1
-        values[x >= problem.upper] = 1
-        return BoundPattern(values, problem.spans, problem.ids)
+        """+1 where x >= upper (a fixed coordinate, lower == upper, included), else -1 where
+        x <= lower, else 0; from the comparisons' int8 views (masked assignment into an int8
+        array cost several times as much, once per frame)."""
+        upper = x >= problem.upper
+        lower = (x <= problem.lower) & ~upper
+        return BoundPattern(upper.view(np.int8) - lower.view(np.int8), problem.spans, problem.ids)
 
     def on(self, problem: RecruitmentProblem) -> np.ndarray | None:
-        """The pattern as a start for `problem`: only if its columns are the same actuators (kinds
-        and identities). Why not mapped onto changed columns: when the loaded cells change
+        """The pattern as a start for `problem` (PATTERN_FREE_KINDS' columns free): only if its
+        columns are the same actuators (kinds and identities). Why not mapped onto changed columns: when the loaded cells change
         (sitting down, standing up) the old pattern proved a worse start than the multipliers
         (measured on the demo recording's 192 such frames: 4.5 Newton steps a frame against 3.0)."""
         if self.ids is None or problem.ids is None or self.spans != problem.spans:
             return None
-        return self.values if np.array_equal(self.ids, problem.ids) else None
+        if not np.array_equal(self.ids, problem.ids):
+            return None
+        free = [problem.spans[k] for k in PATTERN_FREE_KINDS if k in problem.spans]
+        if not free:
+            return self.values
+        values = self.values.copy()
+        for span in free:
+            values[span] = 0
+        return values

@@ -22,6 +22,7 @@ recording's chair frames (measured mode, legs on their feet) this takes 3 Newton
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.linalg.lapack import dposv
@@ -75,9 +76,13 @@ class _Curvature:
     def __init__(self, qp: DiagonalQP, inv_h: np.ndarray, options: DualNewtonOptions,
                  seed: GramSeed | None = None) -> None:
         self.qp, self.inv_h, self.options, self.seed = qp, inv_h, options, seed
-        self.sqrt_inv_h = np.sqrt(inv_h)
         self.free: np.ndarray | None = None
         self.grams: list[np.ndarray] = []
+
+    @cached_property
+    def sqrt_inv_h(self) -> np.ndarray:
+        """sqrt(1/h), for grams built from scratch (a seeded frame mostly never needs it)."""
+        return np.sqrt(self.inv_h)
 
     def build(self, free: np.ndarray) -> None:
         """The grams of free set `free`, from the seed (a previous solve's) where it applies."""
@@ -119,9 +124,10 @@ def _newton_direction(M: np.ndarray, r: np.ndarray, ridge_rel: float) -> np.ndar
     """Solve (M + ridge) delta = r. M is a positive semidefinite gram, positive definite once
     ridged: LAPACK's Cholesky solve (dposv) directly, a quarter of np.linalg.solve's overhead on
     an m ~ 30 system; LU if rounding left it indefinite."""
-    diag = M.diagonal().copy()
+    diag = M.reshape(-1)[:: M.shape[0] + 1]  # a view: the ridge goes on in place
     level = max(float(diag.sum()) / diag.size, 1e-300)
-    M.flat[:: M.shape[0] + 1] += ridge_rel * diag + 1e-14 * level
+    diag *= 1.0 + ridge_rel
+    diag += 1e-14 * level
     _, delta, info = dposv(M, r)
     if info == 0:
         return delta
@@ -167,7 +173,7 @@ def solve_dual_newton(
         if slope_full >= 0.0:  # the full step does not overshoot: take it
             lam, s, x, z = lam + delta, s_full, x_full, z_full
             continue
-        alpha, x, z = _line_search(primal, s, t, d_delta, float(r @ delta), slope_full, options)
+        alpha, x, z = _line_search(primal, s, t, d_delta, float(r @ delta), slope_full, (x, z, x_full, z_full), options)
         lam = lam + alpha * delta
         s = s + alpha * t
     if proves_infeasible(qp, lam):
@@ -193,8 +199,11 @@ def _start(qp: DiagonalQP, primal: _Primal, curvature: _Curvature, lam0: np.ndar
     with_pattern = pattern0 is not None and pattern0.shape == (qp.n,)
     lam = np.zeros(qp.m) if lam0 is None or with_pattern else np.array(lam0, dtype=float)
     s = qp.C.rmatvec(lam) if lam.any() else np.zeros(qp.n)  # C^T 0 = 0 and C 0 = 0: no products
-    x, z = primal(s)
-    start = (lam, s, x, z, qp.d - qp.C.matvec(x) if x.any() else qp.d.copy())
+    if lam.any() or primal.shift is not None or not qp.lower.max(initial=0.0) <= 0.0 <= qp.upper.min(initial=0.0):
+        x, z = primal(s)
+        start = (lam, s, x, z, qp.d - qp.C.matvec(x) if x.any() else qp.d.copy())
+    else:  # x(0) = clip(0, lower, upper) = 0 = z(0): no primal map, no product
+        start = (lam, s, np.zeros(qp.n), np.zeros(qp.n), qp.d.copy())
     if not with_pattern:
         return start
     stepped = _pattern_step(qp, primal, curvature, pattern0, start, options)
@@ -218,7 +227,10 @@ def _pattern_step(qp: DiagonalQP, primal: _Primal, curvature: _Curvature, patter
     free = pattern == 0
     guess = np.where(free, z, np.where(pattern > 0, qp.upper, qp.lower))
     curvature.build(free)
-    delta = _newton_direction(qp.C.assemble_gram(curvature.grams), qp.d - qp.C.matvec(guess), options.ridge_rel)
+    # The guess is mostly zero (free columns at z(0) = -g/h = 0, bound ones at a zero lower bound):
+    # on the demo recording always, and C 0 = 0 needs no product.
+    rhs = qp.d - qp.C.matvec(guess) if guess.any() else qp.d
+    delta = _newton_direction(qp.C.assemble_gram(curvature.grams), rhs, options.ridge_rel)
     if not np.all(np.isfinite(delta)):
         return lam, s, x, z, np.full_like(r, np.inf)
     s_new = s + qp.C.rmatvec(delta)
@@ -226,25 +238,44 @@ def _pattern_step(qp: DiagonalQP, primal: _Primal, curvature: _Curvature, patter
     return lam + delta, s_new, x_new, z_new, qp.d - qp.C.matvec(x_new)
 
 
-def _line_search(primal: _Primal, s, t, d_delta: float, slope0: float, slope1: float, options: DualNewtonOptions):
+def _line_search(primal: _Primal, s, t, d_delta: float, slope0: float, slope1: float, ends, options: DualNewtonOptions):
     """Exact maximisation of theta along lam + alpha delta, alpha in (0, 1), once the full step
-    overshoots (slope1 < 0 at alpha = 1).
+    overshoots (slope1 < 0 at alpha = 1); ends = (x, z, x_full, z_full) at alpha = 0 and 1.
 
     theta's slope along the ray, g(alpha) = delta . d - t . x(alpha), is non-increasing and
     piecewise linear, so the maximiser is found from slopes alone (Illinois regula falsi), free
     of the rounding that makes comparisons of theta values unreliable when the curvatures h span
     ten decades (the cubic criterion's SQP steps).
-    """
 
-    def at(alpha: float):
-        x, z = primal(s + alpha * t)
-        return x, z, d_delta - float(t @ x)
+    Each x_i(alpha) is the clipped value of a linear z_i(alpha), so a column whose side (free, at
+    its lower or at its upper bound) is the same at both ends keeps it all along the ray and its
+    t_i x_i is linear in alpha. Only the columns that change side are evaluated at the trial
+    points (on a full-grid chair frame a few hundred of ~8,000), the others enter through
+    t . x at the two ends; x(alpha) in full once, at the end.
+    """
+    x0, z0, x1, z1 = ends
+    side0 = (z0 > x0).view(np.int8) - (z0 < x0).view(np.int8)
+    side1 = (z1 > x1).view(np.int8) - (z1 < x1).view(np.int8)
+    k = np.flatnonzero(side0 != side1)
+    s_k, t_k, inv_h_k = s[k], t[k], primal.inv_h[k]
+    lower_k, upper_k = primal.qp.lower[k], primal.qp.upper[k]
+    shift_k = None if primal.shift is None else primal.shift[k]
+    # t . x(alpha) off k: linear between its values at the ends.
+    rest0 = float(t @ x0) - float(t_k @ x0[k])
+    rest1 = (d_delta - slope1) - float(t_k @ x1[k])
+
+    def slope(alpha: float) -> float:
+        z_k = (s_k + alpha * t_k) * inv_h_k
+        if shift_k is not None:
+            z_k -= shift_k
+        x_k = np.minimum(np.maximum(z_k, lower_k), upper_k)
+        return d_delta - (rest0 + alpha * (rest1 - rest0)) - float(t_k @ x_k)
 
     lo, g_lo, hi, g_hi = 0.0, slope0, 1.0, slope1
-    alpha, kept, x, z = 1.0, 0, None, None
+    alpha, kept = 1.0, 0
     for _ in range(options.max_backtracks):
         alpha = hi - g_hi * (hi - lo) / (g_hi - g_lo)
-        x, z, g = at(alpha)
+        g = slope(alpha)
         if abs(g) <= 1e-12 * slope0 or hi - lo <= 1e-15:
             break
         if g > 0.0:
@@ -257,8 +288,7 @@ def _line_search(primal: _Primal, s, t, d_delta: float, slope0: float, slope1: f
             kept = kept - 1 if kept <= 0 else -1
             if kept <= -2:
                 g_lo *= 0.5
-    if x is None:  # max_backtracks = 0: no step was evaluated but the full one
-        x, z = primal(s + alpha * t)
+    x, z = primal(s + alpha * t)
     return alpha, x, z
 
 
