@@ -116,6 +116,16 @@ def test_allocated_domains_are_valid_and_distinct() -> None:
     assert dict(os.environ) == before  # a copy: the process environment is left alone
 
 
+def test_allocated_domains_stay_distinct_when_other_graphs_hold_some(monkeypatch) -> None:
+    # seen in a run beside other suites: a held start domain made two calls in a row return
+    # the same free neighbour
+    import exo_nodes.domains as domains
+
+    monkeypatch.setattr(domains, "domain_is_free", lambda d: d % 3 == 0)
+    ids = [allocate_domain_id(seed=5) for _ in range(20)]
+    assert len(set(ids)) == 20 and all(d % 3 == 0 for d in ids)
+
+
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
 def test_bag_sink_counts_a_failed_write_and_refuses_to_wait_on_a_dead_writer(tmp_path: Path) -> None:
     from exo_nodes.recorder import BagSink

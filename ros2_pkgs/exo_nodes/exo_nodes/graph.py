@@ -52,6 +52,7 @@ NS_PER_S = 1_000_000_000
 SPIN_PERIOD_S = 0.1  # how often the loop returns to Python so signal handlers can run
 
 _domain_counter = itertools.count()
+_domains_given: set[int] = set()
 EXECUTORS = ("single", "events")
 EXECUTOR_ENV = "EXO_EXECUTOR"  # for A/B measurements only (exo bench pipeline); see make_executor
 
@@ -75,9 +76,16 @@ def allocate_domain_id(seed: int | None = None) -> int:
     valid = [d for r in DOMAIN_RANGES for d in r]
     base = os.getpid() if seed is None else seed
     start = (base * 7 + next(_domain_counter)) % len(valid)
-    # A domain another graph holds (exo run's own, or a test graph's) is passed over.
+    # A domain another graph holds (exo run's own, or a test graph's) is passed over, and so is
+    # one this process handed out already: the next call's start may be the domain this one
+    # moved on to.
     order = valid[start:] + valid[:start]
-    return next((d for d in order if domain_is_free(d)), order[0])
+    if len(_domains_given) >= len(valid):
+        _domains_given.clear()
+    domain = next((d for d in order if d not in _domains_given and domain_is_free(d)),
+                  next(d for d in order if d not in _domains_given))
+    _domains_given.add(domain)
+    return domain
 
 
 def isolated_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
