@@ -24,6 +24,15 @@ eq. (1) fits, common-offset refinement, causal derivatives; see that module):
 - `/diagnostics` (1 Hz and at the end): frames in / fitted / dropped by reason, calibration and
   refinement state, fit iterations and time, repaired swaps, unknown labels.
 
+Parameter `live_first` (the chair pipeline sets it with its estimator's for a real-time
+replay): once calibrated the live frames go first, and the static trial's outputs follow a
+few at a time (STATIC_PER_CALL a `_work` call, when no live frame waits): FitSession's two
+chains (`defer_static`), so the first live frame waits for calibration and the live chain's
+priming (~50 fits), not for the whole static trial's fits and publications (docs/notes/
+s8-burst.md). Without it (--fast, the lift graph) every output goes in stamp order. The
+outputs are the same either way; their estimator must pair states that come out of stamp
+order (interface_estimator, live_first).
+
 Frames before `/recording/info` are held (the player sends it first, so this is a guard).
 A static trial that cannot calibrate (CalibrationError: markers never seen often enough) is
 one error line; every frame of the recording is then a counted drop `calibration failed:
@@ -60,10 +69,11 @@ from exo_nodes.graph import SuiteNode, data_qos, drain_subscription, run_main
 NODE_NAME = "kinematic_fitter"
 NS_PER_S = 1_000_000_000
 DIAG_PERIOD_S = 1.0
+STATIC_PER_CALL = 2  # static-trial outputs per _work call (~1 ms each: a live frame waits no longer)
 
 
-def session_for(info: dict, settings: SessionSettings) -> tuple[HumanModel, FitSession]:
-    """Human model and fit session for a recording's /recording/info."""
+def session_for(info: dict, settings: SessionSettings, defer_static: bool = False) -> tuple[HumanModel, FitSession]:
+    """Human model and fit session for a recording's /recording/info (`defer_static`: FitSession's)."""
     subject = subject_from_info(info)
     human = build_human(subject)
     if info.get("scenario") == "spinal_lift":
@@ -75,7 +85,7 @@ def session_for(info: dict, settings: SessionSettings) -> tuple[HumanModel, FitS
         plates = chair_plate_layout()
     window = info.get("calibration", {})
     calibration = (float(window.get("start", 0.0)), float(window.get("end", 2.0)))
-    return human, FitSession(human.model, human.q_neutral(), calibration, plates, settings)
+    return human, FitSession(human.model, human.q_neutral(), calibration, plates, settings, defer_static=defer_static)
 
 
 def write_models(info: dict, human: HumanModel, directory: Path) -> list[Path]:
@@ -100,6 +110,7 @@ class KinematicFitter(SuiteNode):
         window = int(self.declare_parameter("window", DEFAULT_WINDOW).value)
         self._joints_topic = str(self.declare_parameter("joint_states_topic", topics.HUMAN_JOINTS).value)
         self._model_dir = str(self.declare_parameter("model_dir", "").value)  # "" writes no URDF
+        self._live_first = bool(self.declare_parameter("live_first", False).value)
         self._settings = SessionSettings.load()
         self._human: HumanModel | None = None
         self._session: FitSession | None = None
@@ -135,7 +146,7 @@ class KinematicFitter(SuiteNode):
             return
         try:
             info = yaml.safe_load(msg.data)
-            self._human, self._session = session_for(info, self._settings)
+            self._human, self._session = session_for(info, self._settings, defer_static=self._live_first)
         except Exception as exc:  # a bad info message: say so, keep holding frames
             self.get_logger().error(f"/recording/info unusable: {exc}")
             self._drops[(topics.INFO, "unusable info")] += 1
@@ -161,7 +172,8 @@ class KinematicFitter(SuiteNode):
 
     def _work(self) -> None:
         """Fit backlog frames while the outputs' consumers have room; each fitted frame is
-        acknowledged (taken and processed): the player may send one more."""
+        acknowledged (taken and processed): the player may send one more. Then, with no live
+        frame waiting, up to STATIC_PER_CALL of the static trial's outputs (live_first)."""
         if not (self._connected or self._ended):
             self._connected = self._outputs_connected()
             if not self._connected:
@@ -169,6 +181,12 @@ class KinematicFitter(SuiteNode):
         while self._backlog and (self._out.open() or self._ended):
             self._process(self._backlog.popleft())
             self._flow.count(topics.MARKERS)
+        session = self._session
+        for _ in range(STATIC_PER_CALL):
+            if self._backlog or session is None or not session.static_pending or not (self._out.open() or self._ended):
+                break
+            for output in session.static_outputs(1):
+                self._publish(output)
 
     def _outputs_connected(self) -> bool:
         """Every wired consumer said READY and is matched on each output it takes: an output

@@ -25,11 +25,12 @@ GRAPHS = ("auto", "chair", "lift", "none")  # exo run --graph, the launch file's
 SCENARIO_GRAPHS = {"chairless_chair": "chair", "spinal_lift": "lift"}
 
 
-def fitter_spec(out: str | Path, joint_states_topic: str) -> NodeSpec:
+def fitter_spec(out: str | Path, joint_states_topic: str, live_first: bool = False) -> NodeSpec:
     from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC
 
     return NodeSpec("exo_nodes.kinematic_fitter", "kinematic_fitter",
-                    {"joint_states_topic": joint_states_topic, "model_dir": str(Path(out).parent)},
+                    {"joint_states_topic": joint_states_topic, "model_dir": str(Path(out).parent),
+                     "live_first": live_first},
                     subscribes=(contract.MARKERS,),
                     publishes=(joint_states_topic, contract.MARKERS_FITTED, EXO_POSE_TOPIC))
 
@@ -44,7 +45,10 @@ def _estimator_graph(recording: str | Path, out: str | Path, estimator: NodeSpec
     from exo_core.kinematics.fitted_state import EXO_POSE_TOPIC
 
     own = estimator is not None and contract.HUMAN_JOINTS in estimator.publishes
-    fitter = fitter_spec(out, contract.HUMAN_JOINTS_FITTED if own else contract.HUMAN_JOINTS)
+    # The fitter gives its live frames before the static trial's only to an estimator that
+    # pairs them so (the interface estimator's live_first; the lift estimator takes stamp order).
+    live_first = estimator is not None and bool(estimator.parameters.get("live_first", False))
+    fitter = fitter_spec(out, contract.HUMAN_JOINTS_FITTED if own else contract.HUMAN_JOINTS, live_first)
     processing = ([fitter] if estimator is None else [fitter, estimator]) + list(extra)
     recorded = list(topics) or list(dict.fromkeys(
         [t for spec in processing for t in spec.publishes if t != EXO_POSE_TOPIC] + [contract.DIAGNOSTICS]))
