@@ -40,13 +40,16 @@ window toward the recorder, so a slow recorder slows the player instead of filli
 (exo_nodes.estimator_node.EstimatorNode, shared with the lift estimator). Inputs are taken
 and outputs published as CDR bytes (exo_msgs_py.stamped_cdr, cdr_writer).
 
-Parameter `live_first` (the pipelines set it for a real-time replay): the static trial's
-frames, which the fitter publishes in one burst once calibrated, are estimated only while no
-live frame is ready (see `_work`).
+Parameter `live_first` (the pipelines set it for a real-time replay, with the fitter's): the
+fitter gives its live frames before the static trial's (kinematic_fitter live_first), so the
+static trial's mats and fitted states are paired by a Pairer of their own (StaticTrialSplit
+says which inputs are whose), and their frames are estimated only while no live frame is
+ready (see `_work`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from bisect import bisect_left
@@ -71,7 +74,7 @@ from exo_core.models.chair import LegLengths, relative_pose
 from exo_core.kinematics.fitted_state import BASE_FRAME, EXO_POSE_TOPIC, PoseState, state_vector, unpack_pose_state
 from exo_core.models.human import HumanModel, build_human
 from exo_core.subject import subject_from_info
-from exo_core.estimation.pairing import DEFAULT_HALF_WINDOW, JointSample, PairedFrame, Pairer
+from exo_core.estimation.pairing import DEFAULT_HALF_WINDOW, JointSample, PairedFrame, Pairer, least_squares_slope
 from exo_msgs_py import cdr_writer as cdr
 from exo_msgs_py import convert, topics
 from exo_msgs_py.definitions import message_class
@@ -196,15 +199,98 @@ class PlateSamples:
         return np.array(self._stamps[lo:hi], dtype=np.int64), np.array(self._wrenches[lo:hi], dtype=np.float64)
 
 
-class FittedStates:
-    """The fitter's fitted-state messages as the model's (q, v), and each frame's pad poses."""
+class StaticTrialSplit:
+    """With live_first: which inputs belong to the static trial, whose fitted states the fitter
+    publishes after the live ones (kinematic_fitter live_first, FitSession defer_static).
 
-    def __init__(self, human: HumanModel) -> None:
+    - a fitted state is the static trial's if its stamp is before the first one received (the
+      live chain's first frame, L): exact, whatever the recording's first stamps;
+    - a mat frame is the static trial's if the trial's last state is nearer to it than L: at
+      or before L - spacing / 2, the spacing the median of the first live states' intervals
+      (the pairing a single stream of states gives, ties to the earlier state as
+      estimation.pairing does), and always before L - tolerance: those are the trial's at once
+      (L is beyond the pairing tolerance); those from L - tolerance on wait until LIVE_STATES live states
+      have come (with the fitter's burst, a few ms), then go with the rest.
+    - the static stream is complete (its pairer may release everything) once a static state
+      within 1.5 spacings of L has come: the fitter's static outputs come in stamp order.
+    """
+
+    LIVE_STATES = 4  # live states whose intervals give the spacing (three intervals: one gap tolerated)
+
+    def __init__(self, tolerance_ns: int) -> None:
+        self.tolerance_ns = tolerance_ns
+        self.live_from_ns: int | None = None  # L
+        self.mat_boundary_ns: int | None = None  # mats at or before it are the static trial's
+        self.spacing_ns: float | None = None
+        self.held: list[tuple[str, int, np.ndarray]] = []  # mats whose side is not known yet
+        self._live_stamps: list[int] = []
+        self._static_newest: int | None = None
+
+    def state_is_static(self, stamp_ns: int) -> bool:
+        if self.live_from_ns is None:
+            self.live_from_ns = stamp_ns
+        if stamp_ns < self.live_from_ns:
+            self._static_newest = max(stamp_ns, self._static_newest or stamp_ns)
+            return True
+        if self.mat_boundary_ns is None and len(self._live_stamps) < self.LIVE_STATES:
+            self._live_stamps.append(stamp_ns)
+            if len(self._live_stamps) == self.LIVE_STATES:
+                self.decide()
+        return False
+
+    def mat_is_static(self, stamp_ns: int) -> bool | None:
+        """True/False once known, None while it waits (hold it in `held`)."""
+        if self.mat_boundary_ns is not None:
+            return stamp_ns <= self.mat_boundary_ns
+        if self.live_from_ns is not None and stamp_ns < self.live_from_ns - self.tolerance_ns:
+            return True
+        return None
+
+    def decide(self) -> None:
+        """Fix the mats' boundary from the live states so far (also at the end of the stream:
+        with one live state, mats from L - tolerance on are live; with none, every mat is)."""
+        if self.mat_boundary_ns is not None:
+            return
+        stamps = self._live_stamps
+        if self.live_from_ns is None:
+            self.mat_boundary_ns = -(2**62)
+        elif len(stamps) >= 2:
+            self.spacing_ns = float(np.median(np.diff(stamps)))
+            # never before L - tolerance: a mat there was the trial's at once (and L too far to pair)
+            self.mat_boundary_ns = max(self.live_from_ns - int(math.ceil(0.5 * self.spacing_ns)),
+                                       self.live_from_ns - self.tolerance_ns - 1)
+        else:
+            self.mat_boundary_ns = self.live_from_ns - self.tolerance_ns - 1
+
+    def static_complete(self) -> bool:
+        return (self.spacing_ns is not None and self._static_newest is not None and self.live_from_ns is not None
+                and self._static_newest >= self.live_from_ns - 1.5 * self.spacing_ns)
+
+
+_PENDING = "pending"  # a placement that is the static trial's, not known until its states have come
+
+
+class FittedStates:
+    """The fitter's fitted-state messages as the model's (q, v), and each frame's pad poses.
+
+    With a `fallback` (live_first: the live frames' join, whose fallback is the static trial's,
+    which comes later): a live frame that would carry a pad or lower half on a placement this
+    join never saw (the pad last seen in the static trial) is placed once the static trial's
+    states are all in (`settle`), exactly as one join over every frame in stamp order places
+    it; until then its pads are not known (`placed`). The frames from the first such one on
+    are kept (`_journal`) and placed again at `settle` from the static trial's last placements,
+    so every later placement is the one-join placement too."""
+
+    def __init__(self, human: HumanModel, fallback: "FittedStates | None" = None) -> None:
         self.human = human
+        self.fallback = fallback  # None once settled (or never had one)
         self.pads: OrderedDict[int, dict[str, np.ndarray]] = OrderedDict()
         self.lowers: dict[int, dict[str, np.ndarray]] = {}  # stamp -> side -> lower-half pose (world)
-        self._on_thigh: dict[str, tuple[int, np.ndarray]] = {}  # side -> (stamp, pad in thigh frame)
-        self._on_pad: dict[str, tuple[int, np.ndarray]] = {}  # side -> (stamp, lower half in pad frame)
+        self._on_thigh: dict[str, tuple[int, object]] = {}  # side -> (stamp, pad in thigh frame | _PENDING)
+        self._on_pad: dict[str, tuple[int, object]] = {}  # side -> (stamp, lower half in pad frame | _PENDING)
+        self._journal: list[tuple[int, list[np.ndarray], dict[str, np.ndarray]]] = []  # since the first pending
+        self._journal_holds: tuple[dict, dict] = ({}, {})  # the holds before it
+        self._pending: set[int] = set()  # stamps whose pads wait for `settle`
         self._data = human.model.createData()
         self._thighs = tuple(human.frame_id(f"{side[0]}_thigh") for side in SIDES)
 
@@ -216,41 +302,92 @@ class FittedStates:
         """Lower-half poses of the fitted frame at `stamp_ns` (seen, or carried on the pads)."""
         return self.lowers.get(stamp_ns, {})
 
+    def placed(self, stamp_ns: int) -> bool:
+        """Whether the frame's pads are known (False only while it waits for `settle`)."""
+        return stamp_ns not in self._pending
+
     def add(self, stamp_ns: int, state: PoseState) -> JointSample | None:
         if BASE_FRAME not in state.poses:
             return None
         q, v = state_vector(self.human, state)
-        pads = self._pads(stamp_ns, q, state.poses)
-        if pads is not None:
-            self.pads[stamp_ns] = pads
-            self.lowers[stamp_ns] = self._lowers(stamp_ns, pads, state.poses)
-            while len(self.pads) > _JOIN_LIMIT:
-                old, _ = self.pads.popitem(last=False)
-                self.lowers.pop(old, None)
+        thighs = _thigh_poses(self.human, self._data, q, self._thighs)
+        if self.fallback is not None and not self._journal:
+            self._journal_holds = (dict(self._on_thigh), dict(self._on_pad))
+        pads, lowers, pending = self._join(stamp_ns, thighs, state.poses)
+        if pending or self._journal:
+            self._journal.append((stamp_ns, thighs, state.poses))
+        if pending:
+            self._pending.add(stamp_ns)
+        elif pads is not None:
+            self._store(stamp_ns, pads, lowers)
         return JointSample(stamp_ns, q, v)
 
-    def _pads(self, stamp_ns: int, q: np.ndarray, poses: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
-        thighs = _thigh_poses(self.human, self._data, q, self._thighs)
-        out = {}
+    def settle(self) -> None:
+        """The fallback's states are all in: place the kept frames again from its last
+        placements (for the sides this join had not seen) and stop consulting it."""
+        fallback, self.fallback = self.fallback, None
+        if fallback is None:
+            return
+        on_thigh, on_pad = self._journal_holds
+        self._on_thigh = {**fallback._on_thigh, **on_thigh}
+        self._on_pad = {**fallback._on_pad, **on_pad}
+        journal, self._journal = self._journal, []
+        for stamp, thighs, poses in journal:
+            pads, lowers, _ = self._join(stamp, thighs, poses)
+            if pads is not None:
+                self._store(stamp, pads, lowers)
+        self._pending.clear()
+
+    def _store(self, stamp_ns: int, pads: dict[str, np.ndarray], lowers: dict[str, np.ndarray]) -> None:
+        self.pads[stamp_ns] = pads
+        self.lowers[stamp_ns] = lowers
+        while len(self.pads) > _JOIN_LIMIT:
+            old, _ = self.pads.popitem(last=False)
+            self.lowers.pop(old, None)
+
+    def _carried(self, holds: dict[str, tuple[int, object]], side: str, stamp_ns: int) -> object:
+        """The placement a side unseen at `stamp_ns` is carried on: None (none, or older than
+        PAD_HOLD_NS), _PENDING (the fallback's, or one made from it), or the placement."""
+        if side not in holds:
+            return _PENDING if self.fallback is not None else None
+        held_at, placement = holds[side]
+        return placement if stamp_ns - held_at <= PAD_HOLD_NS else None
+
+    def _join(self, stamp_ns: int, thighs: list[np.ndarray],
+              poses: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray] | None, dict[str, np.ndarray], bool]:
+        """(pads, or None without both; lowers; pending) of one frame, the holds updated."""
+        pads, pending = {}, False
         for side, thigh in zip(SIDES, thighs):
             seen = poses.get(f"exo_{side[0]}_seat")
             if seen is not None:
                 self._on_thigh[side] = (stamp_ns, relative_pose(thigh, seen))
-                out[side] = seen
-            elif side in self._on_thigh and stamp_ns - self._on_thigh[side][0] <= PAD_HOLD_NS:
-                out[side] = thigh @ self._on_thigh[side][1]
-        return out if len(out) == 2 else None
-
-    def _lowers(self, stamp_ns: int, pads: dict[str, np.ndarray], poses: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        out = {}
+                pads[side] = seen
+                continue
+            held = self._carried(self._on_thigh, side, stamp_ns)
+            if held is _PENDING:
+                pending = True
+            elif held is not None:
+                pads[side] = thigh @ held
+        if pending:  # whether it has both pads is not known yet: so neither are its lower halves
+            for side in SIDES:
+                if f"exo_{side[0]}_lower" in poses:
+                    self._on_pad[side] = (stamp_ns, _PENDING)
+            return None, {}, True
+        if len(pads) != 2:
+            return None, {}, False
+        lowers = {}
         for side in SIDES:
             seen = poses.get(f"exo_{side[0]}_lower")
             if seen is not None:
                 self._on_pad[side] = (stamp_ns, relative_pose(pads[side], seen))
-                out[side] = seen
-            elif side in self._on_pad and stamp_ns - self._on_pad[side][0] <= PAD_HOLD_NS:
-                out[side] = pads[side] @ self._on_pad[side][1]
-        return out
+                lowers[side] = seen
+                continue
+            held = self._carried(self._on_pad, side, stamp_ns)
+            if held is _PENDING:
+                pending = True
+            elif held is not None:
+                lowers[side] = pads[side] @ held
+        return (None, {}, True) if pending else (pads, lowers, False)
 
 
 def _thigh_poses(human: HumanModel, data, q: np.ndarray, frames: tuple[int, ...]) -> list[np.ndarray]:
@@ -265,10 +402,18 @@ class InterfaceEstimatorNode(EstimatorNode):
         self.s = NodeSettings.declare(self)
         self._pairer = Pairer(self.s.tolerance_ns, self.s.mat_tolerance_ns, self.s.left_mat, self.s.half_window)
         self._join: FittedStates | None = None
+        # live_first: the static trial's own pairer and pad-pose join (StaticTrialSplit)
+        self._split = StaticTrialSplit(self.s.tolerance_ns) if self.s.live_first else None
+        self._static_pairer = Pairer(self.s.tolerance_ns, self.s.mat_tolerance_ns, self.s.left_mat, self.s.half_window)
+        self._static_join: FittedStates | None = None
+        self._static_flushed = False
+        self._static_open: deque[int] = deque()  # static right-mat stamps not released by its pairer yet
+        # the joint states around L that the first live frames' accelerations span (Pairer: the
+        # paired state and the 2 h before it): the static trial's last, the live stream's first
+        self._static_tail: deque[JointSample] = deque(maxlen=2 * self.s.half_window)
+        self._live_head: list[JointSample] = []
         self._estimator: InterfaceEstimator | None = None  # the live frames' (after the static trial)
         self._static_estimator: InterfaceEstimator | None = None  # the static trial's frames
-        self._calibration_end_s = 0.0  # /recording/info calibration.end
-        self._static_end_ns: int | None = None  # first fitted stamp + calibration.end
         self._plates: dict[str, np.ndarray] = {}
         self._lengths = LegLengths()
         self._plate_samples = {n: PlateSamples(PLATE_KEEP_MAX) for n in PLATES}
@@ -297,6 +442,9 @@ class InterfaceEstimatorNode(EstimatorNode):
                                data_qos(depth), raw=True, max_batch=MAX_BATCH, after_batch=kick)
         self._ready: deque[PairedFrame] = deque()  # live frames, paired, in stamp order
         self._static_ready: deque[PairedFrame] = deque()  # the static trial's, paired
+        # live frames whose pads wait for the static trial's placements (FittedStates.settle),
+        # estimated off the live path like the static trial's, after them
+        self._deferred: deque[PairedFrame] = deque()
         # The busy timer runs only while paired frames wait (FRAMES_PER_TICK reached, plates not
         # yet there): a 1 kHz timer ticking throughout cost ~75 us a call, 7 % of a core idle.
         self._start_work(self._work)
@@ -316,8 +464,8 @@ class InterfaceEstimatorNode(EstimatorNode):
         self._estimator = InterfaceEstimator(human, self.s.estimator)
         if self.s.live_first:  # the static trial's frames go through an estimator of their own
             self._static_estimator = InterfaceEstimator(human, self.s.estimator)
-        self._calibration_end_s = float((info.get("calibration") or {}).get("end", 0.0))
-        self._join = FittedStates(human)
+        self._static_join = FittedStates(human)
+        self._join = FittedStates(human, fallback=self._static_join if self._split is not None else None)
         self._plates = {n: np.asarray(p["origin"], float) for n, p in (info.get("force_plates") or {}).items()}
         try:
             self._lengths = LegLengths.from_info(info) if "exo" in info else LegLengths()
@@ -378,9 +526,9 @@ class InterfaceEstimatorNode(EstimatorNode):
                     out.append(reading)
         return tuple(out)
 
-    def _legs(self, stamp_ns: int, pads: dict[str, np.ndarray]) -> dict:
+    def _legs(self, join: FittedStates, stamp_ns: int, pads: dict[str, np.ndarray]) -> dict:
         legs = {}
-        for side, lower in self._join.lowers_near(stamp_ns).items():
+        for side, lower in join.lowers_near(stamp_ns).items():
             try:
                 legs[side] = fitted_leg(side, pads[side], lower, self._lengths)
             except ChairLegError as exc:
@@ -398,15 +546,59 @@ class InterfaceEstimatorNode(EstimatorNode):
             return
         if kind.startswith("mat_"):
             stamp, image = msg  # checked by _on_mat
-            self._pairer.push_mat(kind[4:], stamp, image)
+            self._push_mat(kind[4:], stamp, image)
             return
         stamp = convert.header_stamp_ns(msg)
-        if self._static_end_ns is None:  # the fitter's first output: the first frame of its static trial
-            self._static_end_ns = stamp + int(self._calibration_end_s * 1e9)
+        static = self._split is not None and self._split.state_is_static(stamp)
         state = unpack_pose_state(list(msg.name), np.asarray(msg.position), np.asarray(msg.velocity))
-        sample = self._join.add(stamp, state)
+        sample = (self._static_join if static else self._join).add(stamp, state)
         if sample is not None:
-            self._pairer.push_joints(sample)
+            (self._static_pairer if static else self._pairer).push_joints(sample)
+            if static:
+                self._static_tail.append(sample)
+            elif self._split is not None and len(self._live_head) < 2 * self.s.half_window:
+                self._live_head.append(sample)
+        self._route_held()
+
+    # --- live_first: the static trial's inputs apart (StaticTrialSplit) ----------------------------
+    def _push_mat(self, side: str, stamp: int, image: np.ndarray) -> None:
+        static = False if self._split is None else self._split.mat_is_static(stamp)
+        if static is None:
+            self._split.held.append((side, stamp, image))
+        elif static:
+            self._static_pairer.push_mat(side, stamp, image)
+            if side == "right":
+                self._static_open.append(stamp)
+        else:
+            self._pairer.push_mat(side, stamp, image)
+
+    def _route_held(self, final: bool = False) -> None:
+        """Mats held for the boundary, once it is known (or `final`: the end of the stream)."""
+        split = self._split
+        if split is None:
+            return
+        if final:
+            split.decide()
+        if split.held and (split.mat_boundary_ns is not None or split.live_from_ns is not None):
+            held, split.held = split.held, []
+            for side, stamp, image in held:
+                self._push_mat(side, stamp, image)
+
+    def _static_frames(self) -> list[PairedFrame]:
+        """The static trial's paired frames released now; all of them once its stream is
+        complete (no state still to come can decide a pairing)."""
+        if self._split is None:
+            return []
+        frames = self._static_pairer.pop_ready()
+        if not self._static_flushed and self._split.static_complete():
+            frames += self._static_pairer.flush()
+            self._static_flushed = True
+        if frames:
+            while self._static_open and self._static_open[0] <= frames[-1].stamp_ns:
+                self._static_open.popleft()
+        if self._static_flushed:
+            self._static_open.clear()
+        return frames
 
     # --- the work -----------------------------------------------------------------------------
     def _work(self) -> bool:
@@ -431,25 +623,55 @@ class InterfaceEstimatorNode(EstimatorNode):
         a batch run's live frames. Without it every frame goes in stamp order through one
         estimator, as before."""
         if self._estimator is not None:
-            for frame in self._pairer.pop_ready():
-                self._queue_for(frame.stamp_ns).append(frame)
+            self._ready.extend(self._pairer.pop_ready())
+            self._static_ready.extend(self._static_frames())
+            if self._join.fallback is not None and (self._static_flushed or self._in.drained):
+                self._join.settle()
             live = 0
             while live < FRAMES_PER_TICK and self._ready and self._plates_cover(self._ready[0].stamp_ns):
-                self._estimate(self._ready.popleft())
+                frame = self._ready.popleft()
+                if self._needs_static_trial(frame):
+                    self._deferred.append(frame)  # estimated once the static trial's states are in
+                    continue
+                self._estimate(frame)
                 live += 1
             # One static frame per tick at most, and only with no live frame done: a live
-            # frame that arrives meanwhile waits for one estimate, not for a batch.
+            # frame that arrives meanwhile waits for one estimate, not for a batch. The
+            # deferred live frames after the static trial's, by the same estimator.
             if not live and self._static_ready and self._plates_cover(self._static_ready[0].stamp_ns):
                 self._estimate(self._static_ready.popleft())
+            elif (not live and self._deferred and self._join.fallback is None and not self._static_ready
+                  and (self._static_flushed or self._in.drained) and self._plates_cover(self._deferred[0].stamp_ns)):
+                self._estimate(self._deferred.popleft(), deferred=True)
         self._release()
         return self._has_ready()
 
-    def _is_static(self, stamp_ns: int) -> bool:
-        """A frame of the static trial, estimated after the live ones (parameter live_first)."""
-        return self.s.live_first and self._static_end_ns is not None and stamp_ns <= self._static_end_ns
+    def _needs_static_trial(self, frame: PairedFrame) -> bool:
+        """A live frame whose estimate takes the static trial's states (live_first): its
+        acceleration's window reaches back before L (the live pairer holds no static state, so
+        its slope is re-taken with them, `_with_static_history`), or a pad or lower half it
+        carries was last seen in the static trial (FittedStates.placed)."""
+        if self._split is None:
+            return False
+        head = self._live_head
+        early = len(head) < 2 * self.s.half_window or frame.joints.stamp_ns <= head[-1].stamp_ns
+        return early or not self._join.placed(frame.joints.stamp_ns)
 
-    def _queue_for(self, stamp_ns: int) -> deque[PairedFrame]:
-        return self._static_ready if self._is_static(stamp_ns) else self._ready
+    def _with_static_history(self, frame: PairedFrame) -> PairedFrame:
+        """The frame's acceleration over the states one stream in stamp order gives it (the
+        same slope, estimation.pairing.least_squares_slope, over the same states)."""
+        states = sorted([*self._static_tail, *self._live_head], key=lambda j: j.stamp_ns)
+        stamps = [j.stamp_ns for j in states]
+        k = bisect_left(stamps, frame.joints.stamp_ns)
+        if k == len(stamps) or stamps[k] != frame.joints.stamp_ns:
+            return frame  # beyond the head: its window is the live pairer's own
+        lo = max(k - 2 * self.s.half_window, 0)
+        qdd = least_squares_slope(np.array(stamps[lo:k + 1]), np.array([j.v for j in states[lo:k + 1]]))
+        return dataclasses.replace(frame, qdd=qdd)
+
+    def _is_static(self, stamp_ns: int) -> bool:
+        """A mat frame of the static trial, estimated after the live ones (parameter live_first)."""
+        return self._split is not None and self._split.mat_is_static(stamp_ns) is True
 
     def _plates_cover(self, stamp_ns: int) -> bool:
         """Every streaming plate has samples past the frame's averaging window, or the inputs
@@ -458,16 +680,20 @@ class InterfaceEstimatorNode(EstimatorNode):
         outputs)."""
         return self._in.drained or all(newest >= stamp_ns for newest in self._plate_newest.values())
 
-    def _estimate(self, paired: PairedFrame) -> None:
-        pads = self._join.pads_near(paired.joints.stamp_ns)
+    def _estimate(self, paired: PairedFrame, deferred: bool = False) -> None:
+        if deferred:
+            paired = self._with_static_history(paired)
+        static = self._is_static(paired.stamp_ns)
+        join = self._static_join if static else self._join
+        pads = join.pads_near(paired.joints.stamp_ns)
         if pads is None:
             self._drops[(topics.MAT_RIGHT, "no pad pose (plate markers unseen for too long)")] += 1
             return
         frame = FrameInput(paired.stamp_ns, paired.joints.q, paired.joints.v, paired.qdd, pads,
                            {"right": paired.right, "left": paired.left}, self._plates,
-                           legs=self._legs(paired.joints.stamp_ns, pads), plates=self._readings(paired.stamp_ns))
+                           legs=self._legs(join, paired.joints.stamp_ns, pads), plates=self._readings(paired.stamp_ns))
         try:
-            estimator = self._static_estimator if self._is_static(paired.stamp_ns) else self._estimator
+            estimator = self._static_estimator if static or deferred else self._estimator
             estimate = estimator.estimate(frame)
         except EstimationError as exc:
             self._drops[(topics.MAT_RIGHT, f"estimation failed: {exc.problem}")] += 1
@@ -480,9 +706,14 @@ class InterfaceEstimatorNode(EstimatorNode):
         self._estimated += 1
         self._window.add(estimate)
         self._last_stamp_ns = max(self._last_stamp_ns, estimate.stamp_ns)
-        # Samples a static frame still waiting for its turn will use are kept.
-        oldest = self._static_ready[0].stamp_ns if self._static_ready else self._last_stamp_ns
-        self._plate_horizon_ns = min(oldest, self._last_stamp_ns) - PLATE_WINDOW_NS
+        # Samples a static frame still waiting for its turn (paired, or in its pairer, or held
+        # for the boundary) will use are kept.
+        waiting = [self._last_stamp_ns]
+        waiting += [self._static_ready[0].stamp_ns] if self._static_ready else []
+        waiting += [self._static_open[0]] if self._static_open else []
+        waiting += [self._deferred[0].stamp_ns] if self._deferred else []
+        waiting += [min(stamp for _, stamp, _ in self._split.held)] if self._split is not None and self._split.held else []
+        self._plate_horizon_ns = min(waiting) - PLATE_WINDOW_NS
         self._publish(estimate, paired)
 
     def _publish(self, e: FrameEstimate, paired: PairedFrame) -> None:
@@ -524,12 +755,20 @@ class InterfaceEstimatorNode(EstimatorNode):
 
     # --- the end (EstimatorNode._check_end) ------------------------------------------------------
     def _has_ready(self) -> bool:
-        return bool(self._ready or self._static_ready)
+        return bool(self._ready or self._static_ready or self._deferred)
 
     def _flush_frames(self) -> None:
         if self._estimator is not None:
-            for frame in [*self._pairer.pop_ready(), *self._pairer.flush()]:
+            self._route_held(final=True)
+            self._join.settle()
+            static = [*self._static_pairer.pop_ready(), *self._static_pairer.flush()] if self._split is not None else []
+            self._static_open.clear()
+            for frame in static:
                 self._estimate(frame)
+            while self._deferred:
+                self._estimate(self._deferred.popleft(), deferred=True)
+            for frame in [*self._pairer.pop_ready(), *self._pairer.flush()]:
+                self._estimate(frame, deferred=self._needs_static_trial(frame))
 
     def _held_topic(self, kind: str) -> str:
         return {"mat_right": topics.MAT_RIGHT, "mat_left": topics.MAT_LEFT, "pose": EXO_POSE_TOPIC}[kind]
@@ -541,8 +780,9 @@ class InterfaceEstimatorNode(EstimatorNode):
     # --- reporting ----------------------------------------------------------------------------
     def _all_drops(self) -> dict[tuple[str, str], int]:
         drops = Counter(self._drops)
-        for reason, n in self._pairer.stats.dropped.items():
-            drops[(topics.MAT_RIGHT, reason)] += n
+        for pairer in (self._pairer, self._static_pairer):
+            for reason, n in pairer.stats.dropped.items():
+                drops[(topics.MAT_RIGHT, reason)] += n
         return dict(drops)
 
     def _status(self, e: FrameEstimate):
@@ -564,7 +804,7 @@ class InterfaceEstimatorNode(EstimatorNode):
         return convert.node_status(self.get_name(), values, level=0 if d.status == "optimal" else 1, message=d.status)
 
     def _summary_status(self):
-        values = {"frames_estimated": self._estimated, "frames_paired": self._pairer.stats.paired,
+        values = {"frames_estimated": self._estimated, "frames_paired": self._pairer.stats.paired + self._static_pairer.stats.paired,
                   "mean_solve_time_s": f"{self._solve_time_s / max(self._estimated, 1):.6f}",
                   "pairing_tolerance_ms": self.s.tolerance_ns / 1e6, "mode_setting": self.s.estimator.mode}
         values |= self._window.values()
