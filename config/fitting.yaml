@@ -128,6 +128,11 @@ gap_fill:
   max_gap_s: 1.0
 
 min_markers: 6                 # fewer body markers in a frame: the frame is not fitted
+# The live chain starts cold from the static pose this many frames before the first live frame
+# (exo_core.kinematics.fit_session.prime_frames): what is left at that frame of the difference
+# from one chain through the static trial, which the live filters' slowest pole (the alpha-beta
+# tracker's, radius sqrt(1 - 0.25) a frame) takes down: 1e-3 -> 49 frames, 0.49 s at 100 Hz.
+prime_residual: 1.0e-3
 
 # Segment scaling from the static trial (exo_core.kinematics.scaling), as OpenSim's scale tool does it:
 # each measurement is a distance the static trial determines, compared with the same distance

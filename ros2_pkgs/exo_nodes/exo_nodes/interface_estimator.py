@@ -445,6 +445,7 @@ class InterfaceEstimatorNode(EstimatorNode):
         # live frames whose pads wait for the static trial's placements (FittedStates.settle),
         # estimated off the live path like the static trial's, after them
         self._deferred: deque[PairedFrame] = deque()
+        self._deferred_total = 0  # reported: live frames that waited for the static trial
         # The busy timer runs only while paired frames wait (FRAMES_PER_TICK reached, plates not
         # yet there): a 1 kHz timer ticking throughout cost ~75 us a call, 7 % of a core idle.
         self._start_work(self._work)
@@ -632,6 +633,7 @@ class InterfaceEstimatorNode(EstimatorNode):
                 frame = self._ready.popleft()
                 if self._needs_static_trial(frame):
                     self._deferred.append(frame)  # estimated once the static trial's states are in
+                    self._deferred_total += 1
                     continue
                 self._estimate(frame)
                 live += 1
@@ -640,11 +642,16 @@ class InterfaceEstimatorNode(EstimatorNode):
             # deferred live frames after the static trial's, by the same estimator.
             if not live and self._static_ready and self._plates_cover(self._static_ready[0].stamp_ns):
                 self._estimate(self._static_ready.popleft())
-            elif (not live and self._deferred and self._join.fallback is None and not self._static_ready
-                  and (self._static_flushed or self._in.drained) and self._plates_cover(self._deferred[0].stamp_ns)):
+            elif not live and self._deferred_due() and self._plates_cover(self._deferred[0].stamp_ns):
                 self._estimate(self._deferred.popleft(), deferred=True)
         self._release()
-        return self._has_ready()
+        # deferred frames not due yet keep no busy timer going: a static state's batch kicks it
+        return bool(self._ready or self._static_ready or self._deferred_due())
+
+    def _deferred_due(self) -> bool:
+        """Deferred live frames go once the static trial's frames are all estimated."""
+        return (bool(self._deferred) and self._join.fallback is None and not self._static_ready
+                and (self._static_flushed or self._in.drained))
 
     def _needs_static_trial(self, frame: PairedFrame) -> bool:
         """A live frame whose estimate takes the static trial's states (live_first): its
@@ -805,6 +812,7 @@ class InterfaceEstimatorNode(EstimatorNode):
 
     def _summary_status(self):
         values = {"frames_estimated": self._estimated, "frames_paired": self._pairer.stats.paired + self._static_pairer.stats.paired,
+                  "live_frames_after_static_trial": self._deferred_total,
                   "mean_solve_time_s": f"{self._solve_time_s / max(self._estimated, 1):.6f}",
                   "pairing_tolerance_ms": self.s.tolerance_ns / 1e6, "mode_setting": self.s.estimator.mode}
         values |= self._window.values()
