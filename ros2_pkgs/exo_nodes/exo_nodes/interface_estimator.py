@@ -414,6 +414,7 @@ class InterfaceEstimatorNode(EstimatorNode):
         self._live_head: list[JointSample] = []
         self._estimator: InterfaceEstimator | None = None  # the live frames' (after the static trial)
         self._static_estimator: InterfaceEstimator | None = None  # the static trial's frames
+        self._deferred_estimator: InterfaceEstimator | None = None  # live frames that took the trial's states
         self._plates: dict[str, np.ndarray] = {}
         self._lengths = LegLengths()
         self._plate_samples = {n: PlateSamples(PLATE_KEEP_MAX) for n in PLATES}
@@ -465,6 +466,7 @@ class InterfaceEstimatorNode(EstimatorNode):
         self._estimator = InterfaceEstimator(human, self.s.estimator)
         if self.s.live_first:  # the static trial's frames go through an estimator of their own
             self._static_estimator = InterfaceEstimator(human, self.s.estimator)
+            self._deferred_estimator = InterfaceEstimator(human, self.s.estimator)
         self._static_join = FittedStates(human)
         self._join = FittedStates(human, fallback=self._static_join if self._split is not None else None)
         self._plates = {n: np.asarray(p["origin"], float) for n, p in (info.get("force_plates") or {}).items()}
@@ -609,14 +611,16 @@ class InterfaceEstimatorNode(EstimatorNode):
         from the busy timer, which runs only while frames wait (FRAMES_PER_TICK reached, or
         plate samples not there yet): outputs depend on stamps only, never on when this runs.
 
-        Live frames first: the fitter can fit nothing before its static trial ends and then
-        publishes the whole trial at once (~120 mat frames to estimate here); estimated first,
-        they left a backlog that delayed every live frame behind it, and a graph barely faster
-        than real time never worked it off (mat latency p50 0.5-1.7 s). So the static trial's
-        frames are estimated when no live frame is ready, by an estimator of their own: each
-        instance keeps its warm start (its only state) along its own frames in stamp order,
-        and which instance a frame goes to depends on its stamp only, so outputs do not depend
-        on timing. (The first live frame's solve starts cold, not from the last static frame.)
+        Live frames first: the fitter can fit nothing before its static trial ends; with
+        live_first it then gives the live chain's frames first and the trial's after them
+        (~120 mat frames to estimate here); estimated first, they left a backlog that delayed
+        every live frame behind it, and a graph barely faster than real time never worked it
+        off (mat latency p50 0.5-1.7 s). So the static trial's frames (their own pairer,
+        StaticTrialSplit) and the live frames that take the trial's states (deferred,
+        `_needs_static_trial`) are estimated when no live frame is ready, each kind by an
+        estimator of its own: each instance keeps its warm start (its only state) along its
+        own frames in stamp order, and which instance a frame goes to depends on its stamp
+        only, so outputs do not depend on timing. (The first frame of each starts cold.)
 
         Only with the parameter `live_first` (set by the pipelines for a real-time replay, not
         for --fast): the output file then holds the static trial's outputs after the first
@@ -637,21 +641,22 @@ class InterfaceEstimatorNode(EstimatorNode):
                     continue
                 self._estimate(frame)
                 live += 1
-            # One static frame per tick at most, and only with no live frame done: a live
-            # frame that arrives meanwhile waits for one estimate, not for a batch. The
-            # deferred live frames after the static trial's, by the same estimator.
-            if not live and self._static_ready and self._plates_cover(self._static_ready[0].stamp_ns):
-                self._estimate(self._static_ready.popleft())
-            elif not live and self._deferred_due() and self._plates_cover(self._deferred[0].stamp_ns):
+            # One static or deferred frame per tick at most, and only with no live frame done:
+            # a live frame that arrives meanwhile waits for one estimate, not for a batch. The
+            # deferred live frames (due once the static trial's states are in) first, each
+            # kind by an estimator instance of its own.
+            if not live and self._deferred_due() and self._plates_cover(self._deferred[0].stamp_ns):
                 self._estimate(self._deferred.popleft(), deferred=True)
+            elif not live and self._static_ready and self._plates_cover(self._static_ready[0].stamp_ns):
+                self._estimate(self._static_ready.popleft())
         self._release()
         # deferred frames not due yet keep no busy timer going: a static state's batch kicks it
         return bool(self._ready or self._static_ready or self._deferred_due())
 
     def _deferred_due(self) -> bool:
-        """Deferred live frames go once the static trial's frames are all estimated."""
-        return (bool(self._deferred) and self._join.fallback is None and not self._static_ready
-                and (self._static_flushed or self._in.drained))
+        """Deferred live frames go once the static trial's states are all in (its pairer
+        released everything, the live join settled)."""
+        return bool(self._deferred) and self._join.fallback is None and (self._static_flushed or self._in.drained)
 
     def _needs_static_trial(self, frame: PairedFrame) -> bool:
         """A live frame whose estimate takes the static trial's states (live_first): its
@@ -700,7 +705,7 @@ class InterfaceEstimatorNode(EstimatorNode):
                            {"right": paired.right, "left": paired.left}, self._plates,
                            legs=self._legs(join, paired.joints.stamp_ns, pads), plates=self._readings(paired.stamp_ns))
         try:
-            estimator = self._static_estimator if static or deferred else self._estimator
+            estimator = self._static_estimator if static else self._deferred_estimator if deferred else self._estimator
             estimate = estimator.estimate(frame)
         except EstimationError as exc:
             self._drops[(topics.MAT_RIGHT, f"estimation failed: {exc.problem}")] += 1
