@@ -257,7 +257,9 @@ class KinematicFitter(SuiteNode):
     # ---- the end and diagnostics -------------------------------------------------------------
     def _check_end(self) -> None:
         self._work()
-        if not self._ended and self._producers and self._flow.drained and not self._backlog:
+        # the static trial's outputs still to give go out under flow control (_work) first
+        static_pending = self._session is not None and self._session.static_pending > 0
+        if not self._ended and self._producers and self._flow.drained and not self._backlog and not static_pending:
             if self._session is not None and self._calibration_failed is None:
                 try:
                     for output in self._session.flush():
