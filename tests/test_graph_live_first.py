@@ -129,7 +129,7 @@ def test_live_pads_carried_on_the_static_trials_placement_wait_for_it_and_equal_
     rng = np.random.default_rng(3)
     hips = [n for n in human.joint_names if "hip" in n and "flexion" in n]
     states = []
-    for k in range(40):  # 20 static frames, then 20 live ones, 10 ms apart
+    for k in range(41):  # 20 static frames, then 21 live ones, 10 ms apart
         q = human.q_neutral()
         for n in hips:
             q[human.idx_q[n]] = 0.02 * k
@@ -146,6 +146,8 @@ def test_live_pads_carried_on_the_static_trials_placement_wait_for_it_and_equal_
             del poses["exo_r_lower"]
         if 15 <= k <= 21:
             del poses["exo_l_lower"]
+        if k == 40:
+            del poses["exo_r_seat"]
         joints = {n: float(q[human.idx_q[n]]) for n in human.joint_names}
         states.append((1_000_000_000 + 10_000_000 * k, PoseState(poses, np.zeros(6), joints, dict.fromkeys(joints, 0.0))))
 
@@ -154,15 +156,16 @@ def test_live_pads_carried_on_the_static_trials_placement_wait_for_it_and_equal_
         one.add(stamp, state)
     static = FittedStates(human)
     live = FittedStates(human, fallback=static)
-    for stamp, state in states[20:]:
+    for stamp, state in states[20:40]:
         live.add(stamp, state)
-    placed = [live.placed(stamp) for stamp, _ in states[20:]]
+    placed = [live.placed(stamp) for stamp, _ in states[20:40]]
     # 20-24: the right pad on its static placement; 25-26: the right lower half on a placement
     # made on such a pad; from 27 on everything carried was seen live
     assert placed == [False] * 7 + [True] * 13
     for stamp, state in states[:20]:
         static.add(stamp, state)
     live.settle()
+    live.add(*states[40])  # after settling: the right pad on its placement of frame 39
     for stamp, _ in states[20:]:
         assert live.placed(stamp)
         assert live.pads_near(stamp) is not None
@@ -173,6 +176,15 @@ def test_live_pads_carried_on_the_static_trials_placement_wait_for_it_and_equal_
             assert np.array_equal(live.lowers_near(stamp)[side], pose)
     for stamp, _ in states[:20]:
         assert all(np.array_equal(static.pads_near(stamp)[s], one.pads_near(stamp)[s]) for s in SIDES)
+
+    # a live join that never needed its fallback keeps its own latest placements at settle
+    alone = FittedStates(human, fallback=FittedStates(human))
+    for stamp, state in states[27:40]:
+        alone.add(stamp, state)
+    assert all(alone.placed(stamp) for stamp, _ in states[27:40])
+    alone.settle()
+    alone.add(*states[40])
+    assert all(np.array_equal(alone.pads_near(states[40][0])[s], one.pads_near(states[40][0])[s]) for s in SIDES)
 
 
 @pytest.mark.slow

@@ -328,7 +328,7 @@ class FittedStates:
         fallback, self.fallback = self.fallback, None
         if fallback is None:
             return
-        on_thigh, on_pad = self._journal_holds
+        on_thigh, on_pad = self._journal_holds if self._journal else (self._on_thigh, self._on_pad)
         self._on_thigh = {**fallback._on_thigh, **on_thigh}
         self._on_pad = {**fallback._on_pad, **on_pad}
         journal, self._journal = self._journal, []
