@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import itertools
 import sys
+import threading
 import time
 from collections import Counter
 from dataclasses import dataclass
@@ -59,6 +60,8 @@ from exo_nodes.graph import GraphError, StampReader, SuiteNode, data_qos, run_ma
 
 NODE_NAME = "player"
 NS_PER_S = 1_000_000_000
+TICK_S = 0.02  # readiness, stall watch and the end; publishing runs from acks (--fast) or the pacer
+PACER_IDLE_S = 0.1  # the pacer's longest sleep while the window is full (an ack wakes it sooner)
 
 
 @dataclass(frozen=True)
@@ -203,7 +206,17 @@ class Player(SuiteNode):
         self._refused: dict[tuple[str, str], int] = {}
         self._unheard: Counter[str] = Counter()  # topic -> messages not sent: no subscriber
         self._check = None if self.s.check == "none" else InputCheck(self.s.check)
-        self._flow = FlowWindow(self, self.s.window, self._pump)
+        # One lock over the stream's state: at real-time rates the pacer thread publishes while
+        # the executor thread takes acks, watches stalls and reports (rclpy publish is
+        # thread-safe; FlowWindow's ack bookkeeping is read by the pacer without it).
+        self._lock = threading.RLock()
+        # An ack or a stop releases it and the pacer looks again: a bare lock as a binary
+        # semaphore (lock.acquire(timeout) is a C-level wait: ~25 us CPU a wake-up here,
+        # threading.Event.wait ~32 us, a 1 ms rclpy timer ~75 us).
+        self._wake = threading.Lock()
+        self._wake.acquire()
+        self._pacer: threading.Thread | None = None
+        self._flow = FlowWindow(self, self.s.window, self._on_acks)
         self._pubs = self._create_publishers()
         self._clock_pub = self.create_publisher(Clock, topics.CLOCK, data_qos(10))
         self._diag_pub = self.create_publisher(
@@ -218,9 +231,10 @@ class Player(SuiteNode):
         self._start_wall_ns = 0
         self._t0_ns: int | None = None
         self._last_clock_ns: int | None = None
-        # Real time needs a fine tick to publish on schedule; --fast is driven by the acks
-        # (FlowWindow calls _pump), so its tick only watches for stalls and readiness.
-        self.create_timer(0.02 if self.s.fast else 0.001, self._tick)
+        # --fast is driven by the acks (FlowWindow calls _pump); real time by a pacer thread that
+        # sleeps until the next message is due (a 1 ms rclpy timer cost ~75 us a call, ~1.3 s CPU
+        # a 17 s replay, and published up to 1 ms late). The tick only watches.
+        self.create_timer(TICK_S, self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
 
     # --- set-up -----------------------------------------------------------------------------
@@ -241,13 +255,40 @@ class Player(SuiteNode):
 
     # --- the loop ---------------------------------------------------------------------------
     def _tick(self) -> None:
-        if self._phase is Phase.WAITING:
-            self._wait_for_consumers()
-        elif self._phase is Phase.PLAYING:
-            self._pump()
-            self._watch_stall()
-        elif self._phase is Phase.ENDING:
-            self._wait_for_done()
+        with self._lock:
+            if self._phase is Phase.WAITING:
+                self._wait_for_consumers()
+            elif self._phase is Phase.PLAYING:
+                if self.s.fast:
+                    self._pump()
+                self._watch_stall()
+            elif self._phase is Phase.ENDING:
+                self._wait_for_done()
+
+    def _on_acks(self) -> None:
+        """FlowWindow heard a consumer: the window may have room again."""
+        if self.s.fast:
+            with self._lock:
+                self._pump()
+        else:
+            self._poke()
+
+    def _poke(self) -> None:
+        try:
+            self._wake.release()
+        except RuntimeError:  # already released: the pacer has not looked yet
+            pass
+
+    def _pace(self) -> None:
+        """The pacer thread (real-time rates): publish what is due, then sleep until the next
+        message is due, or, with the window full, until an ack comes (PACER_IDLE_S at most)."""
+        while True:
+            with self._lock:
+                if self._phase is not Phase.PLAYING or self.finished:
+                    return
+                wait_ns = self._pump()
+            # An ack since the last wait returns at once: nothing is missed, at most one look more.
+            self._wake.acquire(timeout=PACER_IDLE_S if wait_ns is None else min(wait_ns / NS_PER_S, PACER_IDLE_S))
 
     def _wait_for_consumers(self) -> None:
         if self._consumers_ready():
@@ -281,43 +322,50 @@ class Player(SuiteNode):
         self._set_phase(Phase.PLAYING)
         self._start_wall_ns = time.monotonic_ns()
         self.get_logger().info(f"playing {self.s.bag} to {sorted(self._flow.consumers)}")
+        if not self.s.fast:
+            self._pacer = threading.Thread(target=self._pace, name="player pacer", daemon=True)
+            self._pacer.start()
 
-    def _pump(self) -> None:
-        """Publish what is due while the window has room. The room is computed once per
-        call (each message adds at most one to any consumer's in-flight count), and the
-        call ends there, so acks get read between bursts."""
+    def _pump(self) -> int | None:
+        """Publish what is due while the window has room; returns how long (ns) until the
+        next message is due, or None when only an ack (or nothing: the end) moves the stream
+        on. The room is computed once per call (each message adds at most one to any
+        consumer's in-flight count), and the call ends there, so acks get read between bursts."""
         if self._phase is not Phase.PLAYING:
-            return
+            return None
         if self._barrier:
             if not self._flow.all_acked():
-                return
+                return None
             self._barrier = False
         for _ in range(self._flow.room()):
             message = self._peek()
             if message is None:
                 self._end()
-                return
-            if not self._due(message):
-                return
+                return None
+            wait_ns = self._due_in_ns(message)
+            if wait_ns > 0:
+                return wait_ns
             self._pending = None
             self._send(message)
             if self._barrier:
-                return
+                return None
         if self._peek() is None:
             self._end()
+        return None
 
     def _peek(self) -> BagMessage | None:
         if self._pending is None:
             self._pending = next(self._stream, None)
         return self._pending
 
-    def _due(self, message: BagMessage) -> bool:
+    def _due_in_ns(self, message: BagMessage) -> int:
+        """How long until `message` is due (<= 0: now)."""
         if self._t0_ns is None:
             self._t0_ns = message.log_time_ns
         if self.s.fast:
-            return True
+            return 0
         offset_ns = (message.log_time_ns - self._t0_ns) / self.s.rate
-        return time.monotonic_ns() - self._start_wall_ns >= offset_ns
+        return int(offset_ns - (time.monotonic_ns() - self._start_wall_ns))
 
     def _send(self, message: BagMessage) -> None:
         self._advance_clock(message.log_time_ns)
@@ -393,9 +441,19 @@ class Player(SuiteNode):
         self.finish(1)
 
     def request_stop(self) -> None:
-        if self._phase is Phase.PLAYING:
-            self._flow.send_end(self._drops(), {**self._notes(), "interrupted": "true"})
-        self.finish()
+        with self._lock:
+            if self._phase is Phase.PLAYING:
+                self._flow.send_end(self._drops(), {**self._notes(), "interrupted": "true"})
+            self.finish()
+        self._poke()
+
+    def close(self) -> None:
+        """The pacer stops before the node's publishers go (it checks `finished` under the lock)."""
+        with self._lock:
+            self.finish(self.exit_code)
+        self._poke()
+        if self._pacer is not None:
+            self._pacer.join(5.0)
 
     def _set_phase(self, phase: Phase) -> None:
         self._phase = phase
@@ -414,10 +472,11 @@ class Player(SuiteNode):
         return notes
 
     def _publish_diagnostics(self) -> None:
-        values = report_values(self._flow.sent, self._drops(), self._notes())
-        stamp = self._last_clock_ns or 0
-        self._diag_pub.publish(convert.diagnostics_to_msg(
-            [convert.node_status(self.get_name(), values, message=self._phase.value)], stamp))
+        with self._lock:
+            values = report_values(self._flow.sent, self._drops(), self._notes())
+            stamp = self._last_clock_ns or 0
+            status = convert.node_status(self.get_name(), values, message=self._phase.value)
+        self._diag_pub.publish(convert.diagnostics_to_msg([status], stamp))
 
 
 def make_node(context: Context, name: str, parameter_overrides: list[Parameter]) -> Player:
