@@ -330,6 +330,11 @@ class _Consumer:
     matched: frozenset[str] = frozenset()  # subscribed outside flow control (READY match:)
     done: bool = False
     pid: int | None = None  # its process (READY pid:), for the liveness check
+    # Which of `topics` the producer has published, for `in_flight` (a consumer such as the
+    # recorder takes ~20 topics, most of them another node's): recomputed when the producer
+    # published a new topic (`sent` only grows) or READY changed `topics`.
+    mine: tuple[str, ...] = ()
+    mine_for: int = -1  # len(FlowWindow.sent) when `mine` was computed; -1: stale
 
 
 class FlowWindow:
@@ -359,14 +364,27 @@ class FlowWindow:
         self.sent[topic] = self.sent.get(topic, 0) + 1
 
     def in_flight(self) -> int:
-        """Largest number of messages any consumer still has to take."""
+        """Largest number of messages any consumer still has to take.
+
+        Safe to call from a thread other than the one taking acks (the player's pacer): the
+        consumers are read from a snapshot, and acks only grow, so a read between two updates
+        errs on the side of a fuller window."""
         worst = 0
-        for consumer in self.consumers.values():
-            # Clamped: a topic this producer does not publish (another node's output) may
-            # be acked by the consumer; one producer per topic is assumed.
-            pending = sum(max(0, self.sent.get(t, 0) - consumer.acked.get(t, 0))
-                          for t in consumer.topics)
-            worst = max(worst, pending)
+        sent = self.sent
+        for consumer in tuple(self.consumers.values()):
+            if consumer.mine_for != len(sent):
+                consumer.mine = tuple(t for t in consumer.topics if t in sent)
+                consumer.mine_for = len(sent)
+            # Clamped: a consumer may ack more than this producer counted (a topic with a
+            # second producer); one producer per topic is assumed.
+            acked = consumer.acked
+            pending = 0
+            for t in consumer.mine:
+                behind = sent[t] - acked.get(t, 0)
+                if behind > 0:
+                    pending += behind
+            if pending > worst:
+                worst = pending
         return worst
 
     def open(self) -> bool:
@@ -424,6 +442,7 @@ class FlowWindow:
             status.node, _Consumer(topics=frozenset(status.counts), acked={}))
         if status.kind == READY:
             consumer.topics = frozenset(status.counts)
+            consumer.mine_for = -1
             consumer.matched = frozenset(k[len("match:"):] for k in status.notes if k.startswith("match:"))
             pid = status.notes.get(PID_NOTE, "")
             consumer.pid = int(pid) if pid.isdigit() else None
