@@ -40,6 +40,7 @@ from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 
 from exo_core.qp.blas import limit_blas_threads
 from exo_msgs_py import topics
@@ -210,6 +211,7 @@ class SuiteNode(Node):
         super().__init__(name, context=context, parameter_overrides=list(parameter_overrides or []))
         self._finished = False
         self.exit_code = 0
+        self._on_finish: Callable[[], None] | None = None  # set by spin_until_finished
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 
     def create_timer(self, timer_period_sec, callback, callback_group=None, clock=None, **kwargs):
@@ -238,6 +240,8 @@ class SuiteNode(Node):
         """Mark this node's work done; the process loop exits once every node is done."""
         self._finished = True
         self.exit_code = max(self.exit_code, exit_code)
+        if self._on_finish is not None:
+            self._on_finish()
 
     def close(self) -> None:
         """Release what the node holds (files, threads). Called once, before destruction."""
@@ -275,10 +279,21 @@ def spin_until_finished(
 
     On a stop request every node gets `request_stop()` and the loop keeps spinning until they
     report finished (a recorder drains), so no node is cut off mid-write by the loop itself.
+
+    The executor spins until a future that the last node's `finish()` completes, returning to
+    Python every SPIN_PERIOD_S for signals: `spin_once` returned after every event, and the
+    loop's Python around it cost ~10-15 us an event (a node takes ~30,000 events a run).
     """
     nodes = list(nodes)
     executor = make_executor(context)
+    all_finished = Future()
+
+    def on_finish() -> None:
+        if not all_finished.done() and all(n.finished for n in nodes):
+            all_finished.set_result(True)
+
     for node in nodes:
+        node._on_finish = on_finish
         executor.add_node(node)
     stopping = False
     try:
@@ -287,7 +302,7 @@ def spin_until_finished(
                 stopping = True
                 for node in nodes:
                     node.request_stop()
-            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            executor.spin_until_future_complete(all_finished, timeout_sec=SPIN_PERIOD_S)
     finally:
         for node in nodes:
             node.close()
