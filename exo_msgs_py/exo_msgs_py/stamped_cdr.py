@@ -1,4 +1,5 @@
-"""Direct CDR readers for the stamped messages the nodes take: WrenchStamped, Image, JointState.
+"""Direct CDR readers for the stamped messages the nodes take: WrenchStamped, Image, JointState,
+and DiagnosticArray (the recorder merges every node's /diagnostics into the run summary).
 
 Why: the player checks every input message, and a 1 kHz force plate is most of a recording's
 messages; rclpy's deserialize_message costs ~30 us a message, these ~3 us. They return light
@@ -12,6 +13,8 @@ Layout (little-endian CDR, XCDR1, offsets after the 4-byte encapsulation header)
   uint32 step, sequence<uint8> data.
   sensor_msgs/JointState: header, sequence<string> name, then position, velocity, effort, each
   a sequence<float64> (uint32 count, 8-aligned values when any).
+  diagnostic_msgs/DiagnosticArray: header, sequence<DiagnosticStatus>: each octet level,
+  strings name, message, hardware_id, sequence<KeyValue> values (strings key, value).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from exo_msgs_py.convert import NodeStatus
 from exo_msgs_py.marker_cdr import ENCAPSULATION_LE, CdrError, _align
 
 _U32 = struct.Struct("<I")
@@ -212,3 +216,56 @@ def joint_state_from_cdr(data: bytes) -> JointStateRecord:
 
 
 __all__ = ["JointStateRecord", "joint_state_from_cdr", "WrenchStampedRecord", "ImageRecord", "wrench_stamped_from_cdr", "wrench_stamped_values", "image_from_cdr"]
+
+
+def _text(data: bytes, pos: int, end: int) -> tuple[str, int]:
+    """A CDR string at `pos` (aligned to 4 here) of a message `end` bytes long: (text, next pos)."""
+    pos += -pos & 3
+    if pos + 4 > end:
+        raise CdrError(pos, "string length past the end")
+    (length,) = _U32.unpack_from(data, pos)
+    start = pos + 4
+    stop = start + length
+    if stop > end:
+        raise CdrError(pos, f"string of length {length} does not fit")
+    try:  # as rclpy reads it: the terminating NUL is dropped, an absent one tolerated
+        return data[start:stop - 1 if length and data[stop - 1] == 0 else stop].decode(), stop
+    except UnicodeDecodeError as err:
+        raise CdrError(start + err.start, "string is not UTF-8") from err
+
+
+def diagnostics_from_cdr(data: bytes) -> tuple[int, list[NodeStatus]]:
+    """A DiagnosticArray's header stamp (ns) and its statuses, as convert.diagnostics_from_msg
+    gives them from the rclpy message (~4x cheaper: the recorder takes one per estimated frame)."""
+    data = bytes(data)
+    if data[:4] != ENCAPSULATION_LE:
+        raise CdrError(0, f"encapsulation {data[:4].hex()}, expected little-endian CDR 00010000")
+    end = len(data)
+    if end < 16:
+        raise CdrError(0, "shorter than a header")
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    _frame, pos = _text(data, 12, end)
+    count, pos = _count(data, pos, end)
+    statuses = []
+    for _ in range(count):
+        if pos >= end:
+            raise CdrError(pos, "status past the end")
+        level = data[pos]
+        name, pos = _text(data, pos + 1, end)
+        message, pos = _text(data, pos, end)
+        hardware_id, pos = _text(data, pos, end)
+        n_values, pos = _count(data, pos, end)
+        values = {}
+        for _ in range(n_values):
+            key, pos = _text(data, pos, end)
+            values[key], pos = _text(data, pos, end)
+        statuses.append(NodeStatus(name=name, values=values, level=level, message=message, hardware_id=hardware_id))
+    return sec * 1_000_000_000 + nanosec, statuses
+
+
+def _count(data: bytes, pos: int, end: int) -> tuple[int, int]:
+    """A sequence length (uint32, 4-aligned) at `pos`: (count, next pos)."""
+    pos += -pos & 3
+    if pos + 4 > end:
+        raise CdrError(pos, "sequence length past the end")
+    return _U32.unpack_from(data, pos)[0], pos + 4

@@ -25,6 +25,7 @@ markers and /diagnostics.
 from __future__ import annotations
 
 import json
+import struct
 import sys
 import threading
 import time
@@ -36,9 +37,10 @@ from typing import Callable
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
-from exo_msgs_py import convert, topics
+from exo_msgs_py import topics
 from exo_msgs_py.definitions import message_class
 from exo_msgs_py.mcap_io import BagWriter
+from exo_msgs_py.stamped_cdr import CdrError, diagnostics_from_cdr
 
 from exo_nodes.flow import DEFAULT_WINDOW, FlowReporter, FlowStatus, drop_key, parse_drop_key
 from exo_nodes.graph import StampReader, SuiteNode, data_qos, drain_subscription, run_main, stream_qos
@@ -84,11 +86,13 @@ class BagSink:
     """A writer thread in front of BagWriter; counts what it wrote and what failed, per topic.
 
     Hand-over is a deque the thread empties every POLL_S: a Queue would wake the thread (two
-    context switches and a GIL hand-off) for every message. The deque is bounded: if the
-    disk falls behind, `put` waits on the executor thread, acks stop, and the producers'
-    windows close, so back-pressure reaches the player."""
+    context switches and a GIL hand-off) for every message, and a wake-up costs ~25 us CPU
+    here. The deque is bounded: if the disk falls behind, `put` waits (PUT_WAIT_S at a time)
+    on the executor thread, acks stop, and the producers' windows close, so back-pressure
+    reaches the player."""
 
-    POLL_S = 0.005
+    POLL_S = 0.02  # ~100 messages a poll at 3x real time; the summary's wall times are this coarse
+    PUT_WAIT_S = 0.005
     PUT_TIMEOUT_S = 60.0  # a full queue that does not move for this long: the disk is gone
     CLOSE_TIMEOUT_S = 60.0  # writing what is queued at close
 
@@ -119,7 +123,7 @@ class BagSink:
             if now > deadline:
                 raise TimeoutError(f"{self._writer.path}: writer queue full for "
                                    f"{self.PUT_TIMEOUT_S:.0f} s (disk stalled?)")
-            time.sleep(self.POLL_S)
+            time.sleep(self.PUT_WAIT_S)
         self._items.append((topic, type_name, data, log_time_ns))
 
     def _run(self) -> None:
@@ -226,6 +230,7 @@ class Recorder(SuiteNode):
         self._pending: list[tuple[str, str, bytes]] = []  # stampless, waiting for a /clock
         self._clock_ns: int | None = None
         self._ledger = DropLedger()
+        self._unreadable_diagnostics = 0
         self._closed = False
         self._last_message_s = time.monotonic()
         counted = [t for t in self.s.topics if t not in UNCOUNTED_TOPICS]
@@ -245,15 +250,18 @@ class Recorder(SuiteNode):
                                stream_qos(topic, self.s.window), raw=True, max_batch=self.s.max_batch)
         clock_type = message_class(topics.CLOCK_TYPE)
         self.create_subscription(clock_type, topics.CLOCK, self._on_clock, data_qos(10), raw=True)
-        diag_type = message_class(topics.DIAGNOSTIC_ARRAY)
-        self.create_subscription(diag_type, topics.DIAGNOSTICS, self._on_diagnostics,
-                                 topics.qos_for(topics.DIAGNOSTICS))
+        if topics.DIAGNOSTICS not in self.s.topics:  # else the recorded stream's handler reads them
+            diag_type = message_class(topics.DIAGNOSTIC_ARRAY)
+            self.create_subscription(diag_type, topics.DIAGNOSTICS, self._on_diagnostics,
+                                     topics.qos_for(topics.DIAGNOSTICS), raw=True)
 
     def _handler(self, topic: str, type_name: str) -> Callable[[bytes], None]:
         def on_message(data: bytes) -> None:
             if self._closed:
                 self._late[topic] += 1
                 return
+            if diagnostics:
+                self._on_diagnostics(data)
             self._received[topic] += 1
             self._last_message_s = time.monotonic()
             stamp = self._stamps.stamp_ns(type_name, data)
@@ -264,6 +272,7 @@ class Recorder(SuiteNode):
             if counted:
                 self._flow.count(topic)
         counted = topic in self._flow.counts
+        diagnostics = topic == topics.DIAGNOSTICS
         return on_message
 
     def _stampless(self, topic: str, type_name: str, data: bytes) -> None:
@@ -278,8 +287,15 @@ class Recorder(SuiteNode):
         for item in pending:
             self._stampless(*item)
 
-    def _on_diagnostics(self, msg) -> None:
-        for status in convert.diagnostics_from_msg(msg):
+    def _on_diagnostics(self, data: bytes) -> None:
+        """Every node's drop counters and notes, read from the raw bytes (stamped_cdr: ~40 us
+        a message, rclpy's message and convert ~130 us); one the reader refuses is counted."""
+        try:
+            statuses = diagnostics_from_cdr(data)[1]
+        except (CdrError, struct.error):
+            self._unreadable_diagnostics += 1
+            return
+        for status in statuses:
             self._ledger.merge(status.name, status.values)
 
     # --- the end ----------------------------------------------------------------------------
@@ -301,6 +317,8 @@ class Recorder(SuiteNode):
             self._sink.put(topic, type_name, data, 0)
         if self._pending:
             self._ledger.notes[self.get_name()]["written_with_stamp_0"] = str(len(self._pending))
+        if self._unreadable_diagnostics:
+            self._ledger.notes[self.get_name()]["unreadable_diagnostics"] = str(self._unreadable_diagnostics)
         self._sink.close()
         summary = self._summary(interrupted)
         summary.write(summary_path(self.s.out))
