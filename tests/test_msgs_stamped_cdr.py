@@ -100,3 +100,24 @@ def test_strings_read_as_rclpy_reads_them():
     assert _string(memoryview(unterminated), 4) == ("abc", 11)
     with pytest.raises(CdrError):
         _string(memoryview(b"\x00\x01\x00\x00" + struct.pack("<I", 9) + b"abc"), 4)
+
+
+@pytest.mark.parametrize("statuses", [
+    [],
+    [convert.node_status("recorder", {})],
+    [convert.node_status("interface_estimator", {"drop:/pressure_mat/right:unpaired": 3, "solve_time_s": "0.004"},
+                         level=1, message="optimal"),
+     convert.node_status("ß-node", {"k" * 7: "v" * 5, "": ""}, level=2, message="x" * 3)],  # padding varies
+])
+def test_diagnostics_read_as_rclpy_and_convert_read_them(statuses):
+    from exo_msgs_py.stamped_cdr import diagnostics_from_cdr
+
+    msg = convert.diagnostics_to_msg(statuses, 1_700_000_000_123_456_789)
+    data = serialize_message(msg)
+    assert diagnostics_from_cdr(data) == (1_700_000_000_123_456_789, convert.diagnostics_from_msg(msg))
+    for cut in (len(data) // 2, len(data) - 1):
+        if statuses:
+            with pytest.raises(CdrError):
+                diagnostics_from_cdr(data[:cut])
+    with pytest.raises(CdrError):
+        diagnostics_from_cdr(b"\x01\x00\x00\x00" + data[4:])
