@@ -1,7 +1,8 @@
 """The recorder: writes chosen topics to an MCAP exactly as they arrived, and the run summary.
 
-Subscriptions are raw (CDR bytes, never decoded) and drain their queue in batches
-(graph.drain_subscription). Bytes go to a writer thread through a queue, so the executor
+Subscriptions are raw (CDR bytes, never decoded) and taken every POLL_S from their queues
+(graph.PolledIntake: no executor wake-up per message; `max_batch=1` keeps plain rclpy
+dispatch, bench io's baseline). Bytes go to a writer thread through a queue, so the executor
 thread (acks, other callbacks) never waits on compression or disk; BagWriter closes a chunk
 at least every 0.5 s, so a SIGKILL loses at most about that much.
 
@@ -43,11 +44,12 @@ from exo_msgs_py.mcap_io import BagWriter
 from exo_msgs_py.stamped_cdr import CdrError, diagnostics_from_cdr
 
 from exo_nodes.flow import DEFAULT_WINDOW, FlowReporter, FlowStatus, drop_key, parse_drop_key
-from exo_nodes.graph import StampReader, SuiteNode, data_qos, drain_subscription, run_main, stream_qos
+from exo_nodes.graph import PolledIntake, StampReader, SuiteNode, data_qos, drain_subscription, run_main, stream_qos
 
 NODE_NAME = "recorder"
 NS_PER_S = 1_000_000_000
 LINGER_S = 0.3  # keep DONE's publisher alive long enough to be delivered
+POLL_S = 0.02  # the intake's period (and the drain check's)
 # Topics the recorder may write but that no single producer accounts for in END.
 UNCOUNTED_TOPICS = frozenset({topics.DIAGNOSTICS, topics.CLOCK})
 
@@ -65,7 +67,7 @@ class RecorderSettings:
     producers: tuple[str, ...]  # nodes whose END marks the end of the stream
     drain_timeout_s: float  # after the last END, how long to wait for missing messages
     settle_s: float  # after the last END, time left for uncounted topics (/diagnostics)
-    max_batch: int  # messages taken per executor wake-up (1 = plain rclpy dispatch)
+    max_batch: int  # 1: plain rclpy dispatch, one message per executor wake-up; else polled
     window: int  # the producers' flow window (subscription depth is at least this)
 
     @classmethod
@@ -238,16 +240,20 @@ class Recorder(SuiteNode):
         self._flow = FlowReporter(self, counted, list(self.s.producers), self.s.window,
                                   also_matched=(topics.CLOCK,))
         self._sink = BagSink(self.s.out, max_queued=8 * self.s.window)
+        self._intake = PolledIntake(self) if self.s.max_batch > 1 else None
         self._subscribe()
-        self.create_timer(0.02, self._check_drained)
+        self.create_timer(POLL_S, self._poll)
         self._flow.announce_ready()
 
     # --- subscriptions ----------------------------------------------------------------------
     def _subscribe(self) -> None:
         for topic in self.s.topics:
             type_name = topics.type_of(topic)
-            drain_subscription(self, message_class(type_name), topic, self._handler(topic, type_name),
-                               stream_qos(topic, self.s.window), raw=True, max_batch=self.s.max_batch)
+            msg_type, handler, qos = message_class(type_name), self._handler(topic, type_name), stream_qos(topic, self.s.window)
+            if self._intake is not None:
+                self._intake.subscribe(msg_type, topic, handler, qos)
+            else:
+                drain_subscription(self, msg_type, topic, handler, qos, raw=True, max_batch=1)
         clock_type = message_class(topics.CLOCK_TYPE)
         self.create_subscription(clock_type, topics.CLOCK, self._on_clock, data_qos(10), raw=True)
         if topics.DIAGNOSTICS not in self.s.topics:  # else the recorded stream's handler reads them
@@ -297,6 +303,11 @@ class Recorder(SuiteNode):
             return
         for status in statuses:
             self._ledger.merge(status.name, status.values)
+
+    def _poll(self) -> None:
+        if self._intake is not None:
+            self._intake.poll()
+        self._check_drained()
 
     # --- the end ----------------------------------------------------------------------------
     def _check_drained(self) -> None:
@@ -364,6 +375,8 @@ class Recorder(SuiteNode):
     def close(self) -> None:
         if not self._closed:  # the loop ended some other way: never leave the bag open
             self._close_recording(interrupted=True)
+        if self._intake is not None:
+            self._intake.destroy()
 
 
 def make_node(context: Context, name: str, parameter_overrides: list[Parameter]) -> Recorder:
