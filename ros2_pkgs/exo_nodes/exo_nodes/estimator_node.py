@@ -11,6 +11,9 @@ of a node that takes streams under flow control, estimates frames and publishes 
   waits, and from a 1 ms timer only while frames wait (`_start_work`): a 1 kHz timer ticking
   throughout cost ~75 us a call (docs/notes/s7-lat.md), while a callback still does a bounded
   number of estimates, so the executor keeps serving /exo/flow;
+- inputs that only complete a frame that already waits (the interface estimator's 1 kHz plates)
+  may be taken by polling (`_subscribe_polled`, graph.PolledIntake) at the start of every work
+  round and end check, not dispatched one executor wake-up per message (~30 us each);
 - inputs that came before a usable `/recording/info` are held; still held at the end, each
   is a counted drop `no usable /recording/info`;
 - end of stream (`_check_end`): once every producer's END came and every message it said it
@@ -37,7 +40,7 @@ from exo_msgs_py.stamped_cdr import CdrError, joint_state_from_cdr
 from exo_msgs_py.validate import InvalidMessage, Validated, validate_joint_state
 
 from exo_nodes.flow import FlowReporter, FlowWindow
-from exo_nodes.graph import SuiteNode, data_qos
+from exo_nodes.graph import PolledIntake, SuiteNode, data_qos
 
 BUSY_PERIOD_S = 0.001  # the work timer's period while frames wait (cancelled when none does)
 
@@ -53,6 +56,7 @@ class EstimatorNode(SuiteNode):
         self._estimated = 0
         self._last_stamp_ns = 0
         self._ended = False
+        self._polled: PolledIntake | None = None
         self._in = FlowReporter(self, list(inputs), list(producers), window)
         self._out = FlowWindow(self, window, self._release)
         depth = max(window, topics.STREAM_DEPTH)
@@ -68,6 +72,22 @@ class EstimatorNode(SuiteNode):
             handler(msg)
             self._pending[topic] += 1
         return on_message
+
+    def _subscribe_polled(self, msg_type: type, topic: str, handler: Callable[[bytes], None], qos) -> None:
+        """A raw subscription of `topic` taken at the start of each work round and end check
+        (one pass over the queue: a work round must stay short), counted as `_taking` does."""
+        if self._polled is None:
+            self._polled = PolledIntake(self, max_pass_s=0.0)
+        self._polled.subscribe(msg_type, topic, self._taking(topic, handler), qos)
+
+    def _poll_inputs(self) -> None:
+        if self._polled is not None:
+            self._polled.poll()
+
+    def close(self) -> None:
+        if self._polled is not None:
+            self._polled.destroy()
+            self._polled = None
 
     def _joint_state(self, topic: str, data: bytes | object) -> tuple[object, Validated] | None:
         """A JointState input, raw CDR (decoded by exo_msgs_py.stamped_cdr) or an rclpy message,
@@ -106,6 +126,7 @@ class EstimatorNode(SuiteNode):
             self._work_round()
 
     def _work_round(self) -> None:
+        self._poll_inputs()
         waiting = self._step()
         if waiting == self._busy.is_canceled():
             self._busy.reset() if waiting else self._busy.cancel()
@@ -123,6 +144,7 @@ class EstimatorNode(SuiteNode):
         self._pending.clear()
 
     def _check_end(self) -> None:
+        self._poll_inputs()
         if self._has_ready():  # the busy timer serves waiting frames; this never lets one be stranded
             self._work_round()
         self._release()

@@ -290,11 +290,14 @@ class InterfaceEstimatorNode(EstimatorNode):
             # Every input raw: exo_msgs_py.stamped_cdr reads them without building rclpy
             # message objects (the plates are 2 kHz of the input, most of the node's messages).
             type_name = topics.JOINT_STATE if topic == EXO_POSE_TOPIC else topics.type_of(topic)
-            # A mat or fitted state may release a frame: worked on at once if none was waiting
-            # (plates only complete a frame that waits, which the busy timer serves).
-            kick = None if topic.startswith(topics.FORCE_PLATE_PREFIX) else self._kick
-            drain_subscription(self, message_class(type_name), topic, self._taking(topic, handlers[topic]),
-                               data_qos(depth), raw=True, max_batch=MAX_BATCH, after_batch=kick)
+            # A mat or fitted state may release a frame: worked on at once if none was waiting.
+            # Plates only complete a frame that waits: taken by polling at the start of every
+            # work round (EstimatorNode._subscribe_polled), not a wake-up per sample.
+            if topic in PLATE_INPUTS:
+                self._subscribe_polled(message_class(type_name), topic, handlers[topic], data_qos(depth))
+            else:
+                drain_subscription(self, message_class(type_name), topic, self._taking(topic, handlers[topic]),
+                                   data_qos(depth), raw=True, max_batch=MAX_BATCH, after_batch=self._kick)
         self._ready: deque[PairedFrame] = deque()  # live frames, paired, in stamp order
         self._static_ready: deque[PairedFrame] = deque()  # the static trial's, paired
         # The busy timer runs only while paired frames wait (FRAMES_PER_TICK reached, plates not
