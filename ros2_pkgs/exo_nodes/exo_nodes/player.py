@@ -9,6 +9,12 @@ each publisher's and subscriber's reliable history is at least that deep, so not
 overwritten. `/clock` carries the recording's stamps (sim time). At the end the player sends
 END with what it sent and dropped, and lingers until every consumer says DONE.
 
+Who publishes: with --fast, the executor thread, on every ack (the window is the only pace);
+at real-time rates a pacer thread that sleeps until the next message is due, or, window full,
+until an ack wakes it (`_pace`); the executor thread takes acks and runs a 20 ms tick that
+watches readiness, stalls (and whether a consumer's process is gone) and the end. One lock
+covers the stream's state between the two.
+
 Where checking happens (CONTRACT.md "Bad input"; the rules are exo_msgs_py.validate's):
 
 - Stream rules, always, here: the player is the one gate every input passes, and order
