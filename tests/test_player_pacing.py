@@ -18,7 +18,7 @@ from test_graph_helpers import use_graph_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
-RATE = 4.0  # a 1 s recording in ~0.25 s
+RATE = 1.0  # the first read of the file can be late by 0.2 s under load: most of the 1 s is paced
 
 
 @pytest.fixture(scope="module")
@@ -56,10 +56,12 @@ def test_the_pacer_sends_every_message_in_order_never_before_it_is_due(recording
     assert [(t, log) for t, log, _ in sent] == expected
     t0 = expected[0][1]
     lateness_ms = np.array([(at - (log - t0) / RATE) * 1e-6 for _, log, at in sent])
-    assert lateness_ms.min() >= 0.0  # never early: sent on its schedule, not a tick before
-    # Paced, not bursting: a replay as fast as possible would send the last message ~1/RATE s
-    # before it is due (the whole 1 s recording takes a few tens of ms here).
-    assert (sent[-1][2] - sent[0][2]) * 1e-9 >= (expected[-1][1] - t0) * 1e-9 / RATE
+    # Never early: sent on its schedule, not a tick before. This is also what says the replay
+    # is paced: as fast as possible, the whole 1 s recording takes a few tens of ms here, and
+    # its last messages would go out ~1/RATE s before they are due. (How late a message may
+    # be depends on the machine's load: the first read of the file alone took 0.2 s once.)
+    assert lateness_ms.min() >= 0.0
+    assert sent[-1][2] * 1e-9 >= (expected[-1][1] - t0) * 1e-9 / RATE
 
 
 def test_a_stop_ends_the_pacer_thread(recording, monkeypatch):

@@ -334,16 +334,19 @@ class Player(SuiteNode):
 
     def _pump(self) -> int | None:
         """Publish what is due while the window has room; returns how long (ns) until the
-        next message is due, or None when only an ack (or nothing: the end) moves the stream
-        on. The room is computed once per call (each message adds at most one to any
-        consumer's in-flight count), and the call ends there, so acks get read between bursts."""
+        next message is due (0: look again now, the room computed was used up), or None when
+        only an ack (or nothing: the end) moves the stream on. The room is computed once per
+        call (each message adds at most one to any consumer's in-flight count; a message of a
+        topic the fullest consumer does not take adds nothing, so room may be left), and the
+        call ends there, so acks get read between bursts."""
         if self._phase is not Phase.PLAYING:
             return None
         if self._barrier:
             if not self._flow.all_acked():
                 return None
             self._barrier = False
-        for _ in range(self._flow.room()):
+        room = self._flow.room()
+        for _ in range(room):
             message = self._peek()
             if message is None:
                 self._end()
@@ -357,7 +360,8 @@ class Player(SuiteNode):
                 return None
         if self._peek() is None:
             self._end()
-        return None
+            return None
+        return 0 if room else None
 
     def _peek(self) -> BagMessage | None:
         if self._pending is None:
