@@ -29,6 +29,7 @@ import os
 import signal
 import struct
 import sys
+import time
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Sequence
 
@@ -40,6 +41,7 @@ from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 
 from exo_core.qp.blas import limit_blas_threads
 from exo_msgs_py import topics
@@ -151,6 +153,61 @@ def drain_subscription(
     return holder[0]
 
 
+class PolledIntake:
+    """Subscriptions that no executor dispatches: `poll()` takes every message queued on each
+    (raw CDR bytes) and hands it to its handler, and the owner calls it from a timer.
+
+    For a node that has no use for each message the moment it arrives (the recorder): with
+    event dispatch, a message arriving alone costs an executor wake-up (a thread hand-off);
+    measured here, 1,200 msg/s spread over 4 topics cost a subscriber process 0.51-0.52 s CPU
+    per 6,000 messages dispatched by the EventsExecutor, 0.31-0.34 s taken by a 20 ms poll.
+    The subscriptions live on a node of their own that is never added to an executor (rclpy
+    registers every subscription of an added node). Their reliable queues must hold what
+    arrives between two polls: under flow control at most the producers' window.
+
+    A poll goes on taking while the last pass found at least `busy_batch` messages (a
+    stream faster than the period), for at most `max_pass_s`, so a busy stream is not held
+    back to one queue-full per period."""
+
+    def __init__(self, node: Node, busy_batch: int = 64, max_pass_s: float = 0.01) -> None:
+        self._node = Node(f"{node.get_name()}_intake", context=node.context,
+                          start_parameter_services=False, enable_rosout=False)
+        self._subs: list[tuple[Any, Callable[[bytes], None]]] = []
+        self._busy_batch = busy_batch
+        self._max_pass_s = max_pass_s
+
+    def subscribe(self, msg_type: type, topic: str, handler: Callable[[bytes], None], qos: QoSProfile):
+        sub = self._node.create_subscription(msg_type, topic, lambda _msg: None, qos, raw=True)
+        self._subs.append((sub, handler))
+        return sub
+
+    def poll(self) -> int:
+        """Take what is queued on every subscription; returns how many messages."""
+        total = 0
+        deadline = None
+        while True:
+            taken = 0
+            for sub, handler in self._subs:
+                handle, msg_type = sub.handle, sub.msg_type
+                while True:
+                    with handle:
+                        message = handle.take_message(msg_type, True)
+                    if message is None:
+                        break
+                    handler(message[0])
+                    taken += 1
+            total += taken
+            if taken < self._busy_batch:
+                return total
+            now = time.monotonic()
+            deadline = deadline or now + self._max_pass_s
+            if now > deadline:
+                return total
+
+    def destroy(self) -> None:
+        self._node.destroy_node()
+
+
 class StampReader:
     """The header stamp of a CDR message without decoding it.
 
@@ -218,6 +275,7 @@ class SuiteNode(Node):
         super().__init__(name, context=context, parameter_overrides=list(parameter_overrides or []))
         self._finished = False
         self.exit_code = 0
+        self._on_finish: Callable[[], None] | None = None  # set by spin_until_finished
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 
     def create_timer(self, timer_period_sec, callback, callback_group=None, clock=None, **kwargs):
@@ -246,6 +304,8 @@ class SuiteNode(Node):
         """Mark this node's work done; the process loop exits once every node is done."""
         self._finished = True
         self.exit_code = max(self.exit_code, exit_code)
+        if self._on_finish is not None:
+            self._on_finish()
 
     def close(self) -> None:
         """Release what the node holds (files, threads). Called once, before destruction."""
@@ -283,10 +343,21 @@ def spin_until_finished(
 
     On a stop request every node gets `request_stop()` and the loop keeps spinning until they
     report finished (a recorder drains), so no node is cut off mid-write by the loop itself.
+
+    The executor spins until a future that the last node's `finish()` completes, returning to
+    Python every SPIN_PERIOD_S for signals: `spin_once` returned after every event, and the
+    loop's Python around it cost ~10-15 us an event (a node takes ~30,000 events a run).
     """
     nodes = list(nodes)
     executor = make_executor(context)
+    all_finished = Future()
+
+    def on_finish() -> None:
+        if not all_finished.done() and all(n.finished for n in nodes):
+            all_finished.set_result(True)
+
     for node in nodes:
+        node._on_finish = on_finish
         executor.add_node(node)
     stopping = False
     try:
@@ -295,7 +366,7 @@ def spin_until_finished(
                 stopping = True
                 for node in nodes:
                     node.request_stop()
-            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            executor.spin_until_future_complete(all_finished, timeout_sec=SPIN_PERIOD_S)
     finally:
         for node in nodes:
             node.close()
