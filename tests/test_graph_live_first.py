@@ -92,7 +92,7 @@ def test_the_static_trials_inputs_are_told_apart_by_their_stamps():
     """Fitted states before the first one received (the live chain's first frame, L) are the
     static trial's; mats go with the nearer of L and the trial's last state, which is one live
     spacing before L: the pairing one stream of states in stamp order gives."""
-    from exo_nodes.interface_estimator import StaticTrialSplit
+    from exo_core.estimation.intake import StaticTrialSplit
 
     ms = 1_000_000
     split = StaticTrialSplit(tolerance_ns=6 * ms)
@@ -122,7 +122,7 @@ def test_live_pads_carried_on_the_static_trials_placement_wait_for_it_and_equal_
     from exo_core.kinematics.fitted_state import BASE_FRAME, PoseState
     from exo_core.models.human import build_human
     from exo_core.subject import subject_from_info
-    from exo_nodes.interface_estimator import SIDES, FittedStates
+    from exo_core.estimation.intake import SIDES, FittedStates
 
     human = build_human(subject_from_info({"subject": {"id": "T", "mass": 70.0, "height": 1.7, "sex": "male"}}))
     data = human.model.createData()
