@@ -155,21 +155,27 @@ def test_node_drops_and_counts_a_pose_with_nan_angles_or_wrong_rates(monkeypatch
         context.try_shutdown()
 
 
-def _noisy_frames(half_window: int, rng_seed: int = 3) -> list:
-    """1 s of 100 Hz joints whose velocity is v = t^2 plus white noise (sd 0.01), 60 Hz mats."""
-    rng = np.random.default_rng(rng_seed)
+def _paired_frames(half_window: int, velocity) -> list:
+    """1 s of 100 Hz joints with position t and velocity `velocity(t)`, 60 Hz mats: every frame
+    the pairer releases, then those its flush gives."""
     pairer = Pairer(half_window=half_window)
     events = [(k * 10 * MS, "j") for k in range(100)] + [(round(k * 1e9 / 60), "m") for k in range(60)]
     out = []
     for stamp, kind in sorted(events):
         if kind == "j":
             t = stamp * 1e-9
-            pairer.push_joints(JointSample(stamp, np.array([t]), np.array([t * t + rng.normal(scale=0.01)])))
+            pairer.push_joints(JointSample(stamp, np.array([t]), np.array([velocity(t)])))
         else:
             pairer.push_mat("right", stamp, _mat(stamp))
             pairer.push_mat("left", stamp, _mat(stamp))
         out += pairer.pop_ready()
     return out + pairer.flush()
+
+
+def _noisy_frames(half_window: int, rng_seed: int = 3) -> list:
+    """Velocity v = t^2 plus white noise (sd 0.01)."""
+    rng = np.random.default_rng(rng_seed)
+    return _paired_frames(half_window, lambda t: t * t + rng.normal(scale=0.01))
 
 
 def test_the_trailing_line_cuts_the_acceleration_noise_of_the_central_difference():
@@ -243,17 +249,7 @@ def test_a_pairer_made_without_a_window_takes_the_configs(tmp_path, monkeypatch:
 def test_the_acceleration_is_that_of_h_joint_states_before_the_frame(h):
     """v = t^2 / 2 (acceleration t): the trailing line's slope is exactly the acceleration at its
     centre, h joint states (10 h ms) before the paired state: the lag config/estimator.yaml states."""
-    pairer = Pairer(half_window=h)
-    events = [(k * 10 * MS, "j") for k in range(100)] + [(round(k * 1e9 / 60), "m") for k in range(60)]
-    frames = []
-    for stamp, kind in sorted(events):
-        if kind == "j":
-            t = stamp * 1e-9
-            pairer.push_joints(JointSample(stamp, np.array([t]), np.array([0.5 * t * t])))
-        else:
-            pairer.push_mat("right", stamp, _mat(stamp))
-            pairer.push_mat("left", stamp, _mat(stamp))
-        frames += pairer.pop_ready()
+    frames = _paired_frames(h, lambda t: 0.5 * t * t)
     full = [f for f in frames if f.joints.stamp_ns >= 2 * h * 10 * MS]
     assert len(full) > 20
     for f in full:

@@ -221,21 +221,26 @@ class FittedStates:
         held_at, placement = holds[side]
         return placement if stamp_ns - held_at <= PAD_HOLD_NS else None
 
+    def _place(self, holds: dict[str, tuple[int, object]], side: str, parent: np.ndarray,
+               seen: np.ndarray | None, stamp_ns: int) -> object:
+        """A body's world pose on `parent` (a pad on its thigh, a lower half on its pad): as seen
+        (its placement on the parent then held), carried on the held placement, _PENDING, or None."""
+        if seen is not None:
+            holds[side] = (stamp_ns, relative_pose(parent, seen))
+            return seen
+        held = self._carried(holds, side, stamp_ns)
+        return held if held is None or held is _PENDING else parent @ held
+
     def _join(self, stamp_ns: int, thighs: list[np.ndarray],
               poses: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray] | None, dict[str, np.ndarray], bool]:
         """(pads, or None without both; lowers; pending) of one frame, the holds updated."""
         pads, pending = {}, False
         for side, thigh in zip(SIDES, thighs):
-            seen = poses.get(f"exo_{side[0]}_seat")
-            if seen is not None:
-                self._on_thigh[side] = (stamp_ns, relative_pose(thigh, seen))
-                pads[side] = seen
-                continue
-            held = self._carried(self._on_thigh, side, stamp_ns)
-            if held is _PENDING:
+            pad = self._place(self._on_thigh, side, thigh, poses.get(f"exo_{side[0]}_seat"), stamp_ns)
+            if pad is _PENDING:
                 pending = True
-            elif held is not None:
-                pads[side] = thigh @ held
+            elif pad is not None:
+                pads[side] = pad
         if pending:  # whether it has both pads is not known yet: so neither are its lower halves
             for side in SIDES:
                 if f"exo_{side[0]}_lower" in poses:
@@ -245,16 +250,11 @@ class FittedStates:
             return None, {}, False
         lowers = {}
         for side in SIDES:
-            seen = poses.get(f"exo_{side[0]}_lower")
-            if seen is not None:
-                self._on_pad[side] = (stamp_ns, relative_pose(pads[side], seen))
-                lowers[side] = seen
-                continue
-            held = self._carried(self._on_pad, side, stamp_ns)
-            if held is _PENDING:
+            lower = self._place(self._on_pad, side, pads[side], poses.get(f"exo_{side[0]}_lower"), stamp_ns)
+            if lower is _PENDING:
                 pending = True
-            elif held is not None:
-                lowers[side] = pads[side] @ held
+            elif lower is not None:
+                lowers[side] = lower
         return (None, {}, True) if pending else (pads, lowers, False)
 
 
