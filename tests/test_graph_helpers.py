@@ -6,6 +6,7 @@ the launcher's wiring.
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -22,6 +23,23 @@ from exo_nodes.graph import GraphError, StampReader, allocate_domain_id, isolate
 from exo_nodes.launcher import NodeSpec, wire
 
 EXO = str(Path(sys.executable).with_name("exo"))
+PY_SPY = Path(sys.executable).with_name("py-spy")
+
+
+def stuck_graph_report(launcher_pid: int, out: Path, tail: int = 15) -> str:
+    """What a graph that did not finish was doing, for the failure message: each node log's
+    last lines and, with py-spy in the venv, every node process's Python stacks (a CI run
+    that hangs is then diagnosable from its output alone). Call before killing the launcher."""
+    parts = []
+    for log in sorted(out.parent.glob(f"{out.stem}.*.log")):
+        lines = log.read_text(errors="replace").splitlines()
+        parts.append(f"--- {log.name} (last {tail} of {len(lines)} lines)\n" + "\n".join(lines[-tail:]))
+    children = Path(f"/proc/{launcher_pid}/task/{launcher_pid}/children")
+    pids = [launcher_pid] + [int(p) for p in (children.read_text().split() if children.exists() else [])]
+    for pid in pids if PY_SPY.exists() else []:
+        dump = subprocess.run([str(PY_SPY), "dump", "--pid", str(pid)], capture_output=True, text=True, timeout=30)
+        parts.append(f"--- py-spy dump {pid}\n{dump.stdout}{dump.stderr}")
+    return "\n".join(parts)
 
 
 def graph_env() -> dict[str, str]:
@@ -315,3 +333,25 @@ def test_a_test_graphs_domain_passes_over_one_a_graph_holds(tmp_path, monkeypatc
         monkeypatch.setattr(graph, "_domain_counter", itertools.count())
         assert allocate_domain_id(seed=5) != first
     assert domains.domain_is_free(first, tmp_path)
+
+
+def test_the_log_follower_passes_on_warnings_and_errors_once_and_whole(tmp_path: Path) -> None:
+    """What exo run echoes of its nodes' logs: every new non-INFO line once, a line only when
+    it is whole (a log written mid-line holds it back until its newline), per node."""
+    from exo_nodes.launcher import LogFollower
+
+    player, recorder = tmp_path / "p.log", tmp_path / "r.log"
+    player.write_text("exo-node-ready player\n[INFO] [1.0] [player]: playing\n[WARN] [2.0] [player]: no ack")
+    recorder.write_text("")
+    follower = LogFollower({"player": player, "recorder": recorder})
+    assert follower.new_lines() == []  # the warning has no newline yet
+    with open(player, "a") as log:
+        log.write("nowledgement for 10 s\n[INFO] [3.0] [player]: end\n")
+    with open(recorder, "a") as log:
+        log.write("Traceback (most recent call last):\n  File x\nValueError: bad\n")
+    assert follower.new_lines() == ["[player] [WARN] [2.0] [player]: no acknowledgement for 10 s",
+                                    "[recorder] Traceback (most recent call last):", "[recorder]   File x",
+                                    "[recorder] ValueError: bad"]
+    assert follower.new_lines() == []
+    missing = LogFollower({"gone": tmp_path / "never.log"})
+    assert missing.new_lines() == []

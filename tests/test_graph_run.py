@@ -25,7 +25,7 @@ from exo_msgs_py.mcap_io import BagReader
 from exo_nodes.bench_io import write_recording
 from exo_nodes.launcher import Launcher, default_graph
 from exo_nodes.pipelines import graph_for
-from test_graph_helpers import EXO, graph_env
+from test_graph_helpers import EXO, graph_env, stuck_graph_report
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
 
@@ -56,17 +56,20 @@ def recordings(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 def _run(recording: Path, out: Path, *extra: str, env: dict[str, str] | None = None) -> subprocess.Popen:
-    return subprocess.Popen([EXO, "run", str(recording), "--out", str(out), "--fast", *extra],
-                            env=env or plain_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    run = subprocess.Popen([EXO, "run", str(recording), "--out", str(out), "--fast", *extra],
+                           env=env or plain_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    run.out = out  # for the report of a run that does not finish
+    return run
 
 
 def _finish(run: subprocess.Popen, timeout: float = 200.0) -> str:
     try:
         output, _ = run.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
+        report = stuck_graph_report(run.pid, run.out)
         run.kill()
         output, _ = run.communicate()
-        pytest.fail(f"exo run did not finish within {timeout:.0f} s: {output}")
+        pytest.fail(f"exo run did not finish within {timeout:.0f} s: {output}\n{report}")
     assert run.returncode == 0, output
     return output
 
@@ -211,7 +214,8 @@ def test_a_frozen_consumer_only_delays_the_replay(tmp_path: Path) -> None:
     out = tmp_path / "out.mcap"
     specs = default_graph(synthetic, out, rate=1.0)  # ~2,300 msg/s: the window fills in 0.2 s
     specs[0].parameters["stall_timeout_s"] = 1.0
-    launcher = Launcher(specs, out, env=graph_env())
+    echoed: list[str] = []
+    launcher = Launcher(specs, out, env=graph_env(), echo=echoed.append)
     launcher.start()
     try:
         launcher.wait_ready()
@@ -230,6 +234,8 @@ def test_a_frozen_consumer_only_delays_the_replay(tmp_path: Path) -> None:
     summary = _summary(out)
     assert summary["lost"] == 0 and summary["messages_out"] == sum(1 for _ in BagReader(synthetic).messages())
     assert "waiting" in (tmp_path / "out.player.log").read_text()  # it said so, once
+    told = [l for l in echoed if "no acknowledgement" in l]  # and the console heard it as it came
+    assert len(told) == 1 and told[0].startswith("[player] [WARN]") and "recorder" in told[0], echoed
 
 
 def test_a_consumer_that_died_ends_the_run_and_the_summary_names_it(recordings, tmp_path: Path) -> None:

@@ -13,7 +13,10 @@ kinematic fitter, the interface estimator) only need a NodeSpec with `subscribes
 `publishes`, and declare those two parameters.
 
 A child process's output goes to `<out stem>.<node>.log` beside the output bag; the launcher
-knows a node is up when its log shows graph.READY_LINE.
+knows a node is up when its log shows graph.READY_LINE. With an `echo` callback (the CLI's
+console) every line a node writes that is not INFO (a warning such as the player's "no
+acknowledgement for 10 s ... waiting on X", an error, a traceback) is passed on as it appears,
+prefixed with the node's name, so a run that waits says on the console what it waits for.
 
 One graph, one run: `wire` gives every node the same `run_id` (flow.RunFilter), and the
 launcher runs the graph on the domain `domains.lease_domain` gives (the user's, or a free
@@ -36,7 +39,7 @@ import time
 from dataclasses import dataclass, field
 from importlib import import_module
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import yaml
 from rclpy.parameter import Parameter
@@ -216,13 +219,47 @@ def scoped_environ(env: dict[str, str] | None) -> Iterator[None]:
         os.environ.update(saved)
 
 
+class LogFollower:
+    """The lines node processes append to their logs, read as they come: what is not an INFO
+    line or the ready line (warnings, errors, tracebacks), as `[node] line`."""
+
+    QUIET_PREFIXES = ("[INFO]", "[DEBUG]", READY_LINE)
+
+    def __init__(self, logs: dict[str, Path]) -> None:
+        self._logs = dict(logs)
+        self._offsets = dict.fromkeys(self._logs, 0)
+        self._partial = dict.fromkeys(self._logs, "")
+
+    def new_lines(self) -> list[str]:
+        out = []
+        for name, path in self._logs.items():
+            try:
+                with open(path, "rb") as log:
+                    log.seek(self._offsets[name])
+                    chunk = log.read()
+            except OSError:
+                continue
+            self._offsets[name] += len(chunk)
+            *lines, self._partial[name] = (self._partial[name] + chunk.decode(errors="replace")).split("\n")
+            out += [f"[{name}] {l}" for l in lines if l.strip() and not l.startswith(self.QUIET_PREFIXES)]
+        return out
+
+
 class Launcher:
-    """Runs a graph to completion; `run()` returns a RunResult or raises GraphError."""
+    """Runs a graph to completion; `run()` returns a RunResult or raises GraphError.
+
+    `on_lease` is called with the domain lease before any node starts (the CLI says which
+    graph runs where); `echo` gets the nodes' non-INFO log lines as they appear (LogFollower).
+    """
 
     def __init__(self, specs: Sequence[NodeSpec], out: str | Path, env: dict[str, str] | None = None,
                  ready_timeout_s: float = 60.0, timeout_s: float | None = None,
-                 domain: int | None = None) -> None:
+                 domain: int | None = None, on_lease: Callable[[DomainLease], None] | None = None,
+                 echo: Callable[[str], None] | None = None) -> None:
         self.specs = list(specs)
+        self.on_lease = on_lease
+        self.echo = echo
+        self._follower: LogFollower | None = None
         self.out = Path(out)
         self.env = env
         self.domain = domain  # None: the env's ROS_DOMAIN_ID, else a free one (domains.py)
@@ -241,6 +278,8 @@ class Launcher:
         with lease_domain(self.domain, self.env) as lease:
             self.lease = lease
             self.env = lease.env(self.env)
+            if self.on_lease is not None:
+                self.on_lease(lease)
             codes = self._run_in_process() if in_process else self._run_processes()
         self._note_in_summary()
         logs = {} if in_process else {s.name: self._log_path(s) for s in self.specs}
@@ -297,11 +336,19 @@ class Launcher:
                 command, stdout=log, stderr=subprocess.STDOUT, env=_node_environment(self.env),
                 start_new_session=True, preexec_fn=die_with_parent)
             log.close()
+        if self.echo is not None:
+            self._follower = LogFollower({s.name: self._log_path(s) for s in self.specs})
+
+    def _echo_new_lines(self) -> None:
+        if self._follower is not None:
+            for line in self._follower.new_lines():
+                self.echo(line)
 
     def wait_ready(self) -> None:
         deadline = time.monotonic() + self.ready_timeout_s
         waiting = {s.name for s in self.specs}
         while waiting:
+            self._echo_new_lines()
             for name in sorted(waiting):
                 if READY_LINE in self._log_path_of(name).read_text():
                     waiting.discard(name)
@@ -319,6 +366,7 @@ class Launcher:
         # first live one, so a later node's death went unseen until the nodes before it exited.
         while [p.poll() for p in self.processes.values()].count(None):
             self._sample_cpu()
+            self._echo_new_lines()
             failed = {n: p.returncode for n, p in self.processes.items() if p.returncode not in (None, 0)}
             if failed:
                 self.ended_by = failed
@@ -369,6 +417,8 @@ class Launcher:
             except BaseException:
                 self.stop()
                 raise
+            finally:
+                self._echo_new_lines()  # what the nodes wrote while closing
 
     def _wait_stopped(self) -> dict[str, int]:
         """After a stop signal: the nodes close (SIGKILL after TERMINATE_GRACE_S, as in

@@ -69,7 +69,12 @@ def run_command(
                            wait_for=wait_for or (), diagnose=diagnose)
         if choice.note:
             typer.echo(f"note: {choice.note}")
-        launcher = Launcher(choice.specs, out, timeout_s=timeout, domain=domain)
+        def announce(lease) -> None:  # before the nodes start: which graph, on which domain
+            typer.echo(f"graph {choice.name}: {choice.describe()} on ROS domain {lease.domain}"
+                       f"{'' if lease.chosen_by_user else ' (own, localhost; --domain N to choose)'}")
+
+        launcher = Launcher(choice.specs, out, timeout_s=timeout, domain=domain, on_lease=announce,
+                            echo=typer.echo)
         result = launcher.run(in_process=in_process)
     except InvalidRecording as err:
         raise _error(str(err)) from err
@@ -79,9 +84,6 @@ def run_command(
         codes = ", ".join(f"{n}={c}" for n, c in result.exit_codes.items())
         raise _error(f"the graph stopped without a summary (exit codes {codes}); logs: "
                      f"{', '.join(map(str, result.logs.values()))}", code=1)
-    lease = launcher.lease
-    typer.echo(f"graph {choice.name}: {choice.describe()} on ROS domain {lease.domain}"
-               f"{'' if lease.chosen_by_user else ' (own, localhost; --domain N to choose)'}")
     typer.echo(_report(result))
     if not result.ok:
         raise typer.Exit(code=1)
