@@ -14,6 +14,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -183,9 +184,10 @@ def test_a_second_graph_on_the_same_domain_says_so_and_stops_instead_of_mixing(r
 
 # --- load ---------------------------------------------------------------------------------------
 def test_a_run_beside_two_cpu_hogs_takes_longer_and_loses_nothing(recordings, solo, tmp_path: Path) -> None:
-    from exo_nodes.launcher import die_with_parent  # a hog never outlives this test process
-
-    hogs = [subprocess.Popen(["yes"], stdout=subprocess.DEVNULL, preexec_fn=die_with_parent) for _ in range(2)]
+    # A hog never outlives this test process: it asks for SIGKILL when its parent dies itself
+    # (no preexec_fn: this process has threads, and Python in a forked child can deadlock).
+    hog = "import ctypes, signal\nctypes.CDLL(None).prctl(1, int(signal.SIGKILL), 0, 0, 0)\nwhile True: pass"
+    hogs = [subprocess.Popen([sys.executable, "-c", hog]) for _ in range(2)]
     try:
         out = tmp_path / "chair.mcap"
         _finish(_run(recordings["chair"], out))

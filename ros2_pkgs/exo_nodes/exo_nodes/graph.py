@@ -24,6 +24,8 @@ feet, so SIGINT/SIGTERM here only ask the nodes to stop; the loop then lets each
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import itertools
 import os
 import signal
@@ -401,6 +403,26 @@ class StopFlag:
         return self.raised is not None
 
 
+LAUNCHER_PID_ENV = "EXO_LAUNCHER_PID"  # set by the launcher in every node's environment
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_launcher() -> None:
+    """In a node process the launcher started: SIGTERM when the launcher dies (Linux
+    PR_SET_PDEATHSIG; elsewhere nothing). The node sets it itself, after exec: a `preexec_fn`
+    in the launcher runs Python in the forked child of a process with threads (numpy's
+    OpenBLAS worker, rclpy's), which the Python docs warn can deadlock before exec, and then
+    Popen() waits for the exec forever (a silent hang of `exo run`). A launcher that died
+    before this call is seen by the parent pid: the node stops at once."""
+    launcher = os.environ.get(LAUNCHER_PID_ENV, "")
+    if not launcher.isdigit():
+        return
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    if os.getppid() != int(launcher):
+        raise SystemExit(128 + int(signal.SIGTERM))
+
+
 def run_main(factory: Callable[[Context], SuiteNode], args: list[str] | None = None) -> int:
     """Body of every node's `main()`: its own process, one node, one executor.
 
@@ -408,6 +430,7 @@ def run_main(factory: Callable[[Context], SuiteNode], args: list[str] | None = N
     (default sys.argv). Prints READY_LINE once the node is constructed, so a launcher
     reading stdout can tell every node is up. Returns the process exit code.
     """
+    die_with_launcher()
     # One BLAS thread per node process: the nodes' products are small, and on two shared cores
     # an OpenBLAS helper thread spinning for work starves the other nodes (measured: the
     # estimator ran 2.4x slower in the graph than alone, its publishes 5x slower).

@@ -22,14 +22,14 @@ One graph, one run: `wire` gives every node the same `run_id` (flow.RunFilter), 
 launcher runs the graph on the domain `domains.lease_domain` gives (the user's, or a free
 one of its own). Stopping: SIGINT, SIGTERM or SIGHUP to the launcher are passed on to every
 node (they drain, the recorder closes a valid MCAP and an interrupted summary), SIGKILL after
-TERMINATE_GRACE_S; a launcher that dies without a word takes its nodes with it
-(prctl PR_SET_PDEATHSIG in each child, which then gets SIGTERM).
+TERMINATE_GRACE_S; a launcher that dies without a word takes its nodes with it (each node
+sets prctl PR_SET_PDEATHSIG itself, graph.die_with_launcher, and then gets SIGTERM). The
+children are started without a `preexec_fn` (no Python runs between fork and exec).
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import json
 import os
 import signal
@@ -49,13 +49,12 @@ from exo_msgs_py.mcap_io import BagReader
 
 from exo_nodes.domains import DomainLease, lease_domain
 from exo_nodes.flow import RUN_PARAMETER, new_run_id
-from exo_nodes.graph import READY_LINE, GraphError, StopFlag, new_context, spin_until_finished
+from exo_nodes.graph import LAUNCHER_PID_ENV, READY_LINE, GraphError, StopFlag, new_context, spin_until_finished
 from exo_nodes.player import playable_channels
 from exo_nodes.recorder import summary_path
 
 POLL_S = 0.05
 TERMINATE_GRACE_S = 5.0
-PR_SET_PDEATHSIG = 1  # linux/prctl.h
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
@@ -167,13 +166,8 @@ def _node_environment(env: dict[str, str] | None) -> dict[str, str]:
     out = dict(os.environ if env is None else env)
     for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         out.setdefault(name, "1")
+    out[LAUNCHER_PID_ENV] = str(os.getpid())  # graph.die_with_launcher
     return out
-
-
-def die_with_parent() -> None:
-    """In the child, before exec: SIGTERM when the launcher dies (Linux; elsewhere nothing)."""
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
 
 
 class _Interrupted(Exception):
@@ -334,7 +328,7 @@ class Launcher:
             log = open(self._log_path(spec), "w")
             self.processes[spec.name] = subprocess.Popen(
                 command, stdout=log, stderr=subprocess.STDOUT, env=_node_environment(self.env),
-                start_new_session=True, preexec_fn=die_with_parent)
+                start_new_session=True)
             log.close()
         if self.echo is not None:
             self._follower = LogFollower({s.name: self._log_path(s) for s in self.specs})
