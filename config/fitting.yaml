@@ -93,6 +93,12 @@ refine:                        # the common marker offset the static trial canno
   max_samples: 30
   min_samples: 10
   min_excursion_rad: 0.8
+  # ... or the first refinement as soon as its samples determine the offset: the refined layout
+  # is then sure to be nearer the truth than the static one for residuals of any correlation
+  # (fitting.observed_directions, a Cauchy-Schwarz bound, no length or count to choose). Clean
+  # markers pass at the first frames that turn a segment; on the lab's soft-tissue braces the
+  # bound stays above the offset until the excursion rule fires (docs/design.md, replay section).
+  when_observed: true
   max_refinements: 4           # again at 2x, 4x, 8x the samples of the first
 
 filters:

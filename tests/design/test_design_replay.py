@@ -86,14 +86,11 @@ def _errors(result, ours: dict[str, np.ndarray], keep: np.ndarray) -> dict[str, 
     return relative_errors({n: c[keep] for n, c in ours.items()}, ocp)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 14 bar not met on the live path since the fitter's pelvis brace "
-                   "weight went 4 -> 0.2 (issue 10 item 8, config/fitting.yaml: the brace slides on the sacrum in "
-                   "other labs' recordings): torso shear 5.02 % of its peak (bar 5 %), every other component "
-                   "<= 2.5 %; with the weight 4 all are <= 4.1 %. The offline path meets it (next test). Cause (S7): "
-                   "the worst nodes (0.53-0.80 s) precede the live fitter's first layout refinement (0.79 s); the "
-                   "live q carries them (thoracic +3.2 deg, pelvis x -9 mm against the refined fit), not v or a: "
-                   "the fitter's static-trial layout, docs/design.md")
 def test_live_graph_replay_reproduces_the_ocps_interface_forces_within_5_percent(replay):
+    """The live fitter refines its layout as soon as the samples determine the common offset
+    (kinematics/fit_session.py step 3; here before the motion's first node, in the recording's
+    approach): with the excursion rule alone it refined at 0.79 s and the torso shear missed by
+    5.02 % over the nodes before it (docs/design.md); now the worst is ~1.9 %."""
     result, _, frames, refinements = replay
     t = frames["pelvis"][0]
     assert np.sum((t >= 0.0) & (t <= result.t[-1])) > 0.95 * result.t[-1] * 100  # every 100 Hz frame of the motion
@@ -102,10 +99,32 @@ def test_live_graph_replay_reproduces_the_ocps_interface_forces_within_5_percent
     for at in refinements:
         keep &= ~((result.t >= at + REFINEMENT_WINDOW_S[0]) & (result.t <= at + REFINEMENT_WINDOW_S[1]))
     assert len(refinements) >= 1 and np.sum(~keep) <= 4
+    assert refinements[0] < 0.53  # before the nodes the static layout had biased
     errors = _errors(result, ours, keep)
     assert len(errors) == 9  # normal and shear of four interfaces, the pelvis moment
     assert max(errors.values()) < BAR, errors
     assert np.max(np.abs(ours["pelvis"][:, 0])) > 50.0 and np.max(np.abs(ours["torso"][:, 0])) > 20.0  # not vacuous
+
+
+def test_the_node_path_meets_the_bar_on_another_subject(tmp_path):
+    """S4's O motion (taller, heavier than S2; its own OCP and recording) through the live
+    chain without ROS (FitSession, LiftStream, estimator: `_node_path`, which the DC test
+    checks against the graph's outputs): within 5 % at every node, no window left out
+    (measured 1.6 %; 5.2 % torso shear with the excursion rule alone)."""
+    from exo_nodes.cli.sim_cmds import write_recording
+
+    ref = lab_reference("S4", 31)
+    result = DesignProblem(BUILTIN_SUBJECTS["S4"], "O", ref).solve()
+    assert result.stats.success
+    recording = tmp_path / "optimal_O_S4.mcap"
+    write_recording(optimal_recording(result, ref), recording)
+    from exo_nodes.recordings import read_markers
+
+    stamps, contacts = _node_path(recording, None)
+    t = _motion_time(stamps, read_markers(recording).frames[0][0])
+    ours = {n: at_nodes(t, c, result.t) for n, c in contacts.items()}
+    errors = _errors(result, ours, np.ones(result.t.size, bool))
+    assert len(errors) == 9 and max(errors.values()) < BAR, errors
 
 
 def test_offline_estimate_of_the_replay_reproduces_them_at_every_node(replay):
@@ -186,9 +205,8 @@ def test_live_graph_loads_the_design_of_a_dc_recording(designed, tmp_path):
     """Through the live graph (`exo run`'s lift pipeline) the lift estimator reads the block of
     a DC recording (optimised parameters, added mass, motors): its /exo/contact outputs are the
     node's computation with the block, not with the prototype. (Against the OCP the live path
-    misses the 5 % bar, as for O above, and by more: S2 PO/DC 15-17 % on the pelvis moment and
-    11-13 % on the torso shear in the 0.3 s before the fitter's first layout refinement, and
-    ~10 % on the pelvis moment while the trunk straightens at the end; docs/design.md.)"""
+    misses the 5 % bar on the pelvis moment, S2 PO/DC 9.6 / 11.2 %, while the trunk straightens
+    at the end; every other component <= 1.6 %; docs/design.md.)"""
     from exo_msgs_py import convert, topics
     from exo_msgs_py.mcap_io import BagReader
     from exo_nodes.cli.compare_cmds import recorded_design

@@ -57,7 +57,8 @@ from exo_core import config
 from exo_core.kinematics.calibration import Calibration, CalibrationSettings, MarkerLayout, calibrate_static, label_segment
 from exo_core.kinematics.filters import (FilterSettings, LiveDerivatives, LivePositions, butterworth_sos,
                                          offline_derivatives)
-from exo_core.kinematics.fitting import FitResult, FitSettings, KinematicFitter, OffsetRefinement, refine_common_offset
+from exo_core.kinematics.fitting import (FitResult, FitSettings, KinematicFitter, OffsetRefinement, OffsetTerms,
+                                         observed_directions, offset_terms, refine_common_offset)
 from exo_core.kinematics.fitted_state import BASE_FRAME
 from exo_core.kinematics.gap_fill import GapFillReport, GapFillSettings, fill_cluster_gaps
 from exo_core.kinematics.rigid_fit import PlateFitter, PlatePoses
@@ -74,6 +75,7 @@ class RefineSettings:
     max_samples: int = 30  # frames used by the refinement
     min_samples: int = 10
     min_excursion_rad: float = 0.8  # any joint this far from the static posture
+    when_observed: bool = True  # ... or, for the first, once the samples determine the offset (fitting.observed_directions)
     max_refinements: int = 4  # at 1x, 2x, 4x, 8x the samples of the first
 
 
@@ -200,6 +202,8 @@ class FitSession:
         self._ordinal = 0  # the frame's place among the fitted frames in stamp order (both chains)
         self._samples: list[tuple[int, tuple[str, ...], np.ndarray, np.ndarray]] = []  # by ordinal
         self._excursion = 0.0
+        self._static_layout: KinematicFitter | None = None  # the calibration's layout, for the offset terms
+        self._terms: dict[int, OffsetTerms] = {}  # ordinal -> the sample's share of the offset problem (first refinement)
         self._next_refine = 0
         self.refinements = 0
         self._joint_q = np.array([j.idx_q for j in model.joints[1:] if j.nq == 1], dtype=int)
@@ -367,22 +371,39 @@ class FitSession:
             return
         insort(self._samples, (ordinal, frame.labels, frame.positions, result.q.copy()), key=lambda sample: sample[0])
         assert self.calibration is not None
+        if self.refinements == 0 and self.settings.refine.when_observed:
+            if self._static_layout is None:
+                self._static_layout = KinematicFitter(self.model, self.calibration.layout, self.calibration.q_static,
+                                                      self.settings.fit)
+            self._terms[ordinal] = offset_terms(self._static_layout, self.calibration.q_static, frame.labels,
+                                                frame.positions, result.q)
         moved = np.abs(result.q[self._joint_q] - self.calibration.q_static[self._joint_q]).max(initial=0.0)
         self._excursion = max(self._excursion, float(moved))
 
     def _maybe_refine(self) -> bool:
-        """Refine once the body moved far enough, then again each time the samples have
-        doubled (up to `max_refinements`), each time from the static layout over samples spread
-        across everything seen so far: later, deeper postures see the offset best. Samples the
-        static chain has still to fit count as due; they are fitted before a refinement uses
-        them. True when the layout changed at this frame."""
+        """Refine once the body moved far enough, or (the first time, `when_observed`) once the
+        samples the refinement would use determine the offset in some direction
+        (fitting.observed_directions: the refined layout, refined along those only, is then sure
+        to be nearer the truth than the static one, whatever the residuals' correlation), then again each time the samples have doubled (up to
+        `max_refinements`), each time from the static layout over samples spread across
+        everything seen so far: later, deeper postures see the offset best. Samples the static
+        chain has still to fit count as due; they are fitted before a refinement uses them (the
+        evidence waits for them). True when the layout changed at this frame."""
         s = self.settings.refine
         if not self._refining():
             return False
         pending = sum(1 for ordinal, _ in self._static_queue if ordinal % s.sample_every == 0)
         due = len(self._samples) + pending >= max(s.min_samples, self._next_refine)
-        if self._excursion < s.min_excursion_rad or not due:
+        if not due:
             return False
+        pick = np.unique(np.linspace(0, len(self._samples) - 1, s.max_samples).astype(int))
+        directions = None  # all
+        if self._excursion < s.min_excursion_rad:
+            if not self._terms or pending:
+                return False
+            directions = observed_directions([self._terms[self._samples[k][0]] for k in pick])
+            if directions.shape[1] == 0:
+                return False
         while self._static_queue:  # the static trial's samples, at the stamps a single chain had them
             self._static_done.append(self._static_step())
         pick = np.unique(np.linspace(0, len(self._samples) - 1, s.max_samples).astype(int))
@@ -390,10 +411,11 @@ class FitSession:
         assert self.calibration is not None and self._live is not None
         static = KinematicFitter(self.model, self.calibration.layout, self.calibration.q_static, self.settings.fit)
         self.refinement = refine_common_offset(
-            static, self.calibration.q_static, [(l, p) for _, l, p, _ in chosen], [q for _, _, _, q in chosen]
-        )
+            static, self.calibration.q_static, [(l, p) for _, l, p, _ in chosen], [q for _, _, _, q in chosen],
+            directions=directions, posture_damping=1e-3 if directions is None else 0.0)
         self._live.fitter = KinematicFitter(self.model, self.refinement.layout, self._live.fitter.q, self.settings.fit)
         self.refinements += 1
+        self._terms.clear()
         self._next_refine = 2 * len(self._samples)
         return True
 

@@ -589,6 +589,8 @@ def refine_common_offset(
     q_start: list[np.ndarray],
     rounds: int = 8,
     damping: float = 1e-3,
+    directions: np.ndarray | None = None,
+    posture_damping: float = 1e-3,
 ) -> OffsetRefinement:
     """Estimate the one vector d the static trial cannot see (see calibration.estimate_base_pose).
 
@@ -597,9 +599,18 @@ def refine_common_offset(
     once segments rotate against each other it no longer cancels. This solves eq. (1) over
     the given moving frames jointly for their postures and d (Gauss-Newton with the frames
     eliminated by a Schur complement, so the 3x3 system for d is all that couples them).
-    Each round's step is Levenberg-Marquardt damped on d and kept only if it lowers the
-    total cost and keeps |d| <= MAX_OFFSET_M; a round that finds no such step ends the search,
-    so the result is never worse than the static layout.
+    Each round's step is Levenberg-Marquardt damped on d (`damping` relative to the Schur
+    matrix's mean diagonal at the first round) and kept only if it lowers the total cost and
+    keeps |d| <= MAX_OFFSET_M; a round that finds no such step ends the search, so the result
+    is never worse than the static layout. The posture blocks are damped by `posture_damping`
+    relative to their diagonal: a damped posture does not fully absorb the part of d a base
+    translation cancels, which keeps d near the static layout along directions the frames
+    barely see (sideways in a sagittal task), and reads as information on d of ~`posture_damping`
+    of a full view of it. `directions` (3, m) orthonormal: d is sought along these only
+    (`observed_directions`: directions the frames determine), the rest left as the static
+    layout has it; there the damping has no weak direction to hold and only shrinks the
+    estimate where the excursion is small (its signal ~ angle^2: 1e-3 at 0.03 rad), so the
+    session passes 0 with them (docs/design.md, replay section).
     """
     static_rot = fitter.static_segment_rotations(q_static)
     weighted = [fitter._frame(labels, positions)[0] for labels, positions in frames]
@@ -610,21 +621,13 @@ def refine_common_offset(
     mu = damping
     done = 0
     for done in range(1, rounds + 1):
-        schur, rhs, parts, cost = np.zeros((3, 3)), np.zeros(3), [], 0.0
-        for q, frame in zip(qs, weighted):
-            ev = work._evaluate(q, frame)
-            jac, res = work._jacobian(ev, frame)
-            dmat = work._offset_jacobian(ev, frame, static_rot)
-            a = jac.T @ jac
-            a += np.diag(damping * np.diag(a) + 1e-9)
-            sol = np.linalg.solve(a, np.column_stack([jac.T @ res, jac.T @ dmat]))
-            b = jac.T @ dmat
-            schur += dmat.T @ dmat - b.T @ sol[:, 1:]
-            rhs += dmat.T @ res - b.T @ sol[:, 0]
-            parts.append(sol)
-            cost += ev.cost
+        terms = [_offset_terms(work, q, frame, static_rot, posture_damping) for q, frame in zip(qs, weighted)]
+        schur = sum(t.schur for t in terms)
+        rhs = sum(t.gradient for t in terms)
+        cost = sum(t.cost for t in terms)
+        parts = [t.solution for t in terms]
         cost_before = cost if cost_before is None else cost_before
-        accepted = _offset_step(fitter, static_rot, weighted, qs, parts, offset, schur, rhs, cost, mu)
+        accepted = _offset_step(fitter, static_rot, weighted, qs, parts, offset, schur, rhs, cost, mu, directions)
         if accepted is None:
             break
         step, qs, work, cost, mu = accepted
@@ -635,13 +638,83 @@ def refine_common_offset(
     return OffsetRefinement(work.layout, offset, float(cost_before), float(final), done, len(frames))
 
 
-def _offset_step(fitter, static_rot, weighted, qs, parts, offset, schur, rhs, cost, mu, tries: int = 4):
+@dataclass(frozen=True)
+class OffsetTerms:
+    """One frame's share of the offset problem at its posture, the postures eliminated: the
+    Schur matrix S_k (3x3), gradient g_k and c_k, the cost with the posture re-fitted (one
+    Gauss-Newton step; for a small offset d it is ~ c_k + 2 g_k.d + d.S_k d), the frame's cost
+    as it is, and the posture solve (nv, 4) the refinement's step reuses."""
+
+    schur: np.ndarray
+    gradient: np.ndarray
+    refitted: float
+    cost: float
+    solution: np.ndarray
+
+
+def _offset_terms(work: KinematicFitter, q: np.ndarray, frame: _Frame, static_rot: np.ndarray,
+                  posture_damping: float = 0.0) -> OffsetTerms:
+    ev = work._evaluate(q, frame)
+    jac, res = work._jacobian(ev, frame)
+    dmat = work._offset_jacobian(ev, frame, static_rot)
+    a = jac.T @ jac
+    a += np.diag(posture_damping * np.diag(a) + 1e-9)  # 1e-9: DoFs without markers
+    sol = np.linalg.solve(a, np.column_stack([jac.T @ res, jac.T @ dmat]))
+    b, grad = jac.T @ dmat, jac.T @ res
+    return OffsetTerms(dmat.T @ dmat - b.T @ sol[:, 1:], dmat.T @ res - b.T @ sol[:, 0],
+                       float(ev.cost - grad @ sol[:, 0]), float(ev.cost), sol)
+
+
+def offset_terms(fitter: KinematicFitter, q_static: np.ndarray, labels: tuple[str, ...], positions: np.ndarray,
+                 q: np.ndarray) -> OffsetTerms:
+    """`_offset_terms` of one frame fitted at q with `fitter`'s layout (the static one), the
+    posture free (eq. (1)): what the frame tells of d, for `observed_directions`."""
+    return _offset_terms(fitter, q, fitter._frame(labels, positions)[0], fitter.static_segment_rotations(q_static))
+
+
+def observed_directions(terms: list[OffsetTerms], damping: float = 1e-3) -> np.ndarray:
+    """The directions (3, m), m = 0..3, in which these frames determine the common offset well
+    enough that the refinement along them is sure to bring the layout nearer the truth than the
+    static layout is, judged from the linearised problem (the refinement's first round) without
+    assuming anything of the residuals' statistics:
+
+    In each eigen-direction v of S = sum S_k (eigenvalue l) the estimate is p = -v.g / l (the
+    directions decouple); its error is sum_k (D_k v).e_k / l, e_k what of frame k's residual no
+    offset explains (soft tissue, noise, the fit's lag; after the postures: ~ c_k + 2 d.g_k +
+    d.S_k d at the estimate d), and by Cauchy-Schwarz per frame |error| <= b = sum_k
+    sqrt(v.S_k v) |e_k| / l however the e_k are correlated across frames (a skin artefact
+    follows the posture: a white-noise sd shrinks as 1/sqrt(frames) and was optimistic by
+    2-7x, docs/notes/s7-refit.md). The refined layout is then off by at most b along v and the
+    static one by at least |p| - b: sure to help where |p| > 2 b. Directions with l below the
+    refinement's own damping of d (`damping` x the mean eigenvalue) are not candidates. Clean
+    markers pass at the first frames that turn a segment; braces on soft tissue may not before
+    the excursion rule (fit_session) fires."""
+    if not terms:
+        return np.zeros((3, 0))
+    schur = sum(t.schur for t in terms)
+    lam, vec = np.linalg.eigh(0.5 * (schur + schur.T))
+    moved = lam > damping * max(float(np.trace(schur)) / 3.0, 0.0)
+    if not moved.any():
+        return np.zeros((3, 0))
+    v, lam = vec[:, moved], lam[moved]
+    along = -(v.T @ sum(t.gradient for t in terms)) / lam
+    offset = v @ along
+    left = np.array([np.sqrt(max(t.refitted + 2.0 * offset @ t.gradient + offset @ t.schur @ offset, 0.0)) for t in terms])
+    seen = np.array([np.sqrt(np.maximum(np.einsum("ij,ik,kj->j", v, t.schur, v), 0.0)) for t in terms])  # (K, m)
+    bound = (seen * left[:, None]).sum(axis=0) / lam
+    return v[:, np.abs(along) > 2.0 * bound]
+
+
+def _offset_step(fitter, static_rot, weighted, qs, parts, offset, schur, rhs, cost, mu, directions=None,
+                 tries: int = 4):
     """The damped offset step of one round that lowers the cost: (step, postures, fitter,
     cost, next damping), or None when converged or no such step was found. Damping is
-    relative to the Schur matrix's mean diagonal."""
+    relative to the Schur matrix's mean diagonal. With `directions` (3, m) the step is the
+    best one in their span."""
     scale = max(float(np.trace(schur)) / 3.0, 1e-12)
+    basis = np.eye(3) if directions is None else np.asarray(directions, float)
     for _ in range(tries):
-        step = np.linalg.solve(schur + mu * scale * np.eye(3), -rhs)
+        step = basis @ np.linalg.solve(basis.T @ schur @ basis + mu * scale * np.eye(basis.shape[1]), -basis.T @ rhs)
         if np.abs(step).max() < 1e-5:  # converged: nothing left worth an evaluation of every frame
             return None
         if np.linalg.norm(offset + step) <= MAX_OFFSET_M:
