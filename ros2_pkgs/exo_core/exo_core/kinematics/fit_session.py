@@ -9,7 +9,11 @@ The live order of work, shared by the kinematic_fitter node and the offline tool
 3. While fitting, keep every `sample_every`-th frame; once the body has moved far enough from
    the static posture (`min_excursion_rad` on any joint), estimate the common marker offset the
    static trial cannot see (fitting.refine_common_offset) and go on with the refined layout;
-   estimate it again each time the samples have doubled (deeper postures see it better).
+   estimate it again each time the samples have doubled (deeper postures see it better). The
+   first estimate comes earlier where the samples already determine the offset
+   (`when_observed`, fitting.observed_directions: along the directions where the refined layout
+   is sure to be nearer the truth, however the residuals are correlated); the outputs already
+   given cannot be revised, so the sooner the layout is right the fewer are biased.
    The frame that brought a refinement is fitted again with the new layout, and the live
    filters are re-based by the change of its fit (`_refit`): a new layout is no motion.
 4. Velocities and accelerations from the causal filter (filters.LiveDerivatives), from the
