@@ -6,12 +6,14 @@ The comparison is at the OCP's nodes (where its forces are defined; the recordin
 exactly as the solution there: design/recording.py), in the estimator's frames
 (design/replay.py). Every normal and shear force of the four interfaces and the pelvis moment
 must lie within 5 % of that component's peak. The one stated exception: the live fitter
-refines its marker layout once the body has bent far enough (kinematics/fit_session.py step 3),
-and its fitted angles then snap by ~1.5 deg over ~0.1 s, which the slope accelerations carry
-into the inertial loads; the nodes in those windows (found by running the node's own
-FitSession over the same markers: its /diagnostics are stamped when published, too late under
-load) are left out, at most four, and the offline path (`exo compare`'s zero-lag fit of the
-same recording, no refinement snap) is held to the bar at every node."""
+refines its marker layout (kinematics/fit_session.py step 3), and where its fitted angles
+snapped with it (~1.5 deg over ~0.1 s before the filters were re-based at a refinement,
+docs/notes/s7-refit.md) the slope accelerations carried that into the inertial loads; the
+nodes in those windows (found by running the node's own FitSession over the same markers: its
+/diagnostics are stamped when published, too late under load) are left out, at most four (with
+the first refinement before the motion, as now, one window: 2 nodes), and the offline path
+(`exo compare`'s zero-lag fit of the same recording, no refinement snap) is held to the bar at
+every node, as is S4's motion through the node's path."""
 
 from __future__ import annotations
 
