@@ -11,7 +11,8 @@ snapped with it (~1.5 deg over ~0.1 s before the filters were re-based at a refi
 docs/notes/s7-refit.md) the slope accelerations carried that into the inertial loads; the
 nodes in those windows (found by running the node's own FitSession over the same markers: its
 /diagnostics are stamped when published, too late under load) are left out, at most four (with
-the first refinement before the motion, as now, one window: 2 nodes), and the offline path
+the first refinement now before the motion, the second's window holds 2 nodes; the worst is the
+same with none left out), and the offline path
 (`exo compare`'s zero-lag fit of the same recording, no refinement snap) is held to the bar at
 every node, as is S4's motion through the node's path."""
 
