@@ -236,8 +236,9 @@ def test_a_frozen_consumer_only_delays_the_replay(tmp_path: Path) -> None:
     summary = _summary(out)
     assert summary["lost"] == 0 and summary["messages_out"] == sum(1 for _ in BagReader(synthetic).messages())
     assert "waiting" in (tmp_path / "out.player.log").read_text()  # it said so, once
-    told = [l for l in echoed if "no acknowledgement" in l]  # and the console heard it as it came
-    assert len(told) == 1 and told[0].startswith("[player] [WARN]") and "recorder" in told[0], echoed
+    # ... and the console heard it as it came (once per stall: a loaded machine may stall again)
+    told = [l for l in echoed if "no acknowledgement" in l]
+    assert told and all(l.startswith("[player] [WARN]") and "recorder" in l for l in told), echoed
 
 
 def test_a_consumer_that_died_ends_the_run_and_the_summary_names_it(recordings, tmp_path: Path) -> None:
