@@ -355,3 +355,30 @@ def test_the_log_follower_passes_on_warnings_and_errors_once_and_whole(tmp_path:
     assert follower.new_lines() == []
     missing = LogFollower({"gone": tmp_path / "never.log"})
     assert missing.new_lines() == []
+
+
+HUNG_TEARDOWN = """
+import time
+from exo_nodes.graph import SuiteNode, run_main
+
+class Done(SuiteNode):
+    def __init__(self, context):
+        super().__init__("hung_teardown", context=context)
+        self.create_timer(0.05, lambda: self.finish(3))
+
+    def destroy_node(self):  # a teardown that never returns
+        time.sleep(600)
+
+raise SystemExit(run_main(Done, args=[], teardown_timeout_s=1.0))
+"""
+
+
+def test_a_node_whose_teardown_hangs_exits_with_its_own_code_and_says_where(tmp_path: Path) -> None:
+    """Once a node's work is over, a teardown that hangs (here destroy_node) does not hold the
+    process, and with it the run: within the bound it exits with the node's own exit code,
+    its stacks on stderr (the node's log) showing where it hung."""
+    script = tmp_path / "hung.py"
+    script.write_text(HUNG_TEARDOWN)
+    done = subprocess.run([sys.executable, str(script)], env=graph_env(), capture_output=True, text=True, timeout=60)
+    assert done.returncode == 3, done.stderr
+    assert "teardown not over after 1 s" in done.stderr and "destroy_node" in done.stderr, done.stderr

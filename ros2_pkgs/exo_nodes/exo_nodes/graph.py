@@ -340,6 +340,7 @@ def spin_until_finished(
     nodes: Iterable[SuiteNode],
     context: Context,
     stop_requested: Callable[[], bool] = lambda: False,
+    on_done: Callable[[], None] | None = None,
 ) -> None:
     """Spin one executor (make_executor) over `nodes` until all are finished or a stop is asked.
 
@@ -349,6 +350,8 @@ def spin_until_finished(
     The executor spins until a future that the last node's `finish()` completes, returning to
     Python every SPIN_PERIOD_S for signals: `spin_once` returned after every event, and the
     loop's Python around it cost ~10-15 us an event (a node takes ~30,000 events a run).
+    `on_done` is called once the spinning ended and every node closed its outputs, before the
+    rclpy entities are torn down (run_main bounds the teardown from there).
     """
     nodes = list(nodes)
     executor = make_executor(context)
@@ -371,7 +374,10 @@ def spin_until_finished(
             executor.spin_until_future_complete(all_finished, timeout_sec=SPIN_PERIOD_S)
     finally:
         for node in nodes:
-            node.close()
+            node.close()  # outputs closed (the recorder's bag and summary) before on_done
+        if on_done is not None:
+            on_done()
+        for node in nodes:
             executor.remove_node(node)
             node.destroy_node()
         executor.shutdown()
@@ -423,7 +429,33 @@ def die_with_launcher() -> None:
         raise SystemExit(128 + int(signal.SIGTERM))
 
 
-def run_main(factory: Callable[[Context], SuiteNode], args: list[str] | None = None) -> int:
+TEARDOWN_TIMEOUT_S = 10.0  # a finished node's process exits within this, torn down or not
+
+
+def bound_teardown(exit_code: Callable[[], int], timeout_s: float = TEARDOWN_TIMEOUT_S) -> None:
+    """From the moment a node's work is over (its outputs closed, node.close() done): if the
+    process has not exited `timeout_s` later (a teardown of rclpy/DDS entities or the
+    interpreter's finalization that hangs), it writes every thread's stack to stderr (its log,
+    which the launcher echoes) and exits with the node's own code, so one stuck teardown never
+    holds the run. If the GIL itself is stuck, faulthandler's C watchdog does the same at three times
+    the time (exit code 1, since it cannot know the node's)."""
+    import faulthandler
+    import threading
+
+    def give_up() -> None:
+        print(f"teardown not over after {timeout_s:.0f} s: exiting; the stacks follow", file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        sys.stdout.flush()
+        os._exit(exit_code())
+
+    timer = threading.Timer(timeout_s, give_up)
+    timer.daemon = True
+    timer.start()
+    faulthandler.dump_traceback_later(3 * timeout_s, exit=True, file=sys.stderr)
+
+
+def run_main(factory: Callable[[Context], SuiteNode], args: list[str] | None = None,
+             teardown_timeout_s: float = TEARDOWN_TIMEOUT_S) -> int:
     """Body of every node's `main()`: its own process, one node, one executor.
 
     ROS arguments (`--ros-args --params-file f.yaml -r __node:=name`) come from `args`
@@ -445,8 +477,12 @@ def run_main(factory: Callable[[Context], SuiteNode], args: list[str] | None = N
         context.try_shutdown()
         return 2
     print(f"{READY_LINE} {node.get_name()}", flush=True)
+
+    def exit_code() -> int:
+        return node.exit_code if stop.raised is None else 128 + stop.raised
+
     try:
-        spin_until_finished([node], context, stop)
+        spin_until_finished([node], context, stop, on_done=lambda: bound_teardown(exit_code, teardown_timeout_s))
     finally:
         context.try_shutdown()
-    return node.exit_code if stop.raised is None else 128 + stop.raised
+    return exit_code()
