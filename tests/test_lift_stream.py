@@ -92,3 +92,45 @@ def test_repeated_or_backward_stamps_are_dropped_and_counted():
     stream.push_handle(5 * MS, np.zeros(3), np.zeros(3))
     assert sum(stream.stats.dropped.values()) == 3
     assert len(stream.flush()) == 1
+
+
+def test_positions_are_put_back_where_the_trackers_acceleration_lag_left_them():
+    """The live fitter's alpha-beta tracker (filters.LivePositions) trails a joint that
+    accelerates at a by (1 - alpha) a dt^2 / beta (2.1e-3 s^2 x a at alpha 0.25): on a base
+    that moves and turns and a hinge, each at qdd = 2, tracked positions and the fitter's
+    lagging rates through the stream come out at the true configuration; without the lag put
+    back they are 4.2 mm / mrad off."""
+    import pinocchio as pin
+
+    from exo_core.kinematics.filters import FilterSettings, LiveDerivatives, LivePositions
+    from exo_core.lift.stream import live_position_lag_s2, tracking_lag_s2
+
+    settings = FilterSettings()
+    a, b = settings.live_position_gain, settings.live_velocity_gain
+    assert tracking_lag_s2(settings) == pytest.approx((1 - a) * 1e-4 / b) == pytest.approx(2.1e-3)
+    assert live_position_lag_s2() == pytest.approx(tracking_lag_s2(settings))
+    model = pin.Model()
+    base = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
+    model.addJoint(base, pin.JointModelRY(), pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.5])), "hinge")
+    model.lowerPositionLimit[:] = -10.0
+    model.upperPositionLimit[:] = 10.0
+
+    def truth(t: float) -> np.ndarray:  # every tangent coordinate at t^2 from neutral
+        return pin.integrate(model, pin.neutral(model), np.full(model.nv, t * t))
+
+    def stream_of(lag):
+        tracker, rates = LivePositions(model, settings), LiveDerivatives(model, settings)
+        stream = LiftStream(position_lag_s2=lag, model=model)
+        for k in range(200):
+            t = 0.01 * k
+            q = truth(t)
+            stream.push_pose(10 * k * MS, tracker.update(t, q), rates.update(t, q).velocity)
+        return stream.flush()
+
+    for lag, near in ((None, True), (0.0, False)):
+        errors = [np.max(np.abs(pin.difference(model, truth(0.01 * k), f.q))) for k, f in enumerate(stream_of(lag))]
+        steady = max(errors[120:190])  # the tracker settled, the stream's slope not at its end
+        if near:
+            assert steady < 1e-6, steady
+        else:
+            assert steady == pytest.approx(2.0 * tracking_lag_s2(settings), rel=0.1)

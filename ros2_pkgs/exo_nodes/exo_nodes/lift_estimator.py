@@ -91,7 +91,8 @@ class LiftEstimatorNode(EstimatorNode):
         window = int(p("window", DEFAULT_WINDOW).value)
         self._exo_param = str(p("exo_worn", "auto").value)
         self._use_encoders = bool(p("use_encoders", True).value)
-        self._stream = LiftStream(int(p("acceleration_half_window", ACCELERATION_HALF_WINDOW).value))
+        self._half_window = int(p("acceleration_half_window", ACCELERATION_HALF_WINDOW).value)
+        self._stream = LiftStream(self._half_window)  # on the human's configuration space once it is known
         self._human = None
         self._design: RecordedDesign | None = None  # /recording/info `design` (None: the prototype)
         self._estimator: LiftEstimator | None = None
@@ -129,6 +130,7 @@ class LiftEstimatorNode(EstimatorNode):
             info = yaml.safe_load(msg.data) or {}
             self._design = RecordedDesign.from_info(info)
             self._human = build_human(subject_from_info(info))
+            self._stream = LiftStream(self._half_window, model=self._human.model)  # nothing pushed before
         except Exception as exc:  # a bad info message: one clear line, frames stay held
             self.get_logger().error(f"/recording/info unusable: {exc}")
             self._drops[(topics.INFO, "unusable info")] += 1

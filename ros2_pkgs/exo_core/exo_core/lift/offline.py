@@ -43,8 +43,8 @@ def frames_of(stamps_ns: np.ndarray, q: np.ndarray, v: np.ndarray, handle: Sampl
     accelerations from the rates' least-squares slope, the handle wrench and the encoders
     interpolated to each stamp. (The offline fit's own second derivative is not used: on the
     lab lifts it left ~4 N m RMS of lumbar-moment noise, the rates' slope ~0.7.) The offline
-    fit's rates are zero-lag: no advance (stream.py)."""
-    stream = LiftStream(advance=0)
+    fit's rates are zero-lag and its positions untracked: no advance, no position lag (stream.py)."""
+    stream = LiftStream(advance=0, position_lag_s2=0.0)
     for k, stamp in enumerate(stamps_ns):
         stream.push_pose(int(stamp), q[k], v[k])
     if handle is not None:

@@ -16,7 +16,18 @@ Each fitted marker frame becomes one `LiftFrameInput` once
   interpolated to the frame's stamp (the hands' load and the passive hip angle at the marker
   instant). A recording without `/box/handle_force` (or without the encoders) is recognised once
   the fitted frames run `NO_HANDLE_AFTER_NS` ahead with no sample ever seen: its frames go out
-  with the hands unloaded (the passive hip from eq. 23), counted.
+  with the hands unloaded (the passive hip from eq. 23), counted;
+- its positions are put back where the live fitter's tracker left them behind: the alpha-beta
+  tracker (filters.LivePositions) follows a joint that turns at a constant rate without lag but
+  one that accelerates at a with a steady error of -(1 - alpha) a dt^2 / beta (its innovation
+  settles where beta / dt of it adds a dt to the velocity each frame, and the estimate keeps
+  1 - alpha of it): 2.1 ms^2 x a at alpha 0.25, dt 10 ms (`live_position_lag_s2`). The frame's
+  acceleration (above) is there when it is released, so its q goes out as q + lag x a (on the
+  configuration space: pin.integrate with the human model). Offline (zero-lag fits, no tracker)
+  the lag is 0. Measured on the live replay of S2's optimal PO / DC motions (docs/design.md):
+  0.17 deg of lumbar flexion at the trunk's largest accelerations had carried the pelvis moment
+  9.6 / 11.2 % off the OCP's (~0.4 N m: the small difference of the beams' clamp torque and the
+  passive hip's reaction, each ~40-50 N m); with it put back 2.5 / 3.2 %.
 Nothing is dropped: `flush()` at the end of the stream releases what is left.
 """
 
@@ -28,6 +39,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
+import pinocchio as pin
 
 from exo_core.config import load
 from exo_core.estimation.pairing import least_squares_slope
@@ -61,6 +73,21 @@ def live_velocity_advance() -> int:
 
     filters = SessionSettings.load().filters
     return int(round(velocity_delay_s(filters) * filters.sample_rate_hz))
+
+
+def tracking_lag_s2(settings: FilterSettings) -> float:
+    """s^2 by which the live tracker's positions trail a joint's acceleration in steady state
+    (filters.LivePositions, above): (1 - alpha) dt^2 / beta."""
+    dt = 1.0 / settings.sample_rate_hz
+    return (1.0 - settings.live_position_gain) * dt * dt / settings.live_velocity_gain
+
+
+@lru_cache(maxsize=1)
+def live_position_lag_s2() -> float:
+    """`tracking_lag_s2` of config/fitting.yaml's live filters (2.1e-3 s^2 at alpha 0.25)."""
+    from exo_core.kinematics.fit_session import SessionSettings
+
+    return tracking_lag_s2(SessionSettings.load().filters)
 
 
 @lru_cache(maxsize=1)
@@ -126,11 +153,16 @@ class SampledSignal:
 
 class LiftStream:
     """`advance`: frames by which the rates lag (None: the live fitter's, `live_velocity_advance`;
-    0 for zero-lag rates)."""
+    0 for zero-lag rates). `position_lag_s2`: s^2 by which the positions trail the acceleration
+    (None: the live tracker's, `live_position_lag_s2`; 0 for untracked fits). `model`: the
+    configuration space the positions live on (pin.Model; None: plain vectors, nq = nv)."""
 
-    def __init__(self, half_window: int = ACCELERATION_HALF_WINDOW, advance: int | None = None) -> None:
+    def __init__(self, half_window: int = ACCELERATION_HALF_WINDOW, advance: int | None = None,
+                 position_lag_s2: float | None = None, model=None) -> None:
         self.half_window = half_window
         self.advance = live_velocity_advance() if advance is None else int(advance)
+        self.position_lag_s2 = live_position_lag_s2() if position_lag_s2 is None else float(position_lag_s2)
+        self._model = model
         self._poses: deque[tuple[int, np.ndarray, np.ndarray]] = deque()  # pending
         # (stamp, v) of released frames the slopes of later ones may reach back to (at the end
         # of the stream, where the advanced centre stops at the newest frame, up to half_window)
@@ -178,6 +210,8 @@ class LiftStream:
     def _release(self, index: int) -> LiftFrameInput:
         stamp, q, _ = self._poses[index]
         v, a = self._rates(index)
+        if self.position_lag_s2:
+            q = self._lead(q, self.position_lag_s2 * a)
         handle, hip = self._handle.at(stamp), self._encoders.at(stamp)
         self.stats.frames += 1
         self.stats.without_handle += handle is None
@@ -185,6 +219,15 @@ class LiftStream:
         self._past.append((stamp, self._poses[index][2]))
         return LiftFrameInput(stamp, q, v, a, None if handle is None else handle[:3],
                               None if handle is None else handle[3:], None if hip is None else float(hip[0]))
+
+    def _lead(self, q: np.ndarray, step: np.ndarray) -> np.ndarray:
+        """q moved by the tangent `step`."""
+        if self._model is not None:
+            return pin.integrate(self._model, q, step)
+        if q.shape != step.shape:
+            raise ValueError(f"positions of {q.size} and rates of {step.size} coordinates: "
+                             "a configuration space (model) is needed to move them")
+        return q + step
 
     def pop_ready(self) -> list[LiftFrameInput]:
         out = []
@@ -204,5 +247,6 @@ class LiftStream:
         return out
 
 
-__all__ = ["LiftStream", "NO_HANDLE_AFTER_NS", "live_velocity_advance", "velocity_delay_s",
+__all__ = ["LiftStream", "NO_HANDLE_AFTER_NS", "live_position_lag_s2", "live_velocity_advance", "tracking_lag_s2",
+           "velocity_delay_s",
            "SampledSignal", "StreamStats", "exo_hip_encoders", "measured_exo_hip"]

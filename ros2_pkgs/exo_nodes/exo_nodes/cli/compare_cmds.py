@@ -107,7 +107,7 @@ def live_lift_frames(path: Path, advance: int | None = None) -> tuple[object, in
 
     markers = read_markers(path)
     human, session = session_for(markers.info, SessionSettings.load())
-    stream = LiftStream(advance=advance)
+    stream = LiftStream(advance=advance, model=human.model)
     for stamp, labels, positions in markers.frames:
         for out in session.push(stamp, labels, positions):
             stream.push_pose(out.stamp_ns, out.q, out.v)
