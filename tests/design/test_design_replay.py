@@ -14,7 +14,8 @@ nodes in those windows (found by running the node's own FitSession over the same
 the first refinement now before the motion, the second's window holds 2 nodes; the worst is the
 same with none left out), and the offline path
 (`exo compare`'s zero-lag fit of the same recording, no refinement snap) is held to the bar at
-every node, as is S4's motion through the node's path."""
+every node, as are S4's motion and S2's PO and DC motions (the optimised device, its recorded
+design block) through the node's path."""
 
 from __future__ import annotations
 
@@ -204,12 +205,30 @@ def _node_path(recording, design):
                     for n in ("pelvis", "torso", "r_thigh", "l_thigh")}
 
 
+def test_po_and_dc_motions_through_the_node_path_meet_the_bar_at_every_node(designed):
+    """The live chain without ROS (the node's FitSession, LiftStream and estimator with the
+    recording's design block; the graph gives the same outputs, next test) against the OCP at
+    every node, no window left out. The pelvis moment of the optimised devices is the small
+    difference of the beams' clamp torque and the passive hip's reaction (each ~40-50 N m, the
+    moment's peak 3-4 N m), ~2 N m per degree of lumbar flexion: the live tracker's lag of
+    (1 - alpha) a dt^2 / beta behind the trunk's acceleration (0.17 deg) had put it 9.6 / 11.2 %
+    off; with the stream putting it back (lift/stream.py) measured 2.5 / 3.2 %."""
+    from exo_nodes.cli.compare_cmds import recorded_design
+    from exo_nodes.recordings import read_markers
+
+    result, recording, _ = designed
+    stamps, contacts = _node_path(recording, recorded_design(Path(recording)))
+    t = _motion_time(stamps, read_markers(recording).frames[0][0])
+    ours = {n: at_nodes(t, c, result.t) for n, c in contacts.items()}
+    errors = _errors(result, ours, np.ones(result.t.size, bool))
+    assert len(errors) == 9 and max(errors.values()) < BAR, errors
+
+
 def test_live_graph_loads_the_design_of_a_dc_recording(designed, tmp_path):
     """Through the live graph (`exo run`'s lift pipeline) the lift estimator reads the block of
     a DC recording (optimised parameters, added mass, motors): its /exo/contact outputs are the
-    node's computation with the block, not with the prototype. (Against the OCP the live path
-    misses the 5 % bar on the pelvis moment, S2 PO/DC 9.6 / 11.2 %, while the trunk straightens
-    at the end; every other component <= 1.6 %; docs/design.md.)"""
+    node's computation with the block, not with the prototype (which the previous test holds to
+    the 5 % bar against the OCP)."""
     from exo_msgs_py import convert, topics
     from exo_msgs_py.mcap_io import BagReader
     from exo_nodes.cli.compare_cmds import recorded_design
