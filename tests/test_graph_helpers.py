@@ -353,6 +353,14 @@ def test_the_log_follower_passes_on_warnings_and_errors_once_and_whole(tmp_path:
                                     "[recorder] Traceback (most recent call last):", "[recorder]   File x",
                                     "[recorder] ValueError: bad"]
     assert follower.new_lines() == []
+    accent = "[ERROR] [4.0] [player]: caf\u00e9 closed\n".encode()
+    cut = accent.index(b"\xa9")  # inside the two bytes of the accented letter
+    with open(player, "ab") as log:
+        log.write(accent[:cut])
+    assert follower.new_lines() == []
+    with open(player, "ab") as log:
+        log.write(accent[cut:])
+    assert follower.new_lines() == ["[player] [ERROR] [4.0] [player]: caf\u00e9 closed"]
     missing = LogFollower({"gone": tmp_path / "never.log"})
     assert missing.new_lines() == []
 

@@ -26,11 +26,13 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import faulthandler
 import itertools
 import os
 import signal
 import struct
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Sequence
@@ -439,9 +441,6 @@ def bound_teardown(exit_code: Callable[[], int], timeout_s: float = TEARDOWN_TIM
     which the launcher echoes) and exits with the node's own code, so one stuck teardown never
     holds the run. If the GIL itself is stuck, faulthandler's C watchdog does the same at three times
     the time (exit code 1, since it cannot know the node's)."""
-    import faulthandler
-    import threading
-
     def give_up() -> None:
         print(f"teardown not over after {timeout_s:.0f} s: exiting; the stacks follow", file=sys.stderr, flush=True)
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)

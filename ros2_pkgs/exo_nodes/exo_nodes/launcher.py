@@ -222,7 +222,7 @@ class LogFollower:
     def __init__(self, logs: dict[str, Path]) -> None:
         self._logs = dict(logs)
         self._offsets = dict.fromkeys(self._logs, 0)
-        self._partial = dict.fromkeys(self._logs, "")
+        self._partial = dict.fromkeys(self._logs, b"")  # a line's start, held until its newline
 
     def new_lines(self) -> list[str]:
         out = []
@@ -234,7 +234,9 @@ class LogFollower:
             except OSError:
                 continue
             self._offsets[name] += len(chunk)
-            *lines, self._partial[name] = (self._partial[name] + chunk.decode(errors="replace")).split("\n")
+            # split the bytes, decode whole lines: a character cut by a read stays whole
+            *whole, self._partial[name] = (self._partial[name] + chunk).split(b"\n")
+            lines = (raw.decode(errors="replace") for raw in whole)
             out += [f"[{name}] {l}" for l in lines if l.strip() and not l.startswith(self.QUIET_PREFIXES)]
         return out
 

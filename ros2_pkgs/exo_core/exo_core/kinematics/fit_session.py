@@ -400,18 +400,17 @@ class FitSession:
         due = len(self._samples) + pending >= max(s.min_samples, self._next_refine)
         if not due:
             return False
-        pick = np.unique(np.linspace(0, len(self._samples) - 1, s.max_samples).astype(int))
+        spread = lambda: np.unique(np.linspace(0, len(self._samples) - 1, s.max_samples).astype(int))  # noqa: E731
         directions = None  # all
         if self._excursion < s.min_excursion_rad:
             if not self._terms or pending:
                 return False
-            directions = observed_directions([self._terms[self._samples[k][0]] for k in pick])
+            directions = observed_directions([self._terms[self._samples[k][0]] for k in spread()])
             if directions.shape[1] == 0:
                 return False
         while self._static_queue:  # the static trial's samples, at the stamps a single chain had them
             self._static_done.append(self._static_step())
-        pick = np.unique(np.linspace(0, len(self._samples) - 1, s.max_samples).astype(int))
-        chosen = [self._samples[k] for k in pick]
+        chosen = [self._samples[k] for k in spread()]  # the static queue's samples now among them
         assert self.calibration is not None and self._live is not None
         static = KinematicFitter(self.model, self.calibration.layout, self.calibration.q_static, self.settings.fit)
         self.refinement = refine_common_offset(
