@@ -115,6 +115,46 @@ def test_interface_and_device_effects_are_named_valued_and_modelled(diagnosed_lo
     assert found["rerun_rms_after"] < 0.95 * found["rerun_rms_before"], found
 
 
+# Another lab (exo_core.lab.variants `other_lab`): its own mat calibration and a creep that grows
+# linearly with loading time, stiffer tissue, its own pad and payload placement, noisier plates.
+# Nothing of it is known to the diagnosis: effect-free is "none", and a linear creep of 0.1/min,
+# only 2.5 % over the trial's seated window, is named by its law and valued.
+OTHER_LAB_CASES = {
+    "none": ("low", "S1", 331, []),
+    "mat_creep": ("comfort", "S3", 332, ["mat_creep=0.1"]),
+}
+
+
+@pytest.fixture(scope="session")
+def diagnosed_other_lab(tmp_path_factory):
+    from exo_core.lab.chair import ChairTrialSpec
+    from exo_core.lab.chair_session import record_chair
+    from exo_core.lab.effects import parse_effects
+    from exo_core.lab.variants import variant_settings
+    from exo_core.subject import BUILTIN_SUBJECTS
+    from exo_nodes.cli.diagnose_cmds import diagnose_file
+    from exo_nodes.cli.sim_cmds import write_recording
+
+    folder, lab = tmp_path_factory.mktemp("diagnose_other_lab"), variant_settings("other_lab")
+    out = {}
+    for name, (condition, subject, seed, effects) in OTHER_LAB_CASES.items():
+        spec = ChairTrialSpec(condition, BUILTIN_SUBJECTS[subject], parse_effects(effects), seed, 20.0)
+        path = folder / f"{name}.mcap"
+        write_recording(record_chair(spec, lab)[0].streams, path)
+        out[name] = diagnose_file(path).to_json()
+    return out
+
+
+def test_another_labs_effect_free_trial_is_none_and_its_linear_creep_is_named(diagnosed_other_lab):
+    assert diagnosed_other_lab["none"]["verdict"] == "none", diagnosed_other_lab["none"]["effects"]
+    data = diagnosed_other_lab["mat_creep"]
+    assert data["verdict"] == "effect", data["candidates"][:3]
+    found = data["effects"][0]
+    assert (found["name"], found["unit"]) == ("mat_creep", "1/min"), data["candidates"][:3]
+    assert found["value"] == pytest.approx(0.1, rel=0.2)
+    assert found["heldout_rms_after"] <= 0.5 * found["heldout_rms_before"], found
+
+
 def test_the_effects_without_a_model_say_why(diagnosed):
     from exo_core.diagnosis.candidates import NOT_MODELLED
 

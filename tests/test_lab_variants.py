@@ -94,3 +94,14 @@ def test_the_project_lab_has_no_systematic_term_and_its_draws_are_unchanged_by_a
 def test_an_unknown_variant_is_a_clear_error():
     with pytest.raises(VariantError, match="known"):
         variant_settings("no_such_lab")
+
+
+def test_another_lab_changes_its_instruments_and_tissue_but_not_its_markers():
+    base, other = lab_settings(), variant_settings("other_lab")
+    assert other.sensors.markers == base.sensors.markers and other.sensors.artefact == base.sensors.artefact
+    assert other.sensors.mats.creep_law == "linear" and base.sensors.mats.creep_law == "log10"
+    assert other.sensors.mats.threshold_pa > base.sensors.mats.threshold_pa
+    assert other.tissue.modulus_pa != base.tissue.modulus_pa
+    assert other.chair.standing_pad != base.chair.standing_pad
+    assert not np.allclose(other.chair.payload_location, base.chair.payload_location)
+    assert lab_settings().sensors.mats.creep_law == "log10"  # the project's lab is left as it was

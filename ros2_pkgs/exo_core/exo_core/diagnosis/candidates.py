@@ -110,7 +110,11 @@ def _creep_basis(law: str, loading_s: np.ndarray) -> np.ndarray:
 
 
 def _mat_creep(law: str) -> Candidate:
-    floor_change = 0.03  # modelled change over the seated window: below 3 % it is within the mat's drift
+    # The floor is on what the law does over a minute of loading, not over the recording: a short
+    # trial sees only the start of the creep (0.1/min linear is 2.5 % in a 15 s seated window and
+    # 10 % a minute in), and the user's sessions are longer than the trial. Below 3 % in the first
+    # loaded minute it is within a mat's drift between calibrations (our choice).
+    floor_change, floor_window_s = 0.03, 60.0
 
     def fit(rel, masks):
         r = rel["mat_seat_ratio"]
@@ -126,9 +130,9 @@ def _mat_creep(law: str) -> Candidate:
         return {"mat_seat_ratio": f.params[0] * (1.0 + f.params[1] * _creep_basis(law, r.extra["loading_s"]))}
 
     def beyond(f, rel):
-        basis = _creep_basis(law, rel["mat_seat_ratio"].extra["loading_s"])
-        change = abs(f.params[1]) * float(np.ptp(basis))
-        return bool(change >= floor_change), f"modelled change {100 * change:.1f} % vs practical floor {100 * floor_change:g} %"
+        change = abs(f.params[1]) * float(_creep_basis(law, np.array(floor_window_s)))
+        return bool(change >= floor_change), (f"modelled change {100 * change:.1f} % in the first minute of loading "
+                                              f"vs practical floor {100 * floor_change:g} %")
 
     return Candidate("mat_creep", "1/min" if law == "linear" else "1/decade",
                      lambda rel: ["mat_seat_ratio"] if "mat_seat_ratio" in rel else [], 2, fit, predict, beyond,
