@@ -115,38 +115,41 @@ def test_interface_and_device_effects_are_named_valued_and_modelled(diagnosed_lo
     assert found["rerun_rms_after"] < 0.95 * found["rerun_rms_before"], found
 
 
-# Another lab (exo_core.lab.variants `other_lab`): its own mat calibration and a creep that grows
-# linearly with loading time, stiffer tissue, its own pad and payload placement, noisier plates.
-# Nothing of it is known to the diagnosis: effect-free is "none", and a linear creep of 0.1/min,
-# only 2.5 % over the trial's seated window, is named by its law and valued.
+# Other labs (exo_core.lab.variants): `other_lab` has its own mat calibration and a creep that
+# grows linearly with loading time, stiffer tissue, its own pad and payload placement, noisier
+# plates; `other_body` builds its subjects with other segment lengths than the estimator's de
+# Leva model. Nothing of either is known to the diagnosis: effect-free is "none", and a linear
+# creep of 0.1/min, only 2.5 % over the trial's seated window, is named by its law and valued.
 OTHER_LAB_CASES = {
-    "none": ("low", "S1", 331, []),
-    "mat_creep": ("comfort", "S3", 332, ["mat_creep=0.1"]),
+    "none": ("other_lab", "low", "S1", 331, []),
+    "mat_creep": ("other_lab", "comfort", "S3", 332, ["mat_creep=0.1"]),
+    "none_other_body": ("other_body", "high", "S2", 333, []),
 }
 
 
 @pytest.fixture(scope="session")
 def diagnosed_other_lab(tmp_path_factory):
-    from exo_core.lab.chair import ChairTrialSpec
-    from exo_core.lab.chair_session import record_chair
     from exo_core.lab.effects import parse_effects
-    from exo_core.lab.variants import variant_settings
-    from exo_core.subject import BUILTIN_SUBJECTS
+    from exo_core.lab.scenarios import ScenarioRequest
     from exo_nodes.cli.diagnose_cmds import diagnose_file
-    from exo_nodes.cli.sim_cmds import write_recording
+    from exo_nodes.cli.sim_cmds import run_simulation
 
-    folder, lab = tmp_path_factory.mktemp("diagnose_other_lab"), variant_settings("other_lab")
+    folder = tmp_path_factory.mktemp("diagnose_other_lab")
     out = {}
-    for name, (condition, subject, seed, effects) in OTHER_LAB_CASES.items():
-        spec = ChairTrialSpec(condition, BUILTIN_SUBJECTS[subject], parse_effects(effects), seed, 20.0)
+    for name, (lab, condition, subject, seed, effects) in OTHER_LAB_CASES.items():
         path = folder / f"{name}.mcap"
-        write_recording(record_chair(spec, lab)[0].streams, path)
+        run_simulation(ScenarioRequest("chairless_chair", condition, subject, parse_effects(effects), seed, 20.0,
+                                       lab=lab), path)
         out[name] = diagnose_file(path).to_json()
     return out
 
 
-def test_another_labs_effect_free_trial_is_none_and_its_linear_creep_is_named(diagnosed_other_lab):
-    assert diagnosed_other_lab["none"]["verdict"] == "none", diagnosed_other_lab["none"]["effects"]
+@pytest.mark.parametrize("case", ["none", "none_other_body"])
+def test_another_labs_effect_free_trial_is_declared_none(diagnosed_other_lab, case):
+    assert diagnosed_other_lab[case]["verdict"] == "none", diagnosed_other_lab[case]["effects"]
+
+
+def test_another_labs_linear_creep_is_named_by_its_law_and_valued(diagnosed_other_lab):
     data = diagnosed_other_lab["mat_creep"]
     assert data["verdict"] == "effect", data["candidates"][:3]
     found = data["effects"][0]

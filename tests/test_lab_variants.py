@@ -105,3 +105,17 @@ def test_another_lab_changes_its_instruments_and_tissue_but_not_its_markers():
     assert other.chair.standing_pad != base.chair.standing_pad
     assert not np.allclose(other.chair.payload_location, base.chair.payload_location)
     assert lab_settings().sensors.mats.creep_law == "log10"  # the project's lab is left as it was
+
+
+def test_another_body_is_the_lab_subjects_with_other_segment_lengths():
+    from exo_core.lab.chair import ChairSimulation, ChairTrialSpec
+    from exo_core.lab.effects import Effects
+
+    spec = ChairTrialSpec("comfort", BUILTIN_SUBJECTS["S2"], Effects(), 3, 10.0)
+    lab = ChairSimulation(spec, variant_settings("other_body"), np.random.default_rng(0)).human.segments
+    de_leva = build_human(BUILTIN_SUBJECTS["S2"]).segments
+    assert lab["r_thigh"].length == pytest.approx(1.06 * de_leva["r_thigh"].length)
+    assert lab["l_shank"].length == pytest.approx(0.95 * de_leva["l_shank"].length)
+    assert lab["r_thigh"].mass == de_leva["r_thigh"].mass
+    project = ChairSimulation(spec, lab_settings(), np.random.default_rng(0)).human.segments
+    assert project["r_thigh"].length == de_leva["r_thigh"].length

@@ -112,7 +112,7 @@ class ChairSimulation:
             raise ChairConditionError(spec.condition, list(chair.conditions))
         self.spec, self.settings = spec, settings
         self.condition: ChairCondition = chair.conditions[spec.condition]
-        self.human: HumanModel = build_human(spec.subject)
+        self.human: HumanModel = build_human(spec.subject, dict(settings.body_scale) or None)
         # Leg halves at their shortest for the seed-000 subject, lengthened in proportion for
         # taller subjects (the device is adjustable; /recording/info gives what was used).
         stretch = max(1.0, spec.subject.height / chair.exo_reference_height)

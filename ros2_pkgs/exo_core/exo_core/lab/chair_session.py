@@ -201,7 +201,7 @@ def simulate_chair(request: ScenarioRequest) -> LabRecording:
     spec = ChairTrialSpec(condition=request.condition or "comfort", subject=BUILTIN_SUBJECTS[subject_id],
                           effects=request.effects, seed=request.seed,
                           duration=request.duration or chair.default_duration)
-    return record_chair(spec)[0]
+    return record_chair(spec, request.lab_settings())[0]
 
 
 # The demo recordings of seed 000's three seat heights (bags/chair_<condition>.mcap).

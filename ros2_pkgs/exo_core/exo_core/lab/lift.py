@@ -178,7 +178,7 @@ class LiftSimulation:
             raise LiftSpecError("condition", f"unknown {spec.condition!r}; known: {', '.join(self.settings.conditions)}")
         _check_effects(spec.effects)
         self.spec = spec
-        self.human: HumanModel = build_human(spec.subject)
+        self.human: HumanModel = build_human(spec.subject, dict(self.lab.body_scale) or None)
         self.timeline = sequential(_timeline_durations(self.settings, spec.effects, spec.duration))
         self.motion = self._motion()
         self.plate_origins = {"feet": self.settings.feet_plate,

@@ -227,7 +227,7 @@ def spec_from_request(request: ScenarioRequest) -> LiftTrialSpec:
 
 
 def simulate_lift(request: ScenarioRequest) -> LabRecording:
-    return record_lift(spec_from_request(request))[0]
+    return record_lift(spec_from_request(request), lab=request.lab_settings())[0]
 
 
 # Demo recordings: one stoop lift of S1 with and one without the exoskeleton (issue 3 item 7).

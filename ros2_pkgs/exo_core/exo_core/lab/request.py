@@ -28,6 +28,13 @@ class ScenarioRequest:
     seed: int
     duration: float | None  # None: the scenario's default
     exo: bool = True  # spinal_lift: with (True) or without the exoskeleton
+    lab: str | None = None  # a lab variant (exo_core.lab.variants); None: the project's lab
+
+    def lab_settings(self):
+        """The LabSettings this request is recorded with."""
+        from exo_core.lab.variants import lab_or_variant
+
+        return lab_or_variant(self.lab)
 
 
 @dataclass(frozen=True)

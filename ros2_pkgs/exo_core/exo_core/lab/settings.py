@@ -88,6 +88,9 @@ class LabSettings:
     tissue: TissueLaw
     thigh: ThighCone
     sensors: SensorSettings
+    # The lab's body: segment length factors on the de Leva model the estimator also starts from
+    # (models/human.py scale_segments); () is de Leva's. A lab variant gives another body.
+    body_scale: tuple[tuple[str, float], ...] = ()
 
 
 def _pad(raw: dict) -> PadPlacement:

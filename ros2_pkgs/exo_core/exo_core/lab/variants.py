@@ -11,6 +11,7 @@ estimator or the fitter.
 | `pelvis_slide` | the pelvis brace slides superiorly as the hips flex (below) |
 | `skin_lag_pelvis` | both |
 | `pelvis_bulge` | the pelvis brace moves posteriorly as the hips flex (below) |
+| `other_body` | the lab's body is not de Leva's: longer thighs, shorter shanks, another trunk split (below) |
 | `other_lab` | another lab's instruments and subjects: mat calibration, creep law, tissue law, pad and payload placement, plate noise, exo drive (below) |
 
 Skin-marker behaviour that bone-pin and fluoroscopy studies report as systematic rather than
@@ -38,6 +39,11 @@ linearly with loading time instead of with its log; stiffer, thinner, faster-sti
 further from the buttock when standing than the project's lab puts it, and pitched 2 deg; the
 payload high on the back (a backpack, 0.25 m above the trunk frame) instead of at the chest;
 plates twice as noisy; a softer exo knee drive (250 N m/rad) with a wider Coulomb smoothing.
+
+`other_body` builds the lab's subjects from other segment lengths than the de Leva (1996) model
+the estimator starts from: thighs x 1.06, shanks x 0.95, mid trunk x 1.08, upper trunk x 0.93
+(the spread between anthropometric sets, e.g. de Leva's vs Dempster's thigh/shank ratio, and
+between individuals of one stature); masses stay de Leva's fractions.
 """
 
 from __future__ import annotations
@@ -78,7 +84,10 @@ def _other_lab(base: LabSettings) -> LabSettings:
 ARTEFACT_VARIANTS: dict[str, tuple[SystematicArtefact, ...]] = {
     "skin_lag": SKIN_LAG, "pelvis_slide": PELVIS_SLIDE, "skin_lag_pelvis": SKIN_LAG + PELVIS_SLIDE,
     "pelvis_bulge": PELVIS_BULGE}
-SETTINGS_VARIANTS: dict[str, Callable[[LabSettings], LabSettings]] = {"other_lab": _other_lab}
+OTHER_BODY = (("r_thigh", 1.06), ("l_thigh", 1.06), ("r_shank", 0.95), ("l_shank", 0.95),
+              ("trunk_mid", 1.08), ("trunk_upper", 0.93))
+SETTINGS_VARIANTS: dict[str, Callable[[LabSettings], LabSettings]] = {
+    "other_lab": _other_lab, "other_body": lambda base: replace(base, body_scale=OTHER_BODY)}
 VARIANTS = (*ARTEFACT_VARIANTS, *SETTINGS_VARIANTS)
 
 
@@ -97,3 +106,8 @@ def variant_settings(name: str, base: LabSettings | None = None) -> LabSettings:
         raise VariantError(name)
     artefact = replace(base.sensors.artefact, systematic=ARTEFACT_VARIANTS[name])
     return replace(base, sensors=replace(base.sensors, artefact=artefact))
+
+
+def lab_or_variant(name: str | None) -> LabSettings:
+    """The named variant's settings, or the project's lab's for None."""
+    return variant_settings(name) if name else lab_settings()

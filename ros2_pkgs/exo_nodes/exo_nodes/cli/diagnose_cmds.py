@@ -132,20 +132,20 @@ def truth_of(effect_args: list[str]) -> tuple[str, float]:
     return name, value
 
 
-def value_error(name: str, truth: float, found: float) -> float:
+def value_error(name: str, truth: float, found: float, lab: str | None = None) -> float:
     """Relative error as issue 11 states it (mat_gain: of its departure from 1; exo joint
     friction: the drive wind-up found against the lab's torque / its drive stiffness, scoring
-    only: the diagnosis never reads it)."""
+    only: the diagnosis never reads it). `lab`: the lab variant the recording was made in."""
     if name == "exo_joint_friction":
-        from exo_core.lab.settings import lab_settings
+        from exo_core.lab.variants import lab_or_variant
 
-        truth = truth / lab_settings().chair.exo_drive_stiffness
+        truth = truth / lab_or_variant(lab).chair.exo_drive_stiffness
     if name == "mat_gain":
         return abs((found - 1.0) - (truth - 1.0)) / abs(truth - 1.0)
     return abs(abs(found) - abs(truth)) / abs(truth)
 
 
-def run_case(folder: Path, case, duration: float) -> dict:
+def run_case(folder: Path, case, duration: float, lab: str | None = None) -> dict:
     from exo_core.lab.effects import parse_effects
     from exo_core.lab.scenarios import ScenarioRequest
     from exo_nodes.cli.sim_cmds import run_simulation
@@ -153,7 +153,8 @@ def run_case(folder: Path, case, duration: float) -> dict:
     name, condition, subject, seed, args = case
     path = folder / f"{name}.mcap"
     if not path.is_file():
-        run_simulation(ScenarioRequest("chairless_chair", condition, subject, parse_effects(args), seed, duration), path)
+        run_simulation(ScenarioRequest("chairless_chair", condition, subject, parse_effects(args), seed, duration,
+                                       lab=lab), path)
     started = time.perf_counter()
     data = diagnose_file(path).to_json()  # nothing of the effect is passed
     wall = time.perf_counter() - started
@@ -163,7 +164,7 @@ def run_case(folder: Path, case, duration: float) -> dict:
     row = {"case": name, "truth": true_name, "truth_value": true_value, "found": found["name"] if found else "none",
            "value": found["value"] if found else None, "wall_s": round(wall, 1)}
     if found and found["name"] == true_name and true_name != "none":
-        row["value_error"] = round(value_error(true_name, true_value, found["value"]), 4)
+        row["value_error"] = round(value_error(true_name, true_value, found["value"], lab), 4)
         # The bar's figure: held out (blocked over time) on the located relation; the re-run's
         # in-sample figure beside it.
         row["rms_reduction"] = round(1.0 - found["heldout_rms_after"] / found["heldout_rms_before"], 4)
@@ -193,6 +194,9 @@ def diagnose_study_command(
     as_json: bool = typer.Option(False, "--json", help="One JSON object instead of the table."),
     shard: str = typer.Option("1/1", "--shard", help="K/N: run every N-th case from the K-th (parallel runs); "
                               "each row is appended to FOLDER/rows.jsonl as it is done."),
+    lab: Optional[str] = typer.Option(None, "--lab", help="Make the recordings in a lab variant (exo_core.lab.variants, "
+                                      "e.g. other_lab, other_body, skin_lag): the suite on a lab it was not tuned to; "
+                                      "use its own --folder."),
 ) -> None:
     """Lab effects x 3 magnitudes x 2 subjects and 10 effect-free trials: the confusion matrix
     (of the rows in FOLDER/rows.jsonl, this run's and earlier shards')."""
@@ -204,7 +208,7 @@ def diagnose_study_command(
     done = {json.loads(line)["case"] for line in log.read_text().splitlines() if line.strip()} if log.is_file() else set()
     todo = [c for c in study_cases() if c[0] not in done]
     for case in tqdm(todo[k - 1::n], desc="study", file=sys.stderr, disable=not sys.stderr.isatty()):
-        row = run_case(folder, case, duration)
+        row = run_case(folder, case, duration, lab)
         with open(log, "a") as fh:
             fh.write(json.dumps(row) + "\n")
     rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]

@@ -28,6 +28,7 @@ from exo_core.lab.recording import ImageStream, JointStream, MarkerStream, Recor
 from exo_core.lab.scenarios import ScenarioError, ScenarioRequest, demo_recordings, simulate
 from exo_core.lab.settings import lab_settings
 from exo_core.lab.truth import truth_path
+from exo_core.lab.variants import VARIANTS, VariantError
 from exo_msgs_py import convert, topics
 from exo_msgs_py.cdr import serialize
 from exo_msgs_py.marker_cdr import markers_to_cdr
@@ -157,14 +158,16 @@ def simulate_command(
     seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default: config/lab.yaml)."),
     duration: Optional[float] = typer.Option(None, "--duration", help="Trial length in s."),
     exo: bool = typer.Option(True, "--exo/--no-exo", help="spinal_lift: with or without the exoskeleton."),
+    lab: Optional[str] = typer.Option(None, "--lab", help="Record in a lab variant instead of the project's lab: "
+                                      f"{', '.join(VARIANTS)} (exo_core.lab.variants)."),
 ) -> None:
     """Simulate one trial in the lab and write it as a recording (CONTRACT.md) plus its truth."""
     started = time.perf_counter()
     try:
         request = ScenarioRequest(scenario, condition, subject, parse_effects(effect or ()),
-                                  lab_settings().seed if seed is None else seed, duration, exo)
+                                  lab_settings().seed if seed is None else seed, duration, exo, lab)
         bag, truth, count = run_simulation(request, out)
-    except (EffectError, ScenarioError, KeyError, ValueError) as err:
+    except (EffectError, ScenarioError, VariantError, KeyError, ValueError) as err:
         # str(KeyError) is the repr of its argument: quote marks around the whole message.
         raise _error(str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)) from err
     typer.echo(f"{bag}: {count} messages, {bag.stat().st_size / 1e6:.1f} MB; truth {truth} "
