@@ -88,6 +88,22 @@ def mat_normal_force(pressure: np.ndarray, side: str, pose: np.ndarray) -> np.nd
     return pose[:3, :3] @ ((pressure.reshape(-1) * CELL_AREA_M2) @ normals)
 
 
+def plate_over_frames(plate_ns: np.ndarray, force: np.ndarray, frame_ns: np.ndarray) -> np.ndarray:
+    """The plate's force (F, 3) averaged over each frame's period (from half-way to the previous
+    frame to half-way to the next): a mat frame stands for its own period, and one 1 kHz plate
+    sample carries the plate's whole noise (0.5-1 N, against a 0.5 % creep of a 400 N seat load)."""
+    edges = np.concatenate([[frame_ns[0] - (frame_ns[1] - frame_ns[0]) / 2], (frame_ns[1:] + frame_ns[:-1]) / 2,
+                            [frame_ns[-1] + (frame_ns[-1] - frame_ns[-2]) / 2]]) if len(frame_ns) > 1 else None
+    if edges is None:
+        return np.column_stack([np.interp(frame_ns, plate_ns, force[:, i]) for i in range(3)])
+    cum = np.vstack([np.zeros(3), np.cumsum(force, axis=0)])
+    lo, hi = np.searchsorted(plate_ns, edges[:-1]), np.searchsorted(plate_ns, edges[1:])
+    counts = hi - lo
+    mean = (cum[hi] - cum[lo]) / np.maximum(counts, 1)[:, None]
+    nearest = np.column_stack([np.interp(frame_ns, plate_ns, force[:, i]) for i in range(3)])
+    return np.where(counts[:, None] > 0, mean, nearest)
+
+
 def mat_seat_ratio(streams: RecordingStreams, channels: RecordedChannels, t0_ns: int, phases: Phases,
                    pads_at: dict[int, dict[str, np.ndarray]], fit_stamps: np.ndarray) -> Relation:
     """Along the pads' mean normal: the mats' normal forces over the seat force the exo plate
@@ -98,7 +114,7 @@ def mat_seat_ratio(streams: RecordingStreams, channels: RecordedChannels, t0_ns:
     exo = channels.plates["exo"]
     stamps = streams.mat_stamps["right"]
     left = streams.mats.get("left")
-    seat = np.column_stack([np.interp(stamps, exo.stamps_ns, exo.force[:, i]) for i in range(3)])
+    seat = plate_over_frames(exo.stamps_ns, exo.force, stamps)
     seat[:, 2] -= 2 * LEG_MASS_KG * GRAVITY
     t = (stamps - t0_ns) / 1e9
     seated = phases.mask(t, "seated")
