@@ -74,6 +74,7 @@ def test_each_effect_is_named_valued_located_and_modelled(diagnosed, effect):
 LONG_CASES = {
     "misalignment": ("low", "S1", 26, ["misalignment=0.06"], 0.06),
     "exo_joint_friction": ("high", "S3", 27, ["exo_friction=7"], 7.0),
+    "inertia": ("comfort", "S5", 28, ["inertia=3"], 3.0),
 }
 
 
@@ -93,7 +94,7 @@ def diagnosed_long(tmp_path_factory):
     return out
 
 
-@pytest.mark.parametrize("effect", sorted(LONG_CASES))
+@pytest.mark.parametrize("effect", ["exo_joint_friction", "misalignment"])
 def test_interface_and_device_effects_are_named_valued_and_modelled(diagnosed_long, effect):
     from exo_nodes.cli.diagnose_cmds import value_error
 
@@ -113,6 +114,20 @@ def test_interface_and_device_effects_are_named_valued_and_modelled(diagnosed_lo
     if effect == "exo_joint_friction":
         assert found["heldout_total_rms_after"] < 0.95 * found["heldout_total_rms_before"], found
     assert found["rerun_rms_after"] < 0.95 * found["rerun_rms_before"], found
+
+
+def test_sway_three_times_faster_is_named_inertia_and_the_body_models_own_inertia_explains_it(diagnosed_long):
+    """The lab's sway at 3x its frequency: ~9x the inertial forces, several N against quiet
+    sway's ~1. The plates' total force less the weight follows the fitted body's M a_com with
+    beta ~ 1 (the lab's body is the model's), and modelling it halves the held-out residual."""
+    data = diagnosed_long["inertia"]
+    assert data["verdict"] == "effect", data["candidates"][:3]
+    found = data["effects"][0]
+    assert found["name"] == "inertia", data["candidates"][:3]
+    assert found["relation"].startswith("momentum_")
+    assert 0.8 <= found["value"] <= 1.2 and found["ci"][0] <= found["value"] <= found["ci"][1], found
+    assert found["heldout_rms_after"] < 0.5 * found["heldout_rms_before"], found
+    assert found["rerun_rms_after"] < 0.5 * found["rerun_rms_before"], found
 
 
 # Other labs (exo_core.lab.variants): `other_lab` has its own mat calibration and a creep that

@@ -130,3 +130,22 @@ def test_a_recording_without_a_candidates_relations_is_never_named_with_it():
     chosen, scored = _choose(rel)
     assert {s.candidate.name for s in scored}.isdisjoint({"exo_joint_friction", "misalignment"})
     assert chosen.candidate.name == "payload"
+
+
+def test_the_study_scores_values_only_where_issue_11_has_a_value_bar():
+    """Issue 11's value bar covers payload, mat gain and creep, seat friction and the plate
+    offset; inertia's value (the share of the body model's inertial force) has no lab truth
+    to be compared with, and a misalignment value off by half is no value-bar miss."""
+    from exo_nodes.cli.diagnose_cmds import confusion, value_error
+
+    rows = [{"case": "a", "truth": "payload", "found": "payload", "value_error": 0.1, "rms_reduction": 0.9, "wall_s": 1},
+            {"case": "b", "truth": "inertia", "found": "inertia", "rms_reduction": 0.8, "wall_s": 1},
+            {"case": "c", "truth": "misalignment", "found": "misalignment", "value_error": 0.5, "rms_reduction": 0.6,
+             "wall_s": 1},
+            {"case": "d", "truth": "mat_gain", "found": "none", "wall_s": 1},
+            {"case": "e", "truth": "none", "found": "none", "wall_s": 1}]
+    scores = confusion(rows)
+    assert scores["values_within_20pct"] == 0.5  # payload right, the missed gain wrong; inertia and misalignment not counted
+    assert scores["right_effect_rate"] == 0.75 and scores["none_rate"] == 1.0
+    assert value_error("inertia", 3.0, 1.0) is None
+    assert value_error("mat_gain", 1.2, 1.18) == pytest.approx(0.1)

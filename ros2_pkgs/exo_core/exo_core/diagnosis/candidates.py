@@ -13,9 +13,10 @@ samples. Effect-free, every relation reads its nominal value (0, or 1 for the ma
 | marker_plate_offset | m (which plate) | one plate's markers sit d along its part's x axis from the drawing: the leg's loops open by d along that axis | plate loops |
 | exo_joint_friction | rad (Coulomb drive wind-up) | Coulomb + viscous torque at the exo knees winds the encoder's drive up against the motion: encoder - plate knee = c - w sign(omega) - v omega | knee_windup_<side> |
 | misalignment | m/rad | the pad drifts along the thigh with the hip flexion (seed 001's misalignment regression): place = c_side + k hip, standing still and seated (across the sit-down), and within the seated sway the same way | pad_along_thigh_<side> |
+| inertia | ratio | segment inertia the quasi-static relations leave out: the plates' total force departs from the weight by beta x the fitted body's M a_com (beta ~ 1: the body model's own inertia accounts for it); named when those inertial forces matter | momentum_x, momentum_z |
 
-tissue_compliance and inertia have no model in
-this version: they are listed as candidates that were not fitted, never silently dropped.
+tissue_compliance has no model in this version: it is listed as a candidate that was not
+fitted, never silently dropped.
 """
 
 from __future__ import annotations
@@ -32,9 +33,6 @@ NOT_MODELLED = {  # candidates of issue 11 item 3 without a model here, and why 
                          "from the mats); a 2x more compliant tissue sinks the pad ~5 mm deeper into the thigh and "
                          "lowers the peak pressure ~3 %, within the thigh cluster's soft-tissue artefact and a mat's "
                          "calibration class: these channels cannot tell it from another thigh depth or mat gain",
-    "inertia": "not fitted: every relation here reads the measured motion (the estimator's inverse dynamics "
-               "follows the markers' accelerations); a segment inertia left out would show only in the plates' "
-               "moments during fast motion, which a quiet-sitting trial does not have",
 }
 PINNED = 0.5  # seat friction: a cap must fit at least twice as well as a constant offset
 LOG_REFERENCE_S = 1.0  # log-time creep law: log10(1 + t / this); the usual one-second reference
@@ -306,9 +304,50 @@ def _exo_joint_friction() -> Candidate:
     return Candidate("exo_joint_friction", "rad", present, 4, fit, predict, beyond)
 
 
+# --- segment inertia ---------------------------------------------------------------------------
+def _inertia() -> Candidate:
+    """The plates' total force departs from the weight by the rate of the body's momentum,
+    beta M a_com (the fitted body's mass and centre-of-mass acceleration, in the postural
+    band): the quasi-static relations leave it out. beta is the share of the body model's
+    inertial force the plates show (~1 when the segments' inertia is as modelled). Named only
+    when those forces matter: quiet sway's are a fraction of a per cent of body weight."""
+    floor_share = 0.005  # RMS inertial force >= 0.5 % of body weight: below, the quasi-static relations are within the plates' own class (our choice)
+    names = ("momentum_x", "momentum_z")
+
+    def present(rel):
+        return [n for n in names if n in rel]
+
+    def fit(rel, masks):
+        used = present(rel)
+        blocks, ys = [], []
+        for i, n in enumerate(used):
+            m = masks[n]
+            block = np.zeros((int(np.count_nonzero(m)), len(used) + 1))
+            block[:, i] = 1.0
+            block[:, -1] = rel[n].extra["inertial"][m]
+            blocks.append(block)
+            ys.append(rel[n].y[m])
+        coef, *_ = np.linalg.lstsq(np.vstack(blocks), np.concatenate(ys), rcond=None)
+        return Fitted(np.asarray(coef, float), float(coef[-1]), "ratio")
+
+    def predict(rel, f):
+        return {n: f.params[i] + f.params[-1] * rel[n].extra["inertial"] for i, n in enumerate(present(rel))}
+
+    def beyond(f, rel):
+        used = present(rel)
+        force = float(np.sqrt(np.mean(np.concatenate([(f.value * rel[n].extra["inertial"]) ** 2 for n in used]))))
+        weight = float(rel[used[0]].extra["weight_n"])
+        return bool(f.value > 0 and force >= floor_share * weight), (
+            f"inertial force {force:.2f} N RMS = {100 * force / weight:.2f} % of body weight vs practical floor "
+            f"{100 * floor_share:g} %")
+
+    return Candidate("inertia", "ratio", present, 1, fit, predict, beyond)
+
+
 def library() -> list[Candidate]:
     return [_payload(), _seat_friction(), _mat_gain(), _mat_creep("linear"), _mat_creep("log-time"),
-            *(_plate(s, p) for s in ("r", "l") for p in ("seat", "upper", "lower")), _misalignment(), _exo_joint_friction()]
+            *(_plate(s, p) for s in ("r", "l") for p in ("seat", "upper", "lower")), _misalignment(), _exo_joint_friction(),
+            _inertia()]
 
 
 __all__ = ["Candidate", "Fitted", "library", "nominal", "NOT_MODELLED"]

@@ -19,7 +19,7 @@ from exo_core.diagnosis.overlay import apply_overlay, body_mass, contact_for, mo
 from exo_core.diagnosis.phases import Phases, find_phases
 from exo_core.diagnosis.regions import mat_rows
 from exo_core.diagnosis.relations import (GRAVITY, LEG_MASS_KG, PLATE_BLOCK, Relation, RelationError,
-                                          knee_windup, mat_seat_ratio, pad_along_thigh, plate_closures, seat_shear,
+                                          body_momentum, knee_windup, mat_seat_ratio, pad_along_thigh, plate_closures, seat_shear,
                                           vertical_total)
 from exo_core.diagnosis.select import Scored, choose, score
 from exo_core.kinematics.fit_session import OfflineFit
@@ -194,6 +194,12 @@ def _relations(streams: RecordingStreams, channels: RecordedChannels, mass_kg: f
             + knee_windup(fit, channels, t0):
         relations[r.name] = r
         keep[r.name] = np.ones(len(r.t), bool)
+    try:
+        for r in body_momentum(fit, human, channels, t0, phases, mass_kg):
+            relations[r.name] = r
+            keep[r.name] = np.ones(len(r.t), bool)
+    except RelationError as err:
+        problems.append(str(err))
     relations = modelled(relations, overlay)
     return phases, relations, keep, problems, fit
 

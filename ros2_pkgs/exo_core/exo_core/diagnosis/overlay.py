@@ -16,7 +16,10 @@ An overlay is a small YAML file: `{effect, value, unit, law, params, qualifier}`
   (no reading changes: the estimator takes the pads' measured poses); the relations that
   compare the pad's place with the thigh's (`modelled`) expect that drift;
 - exo_joint_friction: the encoder model expects the drive's wind-up against the knee's motion
-  (`modelled`: encoder - plate knee angle less -w sign(omega) - v omega).
+  (`modelled`: encoder - plate knee angle less -w sign(omega) - v omega);
+- inertia: the relations expect the plates to carry beta M a_com beyond the weight (`modelled`);
+  the estimator's inverse dynamics already carries the segments' inertia from the fitted
+  accelerations, so no reading and no estimator setting changes.
 """
 
 from __future__ import annotations
@@ -41,7 +44,8 @@ class OverlayError(ValueError):
 
 
 KNOWN = ("payload", "seat_friction", "mat_gain", "mat_creep", "marker_plate_offset", "misalignment",
-         "exo_joint_friction")
+         "exo_joint_friction", "inertia")
+MODEL_ONLY = ("seat_friction", "misalignment", "exo_joint_friction", "inertia")  # no reading changes
 
 
 def overlay_dict(effect: str, value: float, unit: str, law: str, params: list[float], qualifier: str) -> dict:
@@ -108,7 +112,7 @@ def apply_overlay(overlay: dict, streams: RecordingStreams) -> tuple[RecordingSt
     human = build_human(streams.subject)
     if effect == "payload":
         return streams, _with_mass(human, value)
-    if effect == "seat_friction":  # a model change only: contact_for gives the estimator's cones
+    if effect in MODEL_ONLY:  # contact_for gives the cones; `modelled` the relations' expected departure
         return streams, human
     if effect == "mat_gain":
         return _corrected_mats(streams, lambda side: np.full(len(streams.mats[side]), value)), human
@@ -119,15 +123,13 @@ def apply_overlay(overlay: dict, streams: RecordingStreams) -> tuple[RecordingSt
             start = stamps[loaded[0]] if len(loaded) else stamps[-1]
             return _creep_factor(overlay.get("law", "log-time"), value, np.maximum(stamps - start, 0) / 1e9)
         return _corrected_mats(streams, factor), human
-    if effect in ("misalignment", "exo_joint_friction"):  # a model change only: `modelled` gives the relations' expected drift
-        return streams, human
     return _moved_plate(streams, overlay["qualifier"], value), human
 
 
 def modelled(relations: dict, overlay: dict | None) -> dict:
     """The relations with the overlay's model of an interface effect subtracted (misalignment:
     the pad's expected drift along the thigh, k * hip flexion)."""
-    if not overlay or overlay["effect"] not in ("misalignment", "exo_joint_friction"):
+    if not overlay or overlay["effect"] not in ("misalignment", "exo_joint_friction", "inertia"):
         return relations
     k = float(overlay["value"])
     out = dict(relations)
@@ -138,6 +140,9 @@ def modelled(relations: dict, overlay: dict | None) -> dict:
             viscous = float(overlay["params"][-1])
             y = r.y + k * np.tanh(r.extra["omega"] / r.extra["omega_noise"]) + viscous * r.extra["omega"]
             out[name] = replace(r, y=y - float(np.median(y)))
+        if overlay["effect"] == "inertia" and name.startswith("momentum_"):
+            y = r.y - k * r.extra["inertial"]
+            out[name] = replace(r, y=y - float(np.mean(y)))
     return out
 
 

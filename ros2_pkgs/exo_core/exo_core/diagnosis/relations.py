@@ -17,6 +17,9 @@ recording's departure from it:
   origins coincide), the pad joint (pad point (0.06, 0, -0.03) = upper half's far end), the
   floor (the lower half's far end on the exo plate's surface). A plate mounted off its drawing
   opens the loops it takes part in.
+- `momentum_x`, `momentum_z` (N): both plates' total force less the weight of body and legs,
+  standing still and seated, in the band of postural motion: what the quasi-static relations
+  above leave out, the rate of the body's momentum (covariate: the fitted body's M a_com).
 
 Noise per relation comes from the data: the calibration trial (standing still) for the plates,
 the quiet seated phase's sample-to-sample scatter for the mats and the plate loops.
@@ -40,6 +43,10 @@ PAD_JOINT = np.array([0.06, 0.0, -0.03])  # CONTRACT.md: upper half joins the pa
 SIDES = ("right", "left")
 PLATE_BLOCK = 10  # 1 kHz plate samples averaged in blocks of this many (100 Hz series)
 MARKER_BLOCK = 10  # 100 Hz fitted frames averaged in blocks of this many (0.1 s: quiet sway is below 0.5 Hz)
+# Postural motion band: seated and standing sway lie below ~1 Hz (Kyvelidou et al. 2009 for
+# sitting; config/lab.yaml uses 0.1-0.5 Hz); above 2 Hz the fitted centre of mass's acceleration
+# is the markers' noise differentiated twice (its RMS is ~7x the plates' at 100 Hz, effect-free).
+MOTION_BAND_HZ = 2.0
 
 
 class RelationError(ValueError):
@@ -265,6 +272,52 @@ ENCODER_SMOOTH = 31  # encoder samples (0.3 s at 100 Hz) in the velocity's Savit
 
 SIGNATURE_NAME = ("the residual's mean per direction of the knee's motion (back fast, back, still, forward, "
                   "forward fast: the encoder velocity against its noise and 10x it)")
+
+
+def _low_pass(x: np.ndarray, rate_hz: float) -> np.ndarray:
+    from scipy.signal import butter, filtfilt
+
+    b, a = butter(2, MOTION_BAND_HZ / (rate_hz / 2.0))
+    return filtfilt(b, a, x, axis=0)
+
+
+def body_momentum(fit: OfflineFit, human, channels: RecordedChannels, t0_ns: int, phases: Phases,
+                  mass_kg: float) -> list[Relation]:
+    """Per axis (x forward, z up): both plates' total force less the weight of body and legs,
+    standing still and seated, against the fitted body's mass x centre-of-mass acceleration,
+    both low-passed to the postural band (MOTION_BAND_HZ, zero phase). Quasi-static relations
+    read it as zero; a body that moves faster than quiet sway shows its inertia here first.
+    Known up to a constant per axis (`free_offset`: a plate's zero, the mass's rounding)."""
+    import pinocchio as pin
+
+    if not {"feet", "exo"} <= set(channels.plates):
+        raise RelationError("momentum", "needs both the feet and the exo plate")
+    feet, exo = channels.plates["feet"], channels.plates["exo"]
+    n = min(len(feet.stamps_ns), len(exo.stamps_ns))
+    t = _blocks((feet.stamps_ns[:n] - t0_ns) / 1e9, PLATE_BLOCK)
+    force = _blocks(feet.force[:n] + exo.force[:n], PLATE_BLOCK)
+    force[:, 2] -= (mass_kg + 2 * LEG_MASS_KG) * GRAVITY
+    model, data = human.model, human.model.createData()
+    body = float(sum(model.inertias[i].mass for i in range(model.njoints)))
+    acom = np.empty((len(fit.q), 3))
+    for k in range(len(fit.q)):
+        pin.centerOfMass(model, data, fit.q[k], fit.v[k], fit.a[k])
+        acom[k] = data.acom[0]
+    tf = (fit.stamps_ns - t0_ns) / 1e9
+    inertial = body * np.column_stack([np.interp(t, tf, acom[:, i]) for i in range(3)])
+    rate = 1.0 / float(np.median(np.diff(t)))
+    force, inertial = _low_pass(force, rate), _low_pass(inertial, rate)
+    keep = phases.mask(t, "calibration") | phases.mask(t, "seated")
+    calm = phases.mask(t, "calibration")
+    out = []
+    for axis, i in (("x", 0), ("z", 2)):
+        y = force[keep, i] - float(np.mean(force[keep, i]))
+        noise = float(np.std(force[calm, i])) if np.count_nonzero(calm) > 10 else float(np.std(y))
+        out.append(Relation(f"momentum_{axis}", "/force_plate/feet + /force_plate/exo vs the fitted centre of mass",
+                            "N", t[keep], y, max(noise, 1e-3), f"whole body, {axis}",
+                            {"inertial": inertial[keep, i] - float(np.mean(inertial[keep, i])), "free_offset": True,
+                             "weight_n": mass_kg * GRAVITY}))
+    return out
 
 
 def motion_bins(omega: np.ndarray, omega_noise: float) -> np.ndarray:

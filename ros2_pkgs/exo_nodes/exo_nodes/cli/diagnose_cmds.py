@@ -97,9 +97,12 @@ MAGNITUDES = {
     "seat_friction": ("friction", (0.1, 0.15, 0.2)),  # binding values: at 0.3 the lab's seat never binds
     "misalignment": ("misalignment", (0.03, 0.05, 0.08)),  # m/rad
     "exo_joint_friction": ("exo_friction", (3.0, 6.0, 10.0)),  # N m Coulomb torque
+    "inertia": ("inertia", (2.0, 3.0, 5.0)),  # the lab's sway-frequency factor (inertial forces x its square)
 }
 # Lab effects with no candidate model (one magnitude each, both subjects): scored as missed or misnamed.
-UNMODELLED = {"tissue_compliance": ("compliance", (2.0,)), "inertia": ("inertia", (3.0,))}
+UNMODELLED = {"tissue_compliance": ("compliance", (2.0,))}
+# Issue 11's value bar: these effects' values within 20 % (mat_gain: of its departure from 1)
+VALUE_BAR = ("payload", "mat_gain", "mat_creep", "seat_friction", "marker_plate_offset")
 LAB_NAMES = {"friction": "seat_friction", "exo_friction": "exo_joint_friction", "compliance": "tissue_compliance"}
 PLATES = ("r_upper", "l_lower", "r_seat")
 
@@ -132,10 +135,14 @@ def truth_of(effect_args: list[str]) -> tuple[str, float]:
     return name, value
 
 
-def value_error(name: str, truth: float, found: float, lab: str | None = None) -> float:
+def value_error(name: str, truth: float, found: float, lab: str | None = None) -> float | None:
     """Relative error as issue 11 states it (mat_gain: of its departure from 1; exo joint
     friction: the drive wind-up found against the lab's torque / its drive stiffness, scoring
-    only: the diagnosis never reads it). `lab`: the lab variant the recording was made in."""
+    only: the diagnosis never reads it). `lab`: the lab variant the recording was made in.
+    None for inertia: its value is the share of the body model's inertial force the plates show
+    (~1), the lab's a sway-frequency factor; there is no common scale."""
+    if name == "inertia":
+        return None
     if name == "exo_joint_friction":
         from exo_core.lab.variants import lab_or_variant
 
@@ -164,7 +171,9 @@ def run_case(folder: Path, case, duration: float, lab: str | None = None) -> dic
     row = {"case": name, "truth": true_name, "truth_value": true_value, "found": found["name"] if found else "none",
            "value": found["value"] if found else None, "wall_s": round(wall, 1)}
     if found and found["name"] == true_name and true_name != "none":
-        row["value_error"] = round(value_error(true_name, true_value, found["value"], lab), 4)
+        error = value_error(true_name, true_value, found["value"], lab)
+        if error is not None:
+            row["value_error"] = round(error, 4)
         # The bar's figure: held out (blocked over time) on the located relation; the re-run's
         # in-sample figure beside it.
         row["rms_reduction"] = round(1.0 - found["heldout_rms_after"] / found["heldout_rms_before"], 4)
@@ -177,11 +186,12 @@ def confusion(rows: list[dict]) -> dict:
     matrix = {t: {f: sum(1 for r in rows if r["truth"] == t and r["found"] == f) for f in labels} for t in labels}
     effect_rows = [r for r in rows if r["truth"] not in ("none", *UNMODELLED)]
     none_rows = [r for r in rows if r["truth"] == "none"]
+    valued = [r for r in effect_rows if r["truth"] in VALUE_BAR]
     return {
         "labels": labels, "matrix": matrix,
         "right_effect_rate": sum(r["found"] == r["truth"] for r in effect_rows) / max(len(effect_rows), 1),
         "none_rate": sum(r["found"] == "none" for r in none_rows) / max(len(none_rows), 1),
-        "values_within_20pct": sum(r.get("value_error", 1) <= 0.2 for r in effect_rows) / max(len(effect_rows), 1),
+        "values_within_20pct": sum(r.get("value_error", 1) <= 0.2 for r in valued) / max(len(valued), 1),
         "rms_down_50pct": sum(r.get("rms_reduction", 0) >= 0.5 for r in effect_rows) / max(len(effect_rows), 1),
         "max_wall_s": max((r["wall_s"] for r in rows), default=0.0),
     }
