@@ -307,7 +307,9 @@ def body_momentum(fit: OfflineFit, human, channels: RecordedChannels, t0_ns: int
     inertial = body * np.column_stack([np.interp(t, tf, acom[:, i]) for i in range(3)])
     rate = 1.0 / float(np.median(np.diff(t)))
     force, inertial = _low_pass(force, rate), _low_pass(inertial, rate)
-    keep = phases.mask(t, "calibration") | phases.mask(t, "seated")
+    # The recording's last half second is left out: there the fit's acceleration comes from a
+    # one-sided window and the zero-phase filter from a padded edge (a spike of several N).
+    keep = (phases.mask(t, "calibration") | phases.mask(t, "seated")) & (t <= t[-1] - 0.5)
     calm = phases.mask(t, "calibration")
     out = []
     for axis, i in (("x", 0), ("z", 2)):
