@@ -219,6 +219,30 @@ def _plate(side: str, part: str) -> Candidate:
     return Candidate("marker_plate_offset", "m", present, 1, fit, predict, beyond, qualifier=f"exo_{side}_{part}")
 
 
+# --- one law shared by several relations, each with its own constant ---------------------------
+def _fit_shared_law(rel: dict[str, Relation], masks: dict[str, np.ndarray], names: list[str],
+                    law: Callable[[Relation], np.ndarray]) -> np.ndarray:
+    """Least squares of y_n = c_n + law(r_n) @ b over the relations `names` (the per-relation
+    constant c_n: where a pad was strapped, a knee encoder's zero, a plate's offset); `law(r)`
+    gives the (T, k) covariates. Returns [c_1 .. c_N, b_1 .. b_k]."""
+    blocks, ys = [], []
+    for i, name in enumerate(names):
+        r, m = rel[name], masks[name]
+        basis = law(r)[m]
+        block = np.zeros((len(basis), len(names) + basis.shape[1]))
+        block[:, i] = 1.0
+        block[:, len(names):] = basis
+        blocks.append(block)
+        ys.append(r.y[m])
+    coef, *_ = np.linalg.lstsq(np.vstack(blocks), np.concatenate(ys), rcond=None)
+    return np.asarray(coef, float)
+
+
+def _predict_shared_law(rel: dict[str, Relation], names: list[str], law: Callable[[Relation], np.ndarray],
+                        params: np.ndarray) -> dict[str, np.ndarray]:
+    return {name: params[i] + law(rel[name]) @ params[len(names):] for i, name in enumerate(names)}
+
+
 # --- interface misalignment ---------------------------------------------------------------------
 PAD_SIDES = ("right", "left")
 
@@ -236,21 +260,15 @@ def _misalignment() -> Candidate:
     def present(rel):
         return [f"pad_along_thigh_{s}" for s in PAD_SIDES if f"pad_along_thigh_{s}" in rel]
 
+    def hip(r):
+        return r.extra["hip"][:, None]
+
     def fit(rel, masks):
-        names = present(rel)
-        blocks, ys = [], []
-        for i, name in enumerate(names):
-            m = masks[name]
-            block = np.zeros((int(np.count_nonzero(m)), len(names) + 1))
-            block[:, i] = 1.0
-            block[:, -1] = rel[name].extra["hip"][m]
-            blocks.append(block)
-            ys.append(rel[name].y[m])
-        coef, *_ = np.linalg.lstsq(np.vstack(blocks), np.concatenate(ys), rcond=None)
-        return Fitted(np.asarray(coef, float), float(coef[-1]), "m/rad")
+        coef = _fit_shared_law(rel, masks, present(rel), hip)
+        return Fitted(coef, float(coef[-1]), "m/rad")
 
     def predict(rel, f):
-        return {name: f.params[i] + f.params[-1] * rel[name].extra["hip"] for i, name in enumerate(present(rel))}
+        return _predict_shared_law(rel, present(rel), hip, f.params)
 
     def beyond(f, rel):
         # The drift must follow the hip within the seated posture too (its sway), the same way:
@@ -281,20 +299,11 @@ def _exo_joint_friction() -> Candidate:
         return np.column_stack([-np.tanh(r.extra["omega"] / r.extra["omega_noise"]), -r.extra["omega"]])
 
     def fit(rel, masks):
-        names = present(rel)
-        cols, ys = [], []
-        for i, name in enumerate(names):
-            r, m = rel[name], masks[name]
-            block = np.zeros((int(np.count_nonzero(m)), len(names) + 2))
-            block[:, i] = 1.0
-            block[:, -2:] = bases(r)[m]
-            cols.append(block)
-            ys.append(r.y[m])
-        coef, *_ = np.linalg.lstsq(np.vstack(cols), np.concatenate(ys), rcond=None)
-        return Fitted(np.asarray(coef, float), float(coef[-2]), "rad")
+        coef = _fit_shared_law(rel, masks, present(rel), bases)
+        return Fitted(coef, float(coef[-2]), "rad")
 
     def predict(rel, f):
-        return {name: f.params[i] + bases(rel[name]) @ f.params[-2:] for i, name in enumerate(present(rel))}
+        return _predict_shared_law(rel, present(rel), bases, f.params)
 
     def beyond(f, rel):
         return bool(f.value >= floor_w), (f"Coulomb drive wind-up {1000 * f.value:.1f} mrad against the knee's motion "
@@ -317,21 +326,15 @@ def _inertia() -> Candidate:
     def present(rel):
         return [n for n in names if n in rel]
 
+    def inertial(r):
+        return r.extra["inertial"][:, None]
+
     def fit(rel, masks):
-        used = present(rel)
-        blocks, ys = [], []
-        for i, n in enumerate(used):
-            m = masks[n]
-            block = np.zeros((int(np.count_nonzero(m)), len(used) + 1))
-            block[:, i] = 1.0
-            block[:, -1] = rel[n].extra["inertial"][m]
-            blocks.append(block)
-            ys.append(rel[n].y[m])
-        coef, *_ = np.linalg.lstsq(np.vstack(blocks), np.concatenate(ys), rcond=None)
-        return Fitted(np.asarray(coef, float), float(coef[-1]), "ratio")
+        coef = _fit_shared_law(rel, masks, present(rel), inertial)
+        return Fitted(coef, float(coef[-1]), "ratio")
 
     def predict(rel, f):
-        return {n: f.params[i] + f.params[-1] * rel[n].extra["inertial"] for i, n in enumerate(present(rel))}
+        return _predict_shared_law(rel, present(rel), inertial, f.params)
 
     def beyond(f, rel):
         used = present(rel)

@@ -95,20 +95,27 @@ def mat_normal_force(pressure: np.ndarray, side: str, pose: np.ndarray) -> np.nd
     return pose[:3, :3] @ ((pressure.reshape(-1) * CELL_AREA_M2) @ normals)
 
 
+def _interp_columns(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """Each column of fp (T, k), sampled at xp, linearly interpolated at x."""
+    return np.column_stack([np.interp(x, xp, fp[:, i]) for i in range(fp.shape[1])])
+
+
 def plate_over_frames(plate_ns: np.ndarray, force: np.ndarray, frame_ns: np.ndarray) -> np.ndarray:
     """The plate's force (F, 3) averaged over each frame's period (from half-way to the previous
     frame to half-way to the next): a mat frame stands for its own period, and one 1 kHz plate
-    sample carries the plate's whole noise (0.5-1 N, against a 0.5 % creep of a 400 N seat load)."""
+    sample carries the plate's whole noise (0.5-1 N, against a 0.5 % creep of a 400 N seat load).
+    A frame with no plate sample in its period (or a lone frame, which has no period) takes the
+    plate interpolated at its stamp."""
+    at_stamps = _interp_columns(frame_ns, plate_ns, force)
+    if len(frame_ns) < 2:
+        return at_stamps
     edges = np.concatenate([[frame_ns[0] - (frame_ns[1] - frame_ns[0]) / 2], (frame_ns[1:] + frame_ns[:-1]) / 2,
-                            [frame_ns[-1] + (frame_ns[-1] - frame_ns[-2]) / 2]]) if len(frame_ns) > 1 else None
-    if edges is None:
-        return np.column_stack([np.interp(frame_ns, plate_ns, force[:, i]) for i in range(3)])
+                            [frame_ns[-1] + (frame_ns[-1] - frame_ns[-2]) / 2]])
     cum = np.vstack([np.zeros(3), np.cumsum(force, axis=0)])
     lo, hi = np.searchsorted(plate_ns, edges[:-1]), np.searchsorted(plate_ns, edges[1:])
     counts = hi - lo
     mean = (cum[hi] - cum[lo]) / np.maximum(counts, 1)[:, None]
-    nearest = np.column_stack([np.interp(frame_ns, plate_ns, force[:, i]) for i in range(3)])
-    return np.where(counts[:, None] > 0, mean, nearest)
+    return np.where(counts[:, None] > 0, mean, at_stamps)
 
 
 def mat_seat_ratio(streams: RecordingStreams, channels: RecordedChannels, t0_ns: int, phases: Phases,
@@ -304,7 +311,7 @@ def body_momentum(fit: OfflineFit, human, channels: RecordedChannels, t0_ns: int
         pin.centerOfMass(model, data, fit.q[k], fit.v[k], fit.a[k])
         acom[k] = data.acom[0]
     tf = (fit.stamps_ns - t0_ns) / 1e9
-    inertial = body * np.column_stack([np.interp(t, tf, acom[:, i]) for i in range(3)])
+    inertial = body * _interp_columns(t, tf, acom)
     rate = 1.0 / float(np.median(np.diff(t)))
     force, inertial = _low_pass(force, rate), _low_pass(inertial, rate)
     # The recording's last half second is left out: there the fit's acceleration comes from a
