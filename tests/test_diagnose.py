@@ -25,19 +25,26 @@ TRUTH = {"payload": 6.0, "mat_gain": 1.25, "marker_plate_offset": 0.012, "seat_f
 DURATION_S = 10.0
 
 
-@pytest.fixture(scope="session")
-def diagnosed(tmp_path_factory):
+def _record_and_diagnose(path, condition, subject, seed, effects, duration, lab=None):
+    """A chair trial recorded by the lab (or one of its variants) at `path`, and its diagnosis;
+    nothing of the effect reaches the diagnosis but the recording."""
     from exo_core.lab.effects import parse_effects
     from exo_core.lab.scenarios import ScenarioRequest
     from exo_nodes.cli.diagnose_cmds import diagnose_file
     from exo_nodes.cli.sim_cmds import run_simulation
 
+    run_simulation(ScenarioRequest("chairless_chair", condition, subject, parse_effects(effects), seed, duration,
+                                   lab=lab), path)
+    return diagnose_file(path)
+
+
+@pytest.fixture(scope="session")
+def diagnosed(tmp_path_factory):
     folder = tmp_path_factory.mktemp("diagnose")
     out = {}
     for name, (condition, subject, seed, effects) in CASES.items():
         path = folder / f"{name}.mcap"
-        run_simulation(ScenarioRequest("chairless_chair", condition, subject, parse_effects(effects), seed, DURATION_S), path)
-        out[name] = (path, diagnose_file(path))
+        out[name] = (path, _record_and_diagnose(path, condition, subject, seed, effects, DURATION_S))
     return out
 
 
@@ -80,18 +87,9 @@ LONG_CASES = {
 
 @pytest.fixture(scope="session")
 def diagnosed_long(tmp_path_factory):
-    from exo_core.lab.effects import parse_effects
-    from exo_core.lab.scenarios import ScenarioRequest
-    from exo_nodes.cli.diagnose_cmds import diagnose_file
-    from exo_nodes.cli.sim_cmds import run_simulation
-
     folder = tmp_path_factory.mktemp("diagnose_long")
-    out = {}
-    for name, (condition, subject, seed, effects, _truth) in LONG_CASES.items():
-        path = folder / f"{name}.mcap"
-        run_simulation(ScenarioRequest("chairless_chair", condition, subject, parse_effects(effects), seed, 20.0), path)
-        out[name] = diagnose_file(path).to_json()
-    return out
+    return {name: _record_and_diagnose(folder / f"{name}.mcap", condition, subject, seed, effects, 20.0).to_json()
+            for name, (condition, subject, seed, effects, _truth) in LONG_CASES.items()}
 
 
 @pytest.mark.parametrize("effect", ["exo_joint_friction", "misalignment"])
@@ -144,19 +142,9 @@ OTHER_LAB_CASES = {
 
 @pytest.fixture(scope="session")
 def diagnosed_other_lab(tmp_path_factory):
-    from exo_core.lab.effects import parse_effects
-    from exo_core.lab.scenarios import ScenarioRequest
-    from exo_nodes.cli.diagnose_cmds import diagnose_file
-    from exo_nodes.cli.sim_cmds import run_simulation
-
     folder = tmp_path_factory.mktemp("diagnose_other_lab")
-    out = {}
-    for name, (lab, condition, subject, seed, effects) in OTHER_LAB_CASES.items():
-        path = folder / f"{name}.mcap"
-        run_simulation(ScenarioRequest("chairless_chair", condition, subject, parse_effects(effects), seed, 20.0,
-                                       lab=lab), path)
-        out[name] = diagnose_file(path).to_json()
-    return out
+    return {name: _record_and_diagnose(folder / f"{name}.mcap", condition, subject, seed, effects, 20.0, lab).to_json()
+            for name, (lab, condition, subject, seed, effects) in OTHER_LAB_CASES.items()}
 
 
 @pytest.mark.parametrize("case", ["none", "none_other_body"])
